@@ -42,10 +42,11 @@ Quantisation
     the residual angle is carried, so no angle is lost (Allan slope -1,
     ``sigma = sqrt(3) Q / tau``).
 
-Random numbers are drawn from one :class:`numpy.random.Generator` in a fixed
-layout per sample (all terms always drawn, zero-amplitude ones too), so a
-seed gives the same realisation whatever the block sizes used to generate it
-and whatever amplitudes are set.
+Random numbers come from the counter-based generator of
+:mod:`fogcompass.model.rng` (Philox4x64-10, ziggurat normals), indexed by the
+sample number since power-on and the noise term (stream): a seed gives the
+same realisation whatever the block sizes used to generate it, and the native
+FogImu FMU, which uses the same generator and layout, gives the same samples.
 
 References
 ----------
@@ -67,10 +68,15 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from scipy.signal import lfilter
 
 from fogcompass.model import units
 from fogcompass.model.earth import ideal_imu
+from fogcompass.model.rng import POWER_ON, SAMPLE, CounterRng
+
+try:  # numba is a declared dependency; plain Python gives the same numbers without it
+    import numba
+except ImportError:  # pragma: no cover - only where numba is missing
+    numba = None
 
 __all__ = [
     "GyroNoise",
@@ -78,6 +84,9 @@ __all__ = [
     "ImuProfile",
     "ImuModel",
     "ImuRecord",
+    "ImuParameters",
+    "imu_parameters",
+    "seed_from",
     "PROFILES",
     "get_profile",
     "profile_names",
@@ -401,21 +410,91 @@ class ImuRecord(NamedTuple):
     accel: np.ndarray
 
 
-def _as_generator(rng) -> np.random.Generator:
+def seed_from(rng) -> int:
+    """The counter-generator seed of ``rng``: an integer seed itself, else one drawn from a Generator.
+
+    Parameters
+    ----------
+    rng : int, numpy.random.Generator or CounterRng
+        An integer ``0 <= rng < 2**64`` is the seed; a Generator gives one 64-bit draw
+        (deterministic for a seeded Generator).
+    """
+    if isinstance(rng, CounterRng):
+        return rng.seed
     if isinstance(rng, np.random.Generator):
-        return rng
-    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
-        return np.random.default_rng(int(rng))
-    raise ValueError(f"rng must be a numpy.random.Generator or an integer seed, got {rng!r}")
+        return int(rng.integers(0, 2**64, dtype=np.uint64))
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool) and 0 <= int(rng) < 2**64:
+        return int(rng)
+    raise ValueError(f"rng must be an integer seed 0 .. 2**64-1, a numpy.random.Generator or a CounterRng, got {rng!r}")
+
+
+#: samples generated per kernel call (bounds the temporary normal-deviate block)
+_CHUNK = 65536
+#: streams of the per-sample draws: white e (x, y, z), RRW steps, accelerometer noise, then the
+#: Gauss-Markov components of x, y and z in order
+STREAM_WHITE, STREAM_RRW, STREAM_ACCEL, STREAM_GM = 0, 3, 6, 9
+#: power-on draws: gyro run-to-run bias (x, y, z), accelerometer run-to-run bias, e_{-1}, then the
+#: initial Gauss-Markov states in the stream order of the per-sample draws
+POWER_ON_TURN_ON, POWER_ON_ACCEL, POWER_ON_E_PREV, POWER_ON_GM = 0, 3, 6, 9
+
+
+def _jit(func):
+    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
+
+
+@_jit
+def _compose_kernel(k_start, n, w, true_gyro, true_accel, dt, sig_e, theta, rrw_step, ramp, quant, bias, turn_on,
+                    warm_amp, warm_tau, gyro_m, gm_start, gm_count, gm_a, gm_b, accel_sig, accel_bias,
+                    accel_turn_on, accel_m, e_prev, gm_state, rrw_state, quant_residual, gyro_out,
+                    accel_out):  # pragma: no cover - compiled; tested via results
+    """Sensed samples k_start .. k_start + n - 1 from the deviates w (n, streams); the native FogImu
+    (fmu/native/core/fc_noise.c) performs the same operations in the same order."""
+    err = np.empty(3)
+    have_white = w.shape[1] > 0
+    for i in range(n):
+        t = float(k_start + i) * dt
+        for ax in range(3):
+            y = 0.0
+            if have_white:
+                e = w[i, STREAM_WHITE + ax]
+                y = sig_e[ax] * (e + theta[ax] * e_prev[ax])
+                e_prev[ax] = e
+                rrw_state[ax] = rrw_state[ax] + rrw_step[ax] * w[i, STREAM_RRW + ax]
+                y = y + rrw_state[ax]
+                for j in range(gm_start[ax], gm_start[ax] + gm_count[ax]):
+                    gm_state[j] = gm_a[j] * gm_state[j] + gm_b[j] * w[i, STREAM_GM + j]
+                    y = y + gm_state[j]
+            y = y + ((bias[ax] + turn_on[ax]) + ramp[ax] * t)
+            if warm_amp[ax] != 0.0:
+                y = y + warm_amp[ax] * math.exp(-t / warm_tau[ax])
+            err[ax] = y
+        for r in range(3):
+            rate = (gyro_m[r, 0] * true_gyro[i, 0] + gyro_m[r, 1] * true_gyro[i, 1]) + gyro_m[r, 2] * true_gyro[i, 2]
+            rate = rate + err[r]
+            q = quant[r]
+            if q != 0.0:
+                angle = quant_residual[r] + rate * dt
+                c = np.rint(angle / q)
+                rate = c * q / dt
+                quant_residual[r] = angle - c * q
+            gyro_out[i, r] = rate
+            f = (accel_m[r, 0] * true_accel[i, 0] + accel_m[r, 1] * true_accel[i, 1]) + accel_m[r, 2] * true_accel[i, 2]
+            f = (f + accel_bias[r]) + accel_turn_on[r]
+            if have_white:
+                f = f + accel_sig[r] * w[i, STREAM_ACCEL + r]
+            accel_out[i, r] = f
 
 
 class ImuModel:
     """Stateful 3-axis FOG IMU that turns true readings into sensed ones.
 
-    Generates sample blocks in sequence; concatenated blocks equal one long
-    block for the same seed (up to the rounding of the quantiser's running
-    sum).  The full state (random generator included) can be exported and
-    restored, which repeats the output bit for bit.
+    Sample k (since power-on) depends only on the seed, the profile, the rate and the
+    true readings of samples 0..k: blocks of any length give the same samples bit for
+    bit (the random deviates come from :mod:`fogcompass.model.rng`, indexed by sample
+    and noise term, and every recursion runs sample by sample).  The native FogImu FMU
+    draws from the same generator with the same layout and computes the same operations
+    in the same order, so it reproduces these samples (to the last bits of libm's exp).
+    The full state can be exported and restored, which repeats the output bit for bit.
 
     Parameters
     ----------
@@ -423,14 +502,16 @@ class ImuModel:
         Error model.
     sample_rate_hz : float
         Output sample rate fs [Hz]; the white-noise level scales with it.
-    rng : numpy.random.Generator or int
-        Random generator, or a seed to build one.
+    rng : int, numpy.random.Generator or CounterRng
+        The counter generator's seed (an integer ``0 <= seed < 2**64``), or a Generator
+        from which one seed is drawn (:func:`seed_from`).
 
     Notes
     -----
     The MA(1) theta of a profile is defined per sample: at a sample rate other
     than ``profile.default_rate_hz`` the same theta is applied to the new
-    sample sequence.
+    sample sequence.  Noise terms of zero amplitude are not drawn (the layout
+    of the others does not change).
     """
 
     def __init__(self, profile: ImuProfile, sample_rate_hz: float, rng):
@@ -441,55 +522,18 @@ class ImuModel:
         self.profile = profile
         self.sample_rate_hz = float(sample_rate_hz)
         self.dt = 1.0 / self.sample_rate_hz
-        self._rng = _as_generator(rng)
-        fs, dt = self.sample_rate_hz, self.dt
-
-        g = profile.gyro
-        self._sigma_e = np.array([x.arw_deg_sqrt_h * units.DEG_PER_SQRT_H * math.sqrt(fs) / (1.0 + x.ma1_theta) for x in g])
-        self._theta = np.array([x.ma1_theta for x in g])
-        self._rrw_step = np.array([x.rrw_deg_h_sqrt_h * units.DEG_PER_H_PER_SQRT_H * math.sqrt(dt) for x in g])
-        self._ramp = np.array([x.rate_ramp_deg_h_h * units.DEG_PER_H_PER_H for x in g])
-        self._quant = np.array([x.quantization_arcsec * units.ARCSEC * math.sqrt(12.0) for x in g])
-        self._bias = np.array([x.bias_deg_h * units.DEG_PER_H for x in g])
-        self._warm_amp = np.array([x.warmup_drift_deg_h * units.DEG_PER_H for x in g])
-        self._warm_tau = np.array([x.warmup_time_constant_s for x in g])
-        self._gyro_matrix = (
-            np.eye(3)
-            + np.diag([x.scale_factor_ppm * units.PPM for x in g])
-            + np.asarray(profile.gyro_misalignment_mrad, dtype=float) * units.MRAD
-        )
-        a = profile.accel
-        self._accel_sigma = np.array([x.vrw_m_s_sqrt_h * units.M_S_PER_SQRT_H * math.sqrt(fs) for x in a])
-        self._accel_bias = np.array([x.bias_m_s2 for x in a])
-        self._accel_matrix = (
-            np.eye(3)
-            + np.diag([x.scale_factor_ppm * units.PPM for x in a])
-            + np.asarray(profile.accel_misalignment_mrad, dtype=float) * units.MRAD
-        )
-        # Gauss-Markov flicker components, per axis
-        self._gm_a = []
-        self._gm_b = []
-        self._gm_sigma = []
-        for x in g:
-            comps = flicker_components(x.bias_instability_deg_h * units.DEG_PER_H, x.flicker_tau_min_s, x.flicker_tau_max_s)
-            a_j = np.exp(-dt / comps.correlation_times_s)
-            self._gm_a.append(a_j)
-            self._gm_b.append(comps.sigma * np.sqrt(1.0 - a_j**2))
-            self._gm_sigma.append(comps.sigma)
-        self._gm_counts = [len(x) for x in self._gm_a]
-        self._n_cols = 3 + 3 + sum(self._gm_counts) + 3  # white, rrw, gm..., accel
-
-        # power-on draws, in a fixed order
-        z = self._rng.standard_normal(6)
-        self._turn_on = np.array([x.turn_on_bias_sigma_deg_h * units.DEG_PER_H for x in g]) * z[:3]
-        self._accel_turn_on = np.array([x.bias_sigma_m_s2 for x in a]) * z[3:]
-        self._e_prev = self._rng.standard_normal(3)
-        z0 = self._rng.standard_normal(sum(self._gm_counts))
-        self._gm_state = []
-        start = 0
-        for sig, cnt in zip(self._gm_sigma, self._gm_counts):
-            self._gm_state.append(sig * z0[start:start + cnt])
-            start += cnt
+        self.seed = seed_from(rng)
+        self._rng = CounterRng(self.seed)
+        p = imu_parameters(profile, self.sample_rate_hz)
+        self._p = p
+        self._streams = p.streams
+        # power-on draws
+        pw = self._rng.normals(POWER_ON, 0, 1, np.arange(p.streams)) if p.streams else np.zeros((1, 0))
+        z = pw[0] if p.streams else np.zeros(STREAM_GM)
+        self._turn_on = p.turn_on_sigma * z[POWER_ON_TURN_ON:POWER_ON_TURN_ON + 3] if p.streams else np.zeros(3)
+        self._accel_turn_on = p.accel_turn_on_sigma * z[POWER_ON_ACCEL:POWER_ON_ACCEL + 3] if p.streams else np.zeros(3)
+        self._e_prev = z[POWER_ON_E_PREV:POWER_ON_E_PREV + 3].copy() if p.streams else np.zeros(3)
+        self._gm_state = p.gm_sigma * z[POWER_ON_GM:POWER_ON_GM + p.gm_a.size] if p.streams else np.zeros(0)
         self._rrw_state = np.zeros(3)
         self._quant_residual = np.zeros(3)
         self._k = 0  # samples generated since power-on
@@ -499,70 +543,31 @@ class ImuModel:
         """Number of samples generated since power-on."""
         return self._k
 
-    def gyro_errors(self, n: int) -> np.ndarray:
-        """Additive gyro errors of the next ``n`` samples, without the quantiser.
+    @property
+    def parameters(self) -> "ImuParameters":
+        """The per-sample constants of the model (SI units)."""
+        return self._p
 
-        Advances the model.  Mainly for analysis; :meth:`generate` is the
-        normal entry point.
+    def gyro_errors(self, n: int) -> np.ndarray:
+        """Additive gyro errors of the next ``n`` samples (bias, drift, noise), without the quantiser.
+
+        Advances the model like :meth:`generate` of a noise-free, error-free truth would
+        (scale factor, misalignment and quantisation are left out).
 
         Returns
         -------
         numpy.ndarray, shape (n, 3)
-            Bias, drift and noise terms [rad/s].
+            [rad/s].
         """
-        errors, accel_noise = self._draw(n)
-        self._pending_accel = accel_noise
-        return errors
-
-    def _draw(self, n: int):
         if not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n must be an integer >= 0, got {n!r}")
-        w = self._rng.standard_normal((n, self._n_cols))
-        t = (self._k + np.arange(n)) * self.dt
-        out = np.empty((n, 3))
-        gm_col = 6
-        for ax in range(3):
-            e = w[:, ax]
-            e_lag = np.empty(n)
-            if n:
-                e_lag[0] = self._e_prev[ax]
-                e_lag[1:] = e[:-1]
-                self._e_prev[ax] = e[-1]
-            y = self._sigma_e[ax] * (e + self._theta[ax] * e_lag)
-            # rate random walk
-            rrw = self._rrw_state[ax] + np.cumsum(self._rrw_step[ax] * w[:, 3 + ax])
-            if n:
-                self._rrw_state[ax] = rrw[-1]
-            y += rrw
-            # flicker: Gauss-Markov sum
-            for j in range(self._gm_counts[ax]):
-                a_j = self._gm_a[ax][j]
-                b_j = self._gm_b[ax][j]
-                if n:
-                    x, _ = lfilter([b_j], [1.0, -a_j], w[:, gm_col + j], zi=[a_j * self._gm_state[ax][j]])
-                    self._gm_state[ax][j] = x[-1]
-                    y += x
-            gm_col += self._gm_counts[ax]
-            y += self._bias[ax] + self._turn_on[ax] + self._ramp[ax] * t
-            if self._warm_amp[ax] != 0.0:
-                y += self._warm_amp[ax] * np.exp(-t / self._warm_tau[ax])
-            out[:, ax] = y
-        accel_noise = w[:, gm_col:gm_col + 3] * self._accel_sigma
-        self._k += n
-        return out, accel_noise
-
-    def _quantize(self, rate: np.ndarray) -> np.ndarray:
-        out = rate.copy()
-        for ax in range(3):
-            q = self._quant[ax]
-            if q == 0.0 or len(rate) == 0:
-                continue
-            angle = self._quant_residual[ax] + np.cumsum(rate[:, ax] * self.dt)
-            counts = np.round(angle / q)
-            pulses = np.diff(counts, prepend=0.0)
-            out[:, ax] = pulses * q / self.dt
-            self._quant_residual[ax] = angle[-1] - counts[-1] * q
-        return out
+        saved = self._p
+        p = saved._replace(gyro_m=np.eye(3), accel_m=np.eye(3), quant=np.zeros(3))
+        self._p = p
+        try:
+            return self.generate(np.zeros((int(n), 3)), np.zeros((int(n), 3))).gyro
+        finally:
+            self._p = saved
 
     def generate(self, true_gyro, true_accel) -> ImuRecord:
         """Sensed readings for the next block of true readings.
@@ -581,8 +586,8 @@ class ImuModel:
             ``time_s`` (n,) since power-on of each sample, ``gyro`` (n, 3)
             [rad/s], ``accel`` (n, 3) [m/s^2].
         """
-        wg = np.asarray(true_gyro, dtype=float)
-        fa = np.asarray(true_accel, dtype=float)
+        wg = np.ascontiguousarray(true_gyro, dtype=float)
+        fa = np.ascontiguousarray(true_accel, dtype=float)
         if wg.ndim != 2 or wg.shape[1] != 3:
             raise ValueError(f"true_gyro must have shape (n, 3), got {wg.shape}")
         if fa.shape != wg.shape:
@@ -593,18 +598,28 @@ class ImuModel:
                 raise ValueError(f"{name} must be finite; row {bad} is {arr[bad].tolist()}")
         n = wg.shape[0]
         t = (self._k + np.arange(n)) * self.dt
-        errors, accel_noise = self._draw(n)
-        gyro = self._quantize(wg @ self._gyro_matrix.T + errors)
-        accel = fa @ self._accel_matrix.T + self._accel_bias + self._accel_turn_on + accel_noise
+        gyro = np.empty((n, 3))
+        accel = np.empty((n, 3))
+        p = self._p
+        for lo in range(0, n, _CHUNK):
+            m = min(_CHUNK, n - lo)
+            k = self._k + lo
+            w = self._rng.normals(SAMPLE, k, m, np.arange(p.streams)) if p.streams else np.zeros((m, 0))
+            _compose_kernel(k, m, w, wg[lo:lo + m], fa[lo:lo + m], self.dt, p.sig_e, p.theta, p.rrw_step, p.ramp,
+                            p.quant, p.bias, self._turn_on, p.warm_amp, p.warm_tau, p.gyro_m, p.gm_start,
+                            p.gm_count, p.gm_a, p.gm_b, p.accel_sig, p.accel_bias, self._accel_turn_on, p.accel_m,
+                            self._e_prev, self._gm_state, self._rrw_state, self._quant_residual,
+                            gyro[lo:lo + m], accel[lo:lo + m])
+        self._k += n
         return ImuRecord(t, gyro, accel)
 
     # --- state export / restore ----------------------------------------------------------
     def get_state(self) -> dict:
-        """Full internal state (deep copy), random generator included."""
+        """Full internal state (copies): sample count, recursions, power-on draws."""
         return {
-            "rng": self._rng.bit_generator.state,
+            "seed": self.seed,
             "e_prev": self._e_prev.copy(),
-            "gm_state": [x.copy() for x in self._gm_state],
+            "gm_state": self._gm_state.copy(),
             "rrw_state": self._rrw_state.copy(),
             "quant_residual": self._quant_residual.copy(),
             "k": self._k,
@@ -614,14 +629,109 @@ class ImuModel:
 
     def set_state(self, state: dict) -> None:
         """Restore a state from :meth:`get_state` (of a model with the same profile and rate)."""
-        self._rng.bit_generator.state = state["rng"]
+        gm = np.array(state["gm_state"], dtype=float).reshape(-1)
+        if gm.shape != self._gm_state.shape:
+            raise ValueError(f"state has {gm.size} Gauss-Markov states, this model {self._gm_state.size}")
+        self.seed = int(state["seed"])
+        self._rng = CounterRng(self.seed)
         self._e_prev = np.array(state["e_prev"], dtype=float)
-        self._gm_state = [np.array(x, dtype=float) for x in state["gm_state"]]
+        self._gm_state = gm
         self._rrw_state = np.array(state["rrw_state"], dtype=float)
         self._quant_residual = np.array(state["quant_residual"], dtype=float)
         self._k = int(state["k"])
         self._turn_on = np.array(state["turn_on"], dtype=float)
         self._accel_turn_on = np.array(state["accel_turn_on"], dtype=float)
+
+
+class ImuParameters(NamedTuple):
+    """Per-sample constants of :class:`ImuModel` at one sample rate (SI; arrays per axis x, y, z).
+
+    sig_e : white innovation std sigma_e = N sqrt(fs) / (1 + theta) [rad/s]
+    theta : MA(1) coefficient
+    rrw_step : RRW step std K sqrt(dt) [rad/s]
+    ramp : rate ramp [rad/s^2]
+    quant : quantiser step sqrt(12) Q [rad] (0: none)
+    bias : fixed bias [rad/s]
+    turn_on_sigma : run-to-run bias 1-sigma [rad/s]
+    warm_amp, warm_tau : warm-up drift amplitude [rad/s] and time constant [s]
+    gyro_m : (3, 3) I + diag(scale factor) + misalignment
+    gm_start, gm_count : (3,) first index and number of each axis' Gauss-Markov components
+    gm_a, gm_b, gm_sigma : (M,) decay exp(-dt/T_j), drive sigma_j sqrt(1 - a_j^2), stationary sigma_j
+    accel_sig, accel_bias, accel_turn_on_sigma : accelerometer white std, fixed bias, run-to-run 1-sigma [m/s^2]
+    accel_m : (3, 3) I + diag(scale factor) + misalignment
+    streams : number of per-sample deviate streams (0: noise-free, nothing is drawn)
+    """
+
+    sig_e: np.ndarray
+    theta: np.ndarray
+    rrw_step: np.ndarray
+    ramp: np.ndarray
+    quant: np.ndarray
+    bias: np.ndarray
+    turn_on_sigma: np.ndarray
+    warm_amp: np.ndarray
+    warm_tau: np.ndarray
+    gyro_m: np.ndarray
+    gm_start: np.ndarray
+    gm_count: np.ndarray
+    gm_a: np.ndarray
+    gm_b: np.ndarray
+    gm_sigma: np.ndarray
+    accel_sig: np.ndarray
+    accel_bias: np.ndarray
+    accel_turn_on_sigma: np.ndarray
+    accel_m: np.ndarray
+    streams: int
+
+
+def imu_parameters(profile: ImuProfile, sample_rate_hz: float) -> ImuParameters:
+    """The per-sample constants of ``profile`` at ``sample_rate_hz`` (scalar libm arithmetic, so the
+    native FogImu, which evaluates the same expressions, gets the same bits)."""
+    fs = float(sample_rate_hz)
+    dt = 1.0 / fs
+    g = profile.gyro
+    sig_e = np.array([x.arw_deg_sqrt_h * units.DEG_PER_SQRT_H * math.sqrt(fs) / (1.0 + x.ma1_theta) for x in g])
+    theta = np.array([float(x.ma1_theta) for x in g])
+    rrw_step = np.array([x.rrw_deg_h_sqrt_h * units.DEG_PER_H_PER_SQRT_H * math.sqrt(dt) for x in g])
+    ramp = np.array([x.rate_ramp_deg_h_h * units.DEG_PER_H_PER_H for x in g])
+    quant = np.array([x.quantization_arcsec * units.ARCSEC * math.sqrt(12.0) for x in g])
+    bias = np.array([x.bias_deg_h * units.DEG_PER_H for x in g])
+    turn_on = np.array([x.turn_on_bias_sigma_deg_h * units.DEG_PER_H for x in g])
+    warm_amp = np.array([x.warmup_drift_deg_h * units.DEG_PER_H for x in g])
+    warm_tau = np.array([float(x.warmup_time_constant_s) for x in g])
+    gyro_m = _sensor_matrix([x.scale_factor_ppm for x in g], profile.gyro_misalignment_mrad)
+    a_list, b_list, s_list, start, count = [], [], [], [], []
+    for x in g:
+        start.append(len(a_list))
+        if x.bias_instability_deg_h > 0:
+            comps = flicker_components(x.bias_instability_deg_h * units.DEG_PER_H, x.flicker_tau_min_s,
+                                       x.flicker_tau_max_s)
+            for t_j, s_j in zip(comps.correlation_times_s, comps.sigma):
+                a_j = math.exp(-dt / float(t_j))
+                a_list.append(a_j)
+                b_list.append(float(s_j) * math.sqrt(1.0 - a_j * a_j))
+                s_list.append(float(s_j))
+        count.append(len(a_list) - start[-1])
+    acc = profile.accel
+    accel_sig = np.array([x.vrw_m_s_sqrt_h * units.M_S_PER_SQRT_H * math.sqrt(fs) for x in acc])
+    accel_bias = np.array([float(x.bias_m_s2) for x in acc])
+    accel_turn_on = np.array([float(x.bias_sigma_m_s2) for x in acc])
+    accel_m = _sensor_matrix([x.scale_factor_ppm for x in acc], profile.accel_misalignment_mrad)
+    noisy = (np.any(sig_e) or np.any(rrw_step) or a_list or np.any(turn_on) or np.any(accel_sig)
+             or np.any(accel_turn_on))
+    streams = STREAM_GM + len(a_list) if noisy else 0
+    return ImuParameters(sig_e, theta, rrw_step, ramp, quant, bias, turn_on, warm_amp, warm_tau, gyro_m,
+                         np.array(start, dtype=np.int64), np.array(count, dtype=np.int64), np.array(a_list),
+                         np.array(b_list), np.array(s_list), accel_sig, accel_bias, accel_turn_on, accel_m,
+                         int(streams))
+
+
+def _sensor_matrix(scale_ppm, misalignment_mrad) -> np.ndarray:
+    m = np.asarray(misalignment_mrad, dtype=float) * units.MRAD
+    out = m.copy()
+    for i in range(3):
+        out[i, i] = 1.0 + scale_ppm[i] * units.PPM
+    return out
 
 
 def simulate_imu(profile: ImuProfile, sample_rate_hz: float, latitude: float, roll, pitch, heading,

@@ -158,7 +158,7 @@ def test_bad_parameters_name_the_field():
         GyroNoise(bias_deg_h=float("nan"))
     with pytest.raises(ValueError, match="sample_rate_hz must be a finite number > 0, got 0"):
         ImuModel(noise.get_profile("ideal"), 0, 1)
-    with pytest.raises(ValueError, match="rng must be a numpy.random.Generator or an integer seed"):
+    with pytest.raises(ValueError, match=r"rng must be an integer seed 0 .. 2\*\*64-1, a numpy.random.Generator or a CounterRng"):
         ImuModel(noise.get_profile("ideal"), 10.0, "x")
     with pytest.raises(ValueError, match="zero diagonal"):
         dataclasses.replace(noise.get_profile("ideal"), gyro_misalignment_mrad=((1, 0, 0), (0, 0, 0), (0, 0, 0)))
