@@ -101,7 +101,10 @@ __all__ = [
     "detect_motion",
     "align",
     "alignment_curve",
-    "GyrocompassStream",
+    "white_from_moments",
+    "motion_segment_length",
+    "MOTION_SEGMENTS",
+    "THETA_LIMIT",
     "DEFAULT_MAX_LATITUDE_DEG",
     "DEFAULT_SETTLING_S",
 ]
@@ -377,33 +380,53 @@ class MotionCheck:
     message: str
 
 
-def detect_motion(gyro, accel, sample_rate_hz: float, segments: int = 16,
+#: the motion test cuts the record into MOTION_SEGMENTS..2*MOTION_SEGMENTS-1 segments of a power-of-two length
+MOTION_SEGMENTS = 16
+
+
+def motion_segment_length(n: int) -> int:
+    """Segment length L of the motion test for n samples: the power of two with 16 L <= n < 32 L (1 below 32)."""
+    seg = 1
+    while 2 * MOTION_SEGMENTS * seg <= n:
+        seg *= 2
+    return seg
+
+
+def detect_motion(gyro, accel, sample_rate_hz: float, segments: int = MOTION_SEGMENTS,
                   threshold: float = MOTION_THRESHOLD, gyro_allowance: float = 0.0) -> MotionCheck:
     """Segment-mean test for a static IMU.
 
-    The record is cut into ``segments`` equal parts; on a static unit the
-    scatter of the segment means of every axis is what the short-term noise
-    predicts (estimated from first differences).  A ratio above ``threshold``
-    on any axis means motion (rotation, sway, vibration, a bump).
+    The record is cut into K segments of L samples, L the power of two with
+    ``segments * L <= n < 2 * segments * L`` (so ``segments <= K < 2 segments``; a
+    recursive implementation keeps 2 x ``segments`` running sums and merges them
+    pairwise as the record doubles); on a static unit the scatter of the segment
+    means of every axis is what the short-term noise predicts (estimated from first
+    differences).  A ratio above ``threshold`` on any axis means motion (rotation,
+    sway, vibration, a bump).
 
     Parameters
     ----------
     gyro : array_like, shape (n, 3) [rad/s]
     accel : array_like, shape (n, 3) [m/s^2]
     sample_rate_hz : float
+    segments : int
+        Least number of segments (default 16).
     gyro_allowance : float
         Extra allowed std of gyro segment means (slow bias wander) [rad/s].
     """
     gyro = np.asarray(gyro, dtype=float)
     accel = np.asarray(accel, dtype=float)
     n = gyro.shape[0]
-    seg = n // segments
-    if seg < 2:
+    seg = 1
+    while 2 * segments * seg <= n:
+        seg *= 2
+    if n < 2 * segments:
         return MotionCheck(True, 0.0, 0.0, "record too short for the static test")
+    count = n // seg
     ratios = []
     for data, floor, allowance in ((gyro, _GYRO_MOTION_FLOOR, gyro_allowance), (accel, _ACCEL_MOTION_FLOOR, 0.0)):
-        d = data[: seg * segments].reshape(segments, seg, 3)
-        means = d.mean(axis=1)
+        d = data[: seg * count].reshape(count, seg, 3)
+        means = d.sum(axis=1) / seg
         noise = np.std(np.diff(data, axis=0), axis=0) / math.sqrt(2.0)
         predicted = np.sqrt(noise**2 / seg + allowance**2 + floor**2)
         ratios.append(float(np.max(np.std(means, axis=0) / predicted)))
@@ -415,21 +438,58 @@ def detect_motion(gyro, accel, sample_rate_hz: float, segments: int = 16,
 
 
 # --- estimators -----------------------------------------------------------------------------
+#: largest |theta| the white-level estimator returns (|ACF(1)| <= 0.49 for samples)
+THETA_LIMIT = 2.0 * 0.49 / (1.0 + math.sqrt(1.0 - 4.0 * 0.49 * 0.49))
+
+
+def white_from_moments(s2: float, s11: float, n: int, blocks: int) -> tuple:
+    """MA(1) white level and theta from the second moments of block means.
+
+    For ``blocks`` consecutive block means ``z_b`` of ``m_b`` samples each (``n = sum m_b``)
+    of MA(1) noise ``s_e (e_k + theta e_{k-1})``, ``m_b^2 var(z_b) = s_e^2 ((1 + theta)^2
+    m_b - 2 theta)`` and ``m_b m_{b+1} cov(z_b, z_{b+1}) = s_e^2 theta``.  With
+    ``s2 = sum m_b^2 (z_b - z)^2`` and ``s11 = sum m_b m_{b+1} (z_b - z)(z_{b+1} - z)``
+    (z the overall mean) the moment equations give, with ``rho = s11 / s2`` and
+    ``kappa = blocks / n``: ``rho ((1 + theta)^2 - 2 theta kappa) = theta kappa``, the
+    quadratic ``theta^2 + beta theta + 1 = 0`` (``beta = 2 - 2 kappa - kappa / rho``)
+    whose invertible root is taken (clipped to :data:`THETA_LIMIT`), and
+    ``s_e^2 = s2 / ((1 + theta)^2 n - 2 theta blocks)``.  For blocks of one sample
+    (``blocks == n``) this is the usual estimator: ``theta / (1 + theta^2)`` equals the
+    lag-one autocorrelation ``rho``, clipped to +-0.49.
+
+    Returns
+    -------
+    (float, float)
+        s_e [unit of z] and theta; (0, 0) when ``s2 <= 0`` or ``n < 3``.
+    """
+    if not s2 > 0 or n < 3:
+        return 0.0, 0.0
+    rho = s11 / s2
+    kappa = blocks / n
+    if rho == 0.0:
+        theta = 0.0
+    else:
+        beta = 2.0 - 2.0 * kappa - kappa / rho
+        disc = beta * beta - 4.0
+        if disc < 0.0:
+            theta = math.copysign(THETA_LIMIT, rho)
+        else:
+            theta = -2.0 / (beta + math.copysign(math.sqrt(disc), beta))
+        theta = max(-THETA_LIMIT, min(THETA_LIMIT, theta))
+    return math.sqrt(s2 / ((1.0 + theta) ** 2 * n - 2.0 * theta * blocks)), theta
+
+
 def _white_from_sums(s1, s2, s11, n, first, last):
     """MA(1) white level and theta from running sums of z (sum z, sum z^2, sum z_k z_{k-1}; z_0, z_{n-1}).
 
     ``sum_{k=1}^{n-1} (z_k - m)(z_{k-1} - m) = s11 - m (2 s1 - z_0 - z_{n-1}) + (n - 1) m^2``; the
     caller passes sums of ``z - z_ref`` (a shift leaves variance and autocovariance unchanged and
-    avoids cancellation).
+    avoids cancellation).  :func:`white_from_moments` with blocks of one sample.
     """
     mean = s1 / n
-    var = max(s2 / n - mean * mean, 0.0)
-    if var <= 0 or n < 3:
-        return 0.0, 0.0
-    lag = (s11 - mean * (2.0 * s1 - first - last) + (n - 1) * mean * mean) / n
-    r1 = max(-0.49, min(0.49, lag / var))
-    theta = 0.0 if r1 == 0 else 2.0 * r1 / (1.0 + math.sqrt(1.0 - 4.0 * r1 * r1))
-    return math.sqrt(var / (1.0 + theta * theta)), theta
+    big_s2 = s2 - 2.0 * mean * s1 + mean * mean * n
+    big_s11 = s11 - mean * (2.0 * s1 - first - last) + (n - 1) * mean * mean
+    return white_from_moments(big_s2, big_s11, n, n)
 
 
 @functools.lru_cache(maxsize=64)
@@ -627,7 +687,9 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
         gls_mean = gls.estimate(gyro).mean
 
     ca = np.cumsum(accel, axis=0)
-    ca2 = np.cumsum(accel * accel, axis=0)
+    acc_shifted = accel - accel[0]
+    cy = np.cumsum(acc_shifted, axis=0)
+    cy2 = np.cumsum(acc_shifted * acc_shifted, axis=0)
     k = len(times)
     out_heading = np.empty(k)
     out_sigma = np.empty(k)
@@ -639,7 +701,7 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
     for t_i, n in enumerate(counts):
         n = int(n)
         f_mean = ca[n - 1] / n
-        f_var = np.maximum(ca2[n - 1] / n - f_mean**2, 0.0) / n + config.accel_bias_sigma**2
+        f_var = np.maximum(cy2[n - 1] - cy[n - 1] * cy[n - 1] / n, 0.0) / n / n + config.accel_bias_sigma**2
         rate = np.empty(3)
         rate_var = np.empty(3)
         for ax in range(3):
@@ -728,92 +790,3 @@ def _alignment(curve: AlignmentCurve, config: GyrocompassConfig) -> Alignment:
 def with_method(config: GyrocompassConfig, method) -> GyrocompassConfig:
     """Copy of ``config`` with another estimator."""
     return replace(config, method=method)
-
-
-class GyrocompassStream:
-    """Gyrocompass fed sample by sample (or block by block), for the FMU.
-
-    Samples are kept from power-on (up to ``max_duration_s``; later samples
-    are counted but not used, and the estimate stays at that duration).
-    :meth:`result` gives exactly what :func:`align` gives for the samples
-    received so far.
-
-    Parameters
-    ----------
-    config : GyrocompassConfig
-    sample_rate_hz : float
-        Rate of the pushed samples [Hz].
-    max_duration_s : float
-        Longest alignment record kept [s].
-    """
-
-    def __init__(self, config: GyrocompassConfig, sample_rate_hz: float, max_duration_s: float = 3600.0):
-        if not (isinstance(sample_rate_hz, (int, float)) and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
-            raise ValueError(f"sample_rate_hz must be a finite number > 0, got {sample_rate_hz!r}")
-        if not (isinstance(max_duration_s, (int, float)) and math.isfinite(max_duration_s) and max_duration_s > 0):
-            raise ValueError(f"max_duration_s must be a finite number > 0, got {max_duration_s!r}")
-        self.config = config
-        self.sample_rate_hz = float(sample_rate_hz)
-        self.capacity = max(4, int(round(max_duration_s * sample_rate_hz)))
-        self._gyro = np.empty((self.capacity, 3))
-        self._accel = np.empty((self.capacity, 3))
-        self._n = 0
-        self._received = 0
-
-    @property
-    def samples(self) -> int:
-        """Samples used (<= capacity)."""
-        return self._n
-
-    @property
-    def received(self) -> int:
-        """Samples received."""
-        return self._received
-
-    def push(self, gyro, accel) -> None:
-        """Append samples; shape (3,) or (m, 3) each [rad/s], [m/s^2].
-
-        Raises
-        ------
-        ValueError
-            On a non-finite value (nothing is appended then) or a wrong shape.
-        """
-        g = np.atleast_2d(np.asarray(gyro, dtype=float))
-        a = np.atleast_2d(np.asarray(accel, dtype=float))
-        if g.ndim != 2 or g.shape[1] != 3 or a.shape != g.shape:
-            raise ValueError(f"gyro and accel must both have shape (3,) or (m, 3), got {g.shape} and {a.shape}")
-        for name, arr in (("gyro", g), ("accel", a)):
-            if not np.all(np.isfinite(arr)):
-                i, j = np.argwhere(~np.isfinite(arr))[0]
-                raise ValueError(f"{name}_{'xyz'[int(j)]} input is {float(arr[i, j])} at sample {self._received + int(i)}; "
-                                 "all inputs must be finite")
-        m = g.shape[0]
-        take = max(0, min(m, self.capacity - self._n))
-        self._gyro[self._n:self._n + take] = g[:take]
-        self._accel[self._n:self._n + take] = a[:take]
-        self._n += take
-        self._received += m
-
-    def result(self) -> Alignment | None:
-        """Alignment from the samples so far (None before 4 samples)."""
-        n = self._n
-        if n < 4:
-            return None
-        curve = alignment_curve(self._gyro[:n], self._accel[:n], self.sample_rate_hz, self.config,
-                                [n / self.sample_rate_hz], capacity=self.capacity)
-        return _alignment(curve, self.config)
-
-    def get_state(self) -> dict:
-        """Everything needed to continue exactly (copies)."""
-        return {"n": self._n, "received": self._received, "gyro": self._gyro[:self._n].copy(),
-                "accel": self._accel[:self._n].copy()}
-
-    def set_state(self, state: dict) -> None:
-        """Restore a state from :meth:`get_state`."""
-        n = int(state["n"])
-        if n > self.capacity:
-            raise ValueError(f"state holds {n} samples, more than this stream's capacity {self.capacity}")
-        self._gyro[:n] = state["gyro"]
-        self._accel[:n] = state["accel"]
-        self._n = n
-        self._received = int(state["received"])

@@ -35,7 +35,7 @@ try:  # numba is a declared dependency; plain Python gives the same numbers with
 except ImportError:  # pragma: no cover - only where numba is missing
     numba = None
 
-__all__ = ["gain_history", "filtered_mean_weights"]
+__all__ = ["gain_history", "filtered_mean_weights", "GainHistory"]
 
 
 def _jit(func):
@@ -74,6 +74,100 @@ def _gain_kernel(f, qd, r_used, p0, gains):  # pragma: no cover - compiled; test
         for i in range(n):
             for j in range(n):
                 p[i, j] = 0.5 * (tmp[i, j] + tmp[j, i])
+
+
+@_jit
+def _gain_step_kernel(f, qd, r_used, p0, k_start, p, tmp, gains):  # pragma: no cover - compiled
+    """:func:`_gain_kernel` continued from step ``k_start`` with its covariance ``p`` (same operations)."""
+    n = f.shape[0]
+    m = r_used.shape[0]
+    if k_start == 0:
+        for i in range(n):
+            for j in range(n):
+                p[i, j] = 0.0
+            p[i, i] = p0
+    for t in range(m):
+        k = k_start + t
+        if k > 0:
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for l in range(n):
+                        acc += f[i, l] * p[l, j]
+                    tmp[i, j] = acc
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for l in range(n):
+                        acc += tmp[i, l] * f[j, l]
+                    p[i, j] = acc
+                p[i, i] += qd[i]
+        s = p[0, 0] + r_used[t]
+        for i in range(n):
+            gains[t, i] = p[i, 0] / s
+        for i in range(n):
+            for j in range(n):
+                tmp[i, j] = p[i, j] - gains[t, i] * p[0, j]
+        for i in range(n):
+            for j in range(n):
+                p[i, j] = 0.5 * (tmp[i, j] + tmp[j, i])
+
+
+class GainHistory:
+    """:func:`gain_history` built step by step (the same numbers for any split of ``r_used``).
+
+    Parameters
+    ----------
+    config : FilterConfig
+    capacity : int
+        Most steps kept [samples]; :meth:`extend` beyond it raises.
+    """
+
+    def __init__(self, config: FilterConfig, capacity: int):
+        if not isinstance(capacity, (int, np.integer)) or capacity < 1:
+            raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
+        self.config = config
+        self._f = transition_matrix(config.phi)
+        self._qd = np.diag(process_noise_matrix(config)).copy()
+        n = config.order + 1
+        self._gains = np.empty((int(capacity), n))
+        self._p = np.zeros((n, n))
+        self._tmp = np.zeros((n, n))
+        self._k = 0
+
+    @property
+    def steps(self) -> int:
+        """Steps computed so far."""
+        return self._k
+
+    @property
+    def gains(self) -> np.ndarray:
+        """(steps, p + 1) gain vectors so far (a view)."""
+        return self._gains[:self._k]
+
+    def extend(self, r_used) -> None:
+        """Append the gains of the next steps, given their measurement variances [rad^2/s^2]."""
+        r_used = np.ascontiguousarray(r_used, dtype=float).reshape(-1)
+        m = r_used.size
+        if self._k + m > self._gains.shape[0]:
+            raise ValueError(f"GainHistory holds {self._gains.shape[0]} steps; {self._k} + {m} requested")
+        if m:
+            _gain_step_kernel(self._f, self._qd, r_used, self.config.p0_scale * self.config.r, self._k, self._p,
+                              self._tmp, self._gains[self._k:self._k + m])
+            self._k += m
+
+    def get_state(self) -> dict:
+        """Copies of the gains so far and the covariance."""
+        return {"k": self._k, "gains": self.gains.copy(), "p": self._p.copy()}
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`."""
+        k = int(state["k"])
+        if not 0 <= k <= self._gains.shape[0]:
+            raise ValueError(f"state holds {k} steps, more than the capacity {self._gains.shape[0]}")
+        self._gains[:k] = state["gains"]
+        self._p[...] = state["p"]
+        self._k = k
 
 
 def gain_history(config: FilterConfig, r_used) -> np.ndarray:

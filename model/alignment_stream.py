@@ -1,0 +1,578 @@
+"""The gyrocompass of :func:`~fogcompass.model.gyrocompass.align`, updated sample by sample.
+
+:class:`GyrocompassStream` is what the Gyrocompass FMU runs (in Python, and the native
+FMU runs the same operations in C, ``fmu/native/core/fc_gyrocompass.c``).  It takes
+*blocks*: the mean of ``m`` consecutive sensor samples (an FMU receives the mean of the
+samples of one communication step and their number).  A block is processed as ``m``
+sample ticks at the sensor rate holding the block mean; with one sample per block
+(a communication step no longer than the sample period) every estimator sees the
+sensor's samples and the result equals :func:`align` on them (to rounding; the tests
+hold them to 1e-9).
+
+Work and memory
+---------------
+``raw`` and ``best`` are recursive: O(1) memory and O(d^2) time per sample (d the
+number of noise states of the prior), every sample used, no duration limit.
+
+* ``raw``: running sums; the variance of the mean in the low-frequency noise, ``w^T C w``
+  for uniform weights, by a recursion per Gauss-Markov component and the closed form of
+  the rate random walk.
+* ``best``: the GLS Kalman filter of :mod:`fogcompass.model.gls` run forward; its
+  weights' sums ``a = sum w^2``, ``b = sum w_k w_{k-1}`` and ``sum w`` follow from
+  recursions on the filter's transition ``F_k = (I - K_k 1^T) A`` --
+  ``M_k = F_k M_{k-1} F_k^T + K_k K_k^T`` (``a = M[0, 0]``),
+  ``N_k = F_k N_{k-1} F_k^T + sym(K_k (F_k K_{k-1})^T)`` (``b = N[0, 0]``) -- and the
+  low-frequency part of ``w^T C w`` from the filter's own covariance:
+  ``c = P[0, 0] - r a - (1 - sum w)^2 p0 + s_b^2 (sum w)^2`` (the design model is the
+  prior's Gauss-Markov sum and rate random walk, white noise of variance r, and the
+  prior p0 on the constant).  The rank-one form of F makes each recursion O(d^2).
+
+``okf`` and ``swakf`` keep what their exact sigma needs -- the gain vectors of every
+sample (the SWAKF's depend on the data) -- for the first ``max_duration_s``; later
+samples are counted but not used.  The allocation is made, and checked against a
+memory budget, when the stream is created.  Their estimate (the mean of the filtered
+signal after the settling time) comes from running sums.
+
+Blocks of several samples
+-------------------------
+Only what FMI 2.0's scalar interface carries is available then: the mean.  ``raw``
+stays exact (the mean of the held ticks is the mean of the samples).  The filters and
+the GLS run at the sensor rate on the held mean, and the sigma is computed from their
+per-tick weights as if the ticks were samples: for weights that vary little within a
+block (the GLS, the mean of a filter output over minutes) this is the variance of the
+effective weights to O(m / n), slightly conservative.  The white level comes from the
+block means with the variance of an MA(1) block mean, ``s_e^2 ((1 + theta)^2 m - 2
+theta) / m^2``, and the lag-one covariance of neighbouring blocks, ``s_e^2 theta /
+(m_b m_{b+1})``; with blocks of one sample these are the sample estimator of
+:func:`~fogcompass.model.gyrocompass.white_from_moments`.  The motion test's noise level
+comes from differences of neighbouring block means, normalised by
+``sqrt(1 / m_b + 1 / m_{b-1})``.
+
+References
+----------
+.. [1] B. D. O. Anderson, J. B. Moore, "Optimal Filtering", Prentice-Hall (1979),
+   sec. 3.3 (error covariance of a filter with given gains).
+.. [2] T. Kailath, A. H. Sayed, B. Hassibi, "Linear Estimation", Prentice Hall
+   (2000), sec. 9.7 (Kalman filter as recursive GLS with a diffuse prior).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from fogcompass.model import units
+from fogcompass.model.covariance import NoiseCovariance
+from fogcompass.model.gls import DIFFUSE_PRIOR_RATIO, MIN_MEASUREMENT_VARIANCE
+from fogcompass.model.gyrocompass import (
+    Alignment,
+    Formula,
+    GyrocompassConfig,
+    Method,
+    MotionPolicy,
+    MotionWarning,
+    _GYRO_MOTION_FLOOR,
+    _ACCEL_MOTION_FLOOR,
+    MOTION_SEGMENTS,
+    MOTION_THRESHOLD,
+    _heading,
+    _heading_sigma,
+    _weight_terms,
+    heading_acos,
+    level,
+    motion_segment_length,
+    white_from_moments,
+)
+from fogcompass.model.kalman import FilterConfig, KalmanStream
+from fogcompass.model.kalman import Method as FilterMethod
+from fogcompass.model.kalman_weights import GainHistory, filtered_mean_weights
+
+try:  # numba is a declared dependency; plain Python gives the same numbers without it
+    import numba
+except ImportError:  # pragma: no cover - only where numba is missing
+    numba = None
+
+__all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES", "gls_design"]
+
+#: most memory the okf/swakf history may take (bytes); more is refused when the stream is made
+MEMORY_BUDGET_BYTES = 2 * 1024**3
+#: slots of the motion test's doubling segments (K = n // L lies in 16 .. 31)
+_SEG_SLOTS = 2 * MOTION_SEGMENTS
+
+
+def _jit(func):
+    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
+
+
+def gls_design(cov: NoiseCovariance | None, sample_rate_hz: float):
+    """The GLS filter of the ``best`` estimator: per-state decay a, process noise q, prior p0 and r.
+
+    The same construction as :class:`fogcompass.model.gls.GlsEstimator` (state ``[mu, g_1 .. g_M, r]``);
+    without a noise model the state is ``mu`` alone (its gains do not depend on r).
+    """
+    if cov is None:
+        cov = NoiseCovariance(sample_rate_hz, 1.0, 0.0)
+    a = [1.0]
+    q = [0.0]
+    r = max(cov.white_sigma**2 * (1.0 + cov.theta) ** 2, MIN_MEASUREMENT_VARIANCE)
+    p0 = [DIFFUSE_PRIOR_RATIO * max(r, sum(s * s for s in cov.gm_sigma))]
+    for s, t in zip(cov.gm_sigma, cov.gm_correlation_times_s):
+        aj = math.exp(-1.0 / (cov.sample_rate_hz * t))
+        a.append(aj)
+        q.append(s * s * (1.0 - aj * aj))
+        p0.append(s * s)
+    if cov.rrw_step > 0:
+        a.append(1.0)
+        q.append(cov.rrw_step**2)
+        p0.append(0.0)
+    return np.array(a), np.array(q), np.array(p0), float(r)
+
+
+@_jit
+def _block_kernel(z, f, m, best, low_a, gls_a, gls_q, gls_p0, gls_r,
+                  ic, gy, sh, acc, mo, seg, part, qf, P, M, N, y, kprev, x, tmp):  # pragma: no cover - compiled
+    """Add one block (means z (3,), f (3,) of m samples) to every accumulator; see GyrocompassStream.
+
+    ic: int64 [n, received, blocks, seg_L, seg_K, seg_fill, diffs]
+    gy: (8, 3) gyro [ref, A1 = sum m x, A2 = sum m^2 x^2, A3 = sum m^2 x, C1, C2, x_prev, raw sum]
+    sh: (3,) [A4 = sum m^2, C3 = sum m_b m_{b+1}, m_prev]
+    acc: (4, 3) accelerometer [ref, F1 = sum m y, F2 = sum m y^2, sum]
+    mo: (3, 6) motion [previous block means, sum u, sum u^2] (gyro x y z, accel x y z)
+    seg: (6, 32) segment sums; part: (6,) the open segment
+    qf: (2, Mlow) raw estimator's [u_j, S_j]
+    P, M, N: (d, d); y, kprev: (d,); x: (3, d); tmp: (4, d) scratch [ph/K, row sums, g, -]
+    """
+    fm = float(m)
+    blocks = ic[2] + 1
+    ic[2] = blocks
+    if blocks == 1:
+        for ax in range(3):
+            gy[0, ax] = z[ax]
+            acc[0, ax] = f[ax]
+    m2 = fm * fm
+    for ax in range(3):
+        xv = z[ax] - gy[0, ax]
+        gy[1, ax] += fm * xv
+        gy[2, ax] += m2 * xv * xv
+        gy[3, ax] += m2 * xv
+        if blocks > 1:
+            mm = sh[2] * fm
+            gy[4, ax] += mm * gy[6, ax] * xv
+            gy[5, ax] += mm * (gy[6, ax] + xv)
+        gy[6, ax] = xv
+        gy[7, ax] += fm * z[ax]
+        yv = f[ax] - acc[0, ax]
+        acc[1, ax] += fm * yv
+        acc[2, ax] += fm * yv * yv
+        acc[3, ax] += fm * f[ax]
+    sh[0] += m2
+    if blocks > 1:
+        sh[1] += sh[2] * fm
+        norm = math.sqrt(1.0 / fm + 1.0 / sh[2])
+        for c in range(6):
+            v = z[c] if c < 3 else f[c - 3]
+            u = (v - mo[0, c]) / norm
+            mo[1, c] += u
+            mo[2, c] += u * u
+        ic[6] += 1
+    for c in range(6):
+        mo[0, c] = z[c] if c < 3 else f[c - 3]
+    sh[2] = fm
+    d = gls_a.shape[0]
+    nlow = low_a.shape[0]
+    for _tick in range(m):
+        # motion test: doubling segments
+        for c in range(6):
+            part[c] += z[c] if c < 3 else f[c - 3]
+        ic[5] += 1
+        if ic[5] == ic[3]:
+            k = ic[4]
+            for c in range(6):
+                seg[c, k] = part[c]
+                part[c] = 0.0
+            ic[4] = k + 1
+            ic[5] = 0
+            if ic[4] == seg.shape[1]:
+                half = seg.shape[1] // 2
+                for c in range(6):
+                    for i in range(half):
+                        seg[c, i] = seg[c, 2 * i] + seg[c, 2 * i + 1]
+                ic[4] = half
+                ic[3] = 2 * ic[3]
+        # raw estimator: S_j(n + 1) = S_j(n) + 1 + 2 a_j u_j(n), u_j(n + 1) = a_j u_j(n) + 1
+        for j in range(nlow):
+            qf[1, j] += 1.0 + 2.0 * low_a[j] * qf[0, j]
+            qf[0, j] = low_a[j] * qf[0, j] + 1.0
+        if best:
+            n = ic[0]
+            # gains: the operations of fogcompass.model.gls._gain_kernel
+            for i in range(d):
+                for jj in range(d):
+                    P[i, jj] *= gls_a[i] * gls_a[jj]
+                P[i, i] += gls_q[i]
+            s = gls_r
+            for i in range(d):
+                acc_r = 0.0
+                for jj in range(d):
+                    acc_r += P[i, jj]
+                tmp[0, i] = acc_r
+                s += acc_r
+            inv = 1.0 / s
+            for i in range(d):
+                for jj in range(i, d):
+                    v = P[i, jj] - tmp[0, i] * tmp[0, jj] * inv
+                    P[i, jj] = v
+                    P[jj, i] = v
+            for i in range(d):
+                tmp[0, i] = tmp[0, i] * inv  # K
+            # the state of each axis: the operations of fogcompass.model.gls._apply_kernel
+            for ax in range(3):
+                pred = 0.0
+                for i in range(d):
+                    x[ax, i] *= gls_a[i]
+                    pred += x[ax, i]
+                innov = z[ax] - pred
+                for i in range(d):
+                    x[ax, i] += tmp[0, i] * innov
+            # sum of weights: y = F y + K
+            tot = 0.0
+            for i in range(d):
+                y[i] *= gls_a[i]
+                tot += y[i]
+            for i in range(d):
+                y[i] += tmp[0, i] * (1.0 - tot)
+            # g = F K_prev (for N), before kprev is replaced
+            tot = 0.0
+            for i in range(d):
+                tmp[2, i] = gls_a[i] * kprev[i]
+                tot += tmp[2, i]
+            for i in range(d):
+                tmp[2, i] -= tmp[0, i] * tot
+            # M = F M F^T + K K^T and N = F N F^T + sym(K g^T), F = (I - K 1^T) A
+            for mat in range(2):
+                X = M if mat == 0 else N
+                stot = 0.0
+                for i in range(d):
+                    rs = 0.0
+                    for jj in range(d):
+                        X[i, jj] *= gls_a[i] * gls_a[jj]
+                        rs += X[i, jj]
+                    tmp[1, i] = rs
+                    stot += rs
+                for i in range(d):
+                    ki = tmp[0, i]
+                    ci = tmp[1, i]
+                    for jj in range(i, d):
+                        kj = tmp[0, jj]
+                        v = X[i, jj] - ki * tmp[1, jj] - ci * kj + stot * ki * kj
+                        if mat == 0:
+                            v += ki * kj
+                        elif n > 0:
+                            v += 0.5 * (ki * tmp[2, jj] + tmp[2, i] * kj)
+                        X[i, jj] = v
+                        X[jj, i] = v
+            for i in range(d):
+                kprev[i] = tmp[0, i]
+        ic[0] += 1
+
+
+class GyrocompassStream:
+    """Gyrocompass fed block by block (or sample by sample), in bounded memory, for the FMU.
+
+    :meth:`result` gives what :func:`~fogcompass.model.gyrocompass.align` gives for the
+    samples received so far (the module docstring says how blocks of several samples are
+    used).  The noise prior of ``config`` designs the filters and the GLS (its ARW and
+    theta at ``sample_rate_hz``) and supplies the low-frequency terms of sigma; the
+    white level of sigma comes from the data.
+
+    Parameters
+    ----------
+    config : GyrocompassConfig
+        ``white_from_data`` must be False; ``okf`` and ``swakf`` need a noise prior.
+    sample_rate_hz : float
+        The sensor's sample rate [Hz].
+    max_duration_s : float
+        Longest record used by ``okf`` and ``swakf`` [s] (``raw`` and ``best`` use every sample).
+
+    Raises
+    ------
+    ValueError
+        On a bad argument, or an okf/swakf history larger than :data:`MEMORY_BUDGET_BYTES`.
+    """
+
+    def __init__(self, config: GyrocompassConfig, sample_rate_hz: float, max_duration_s: float = 3600.0):
+        if not isinstance(config, GyrocompassConfig):
+            raise ValueError(f"config must be a GyrocompassConfig, got {config!r}")
+        if not (isinstance(sample_rate_hz, (int, float)) and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+            raise ValueError(f"sample_rate_hz must be a finite number > 0, got {sample_rate_hz!r}")
+        if not (isinstance(max_duration_s, (int, float)) and math.isfinite(max_duration_s) and max_duration_s > 0):
+            raise ValueError(f"max_duration_s must be a finite number > 0, got {max_duration_s!r}")
+        if config.white_from_data:
+            raise ValueError("white_from_data=True needs the whole record (the filters are set from its first "
+                             "settling_s); GyrocompassStream takes the white level for them from the noise prior")
+        method = config.method
+        prior = config.noise
+        if method in (Method.OKF, Method.SWAKF) and prior is None:
+            raise ValueError(f"method {method.value} needs a noise prior (config.noise) to set up its filter "
+                             "from power-on; use align() on a whole record to identify it from the data")
+        self.config = config
+        self.sample_rate_hz = fs = float(sample_rate_hz)
+        self.settle_n = int(round(config.settling_s * fs))
+        cov = NoiseCovariance.from_gyro_noise(prior, fs) if prior is not None else None
+        self._cov_low = (NoiseCovariance(fs, 0.0, 0.0, cov.gm_sigma, cov.gm_correlation_times_s, cov.rrw_step,
+                                         cov.turn_on_sigma) if cov is not None else NoiseCovariance(fs, 0.0, 0.0))
+        low = self._cov_low
+        self._low_a = np.array([math.exp(-1.0 / (fs * t)) for t in low.gm_correlation_times_s])
+        self._low_s2 = np.array([s * s for s in low.gm_sigma])
+        self._best = method is Method.BEST
+        self._gls_a, self._gls_q, self._gls_p0, self._gls_r = gls_design(cov, fs) if self._best else (
+            np.ones(1), np.zeros(1), np.ones(1), 1.0)
+        d = self._gls_a.size
+        self._has_low = bool(low.gm_sigma) or low.rrw_step > 0 or low.turn_on_sigma > 0
+        self._filter = None
+        self.capacity = None
+        if method in (Method.OKF, Method.SWAKF):
+            fcfg = FilterConfig.from_noise(max(prior.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, 1e-30), fs,
+                                           prior.ma1_theta, FilterMethod(method.value), start_s=config.settling_s,
+                                           window_s=config.swakf_window_s, **dict(config.filter_options))
+            self._fcfg = fcfg
+            cap = max(4, int(round(max_duration_s * fs)))
+            histories = 1 if method is Method.OKF else 3
+            need = cap * (histories * (fcfg.order + 1) + 2) * 8 + (self.settle_n + 1) * 3 * 8
+            if need > MEMORY_BUDGET_BYTES:
+                raise ValueError(f"max_duration_s = {max_duration_s:g} s at {fs:g} Hz needs {need / 2**20:.0f} MiB for "
+                                 f"the {method.value} history, more than the {MEMORY_BUDGET_BYTES / 2**20:.0f} MiB "
+                                 "budget; shorten max_duration_s (raw and best need no history)")
+            self.capacity = cap
+            self._filter = KalmanStream(fcfg, channels=3)
+            self._gains = [GainHistory(fcfg, cap) for _ in range(histories)]
+            self._prefix = np.zeros((self.settle_n + 1, 3))  # sum of filtered[:k] for k <= settle_n
+            self._ftotal = np.zeros(3)
+        self._s = {
+            "ic": np.array([0, 0, 0, 1, 0, 0, 0], dtype=np.int64),
+            "gy": np.zeros((8, 3)), "sh": np.zeros(3), "acc": np.zeros((4, 3)), "mo": np.zeros((3, 6)),
+            "seg": np.zeros((6, _SEG_SLOTS)), "part": np.zeros(6), "qf": np.zeros((2, self._low_a.size)),
+            "P": np.diag(self._gls_p0).astype(float), "M": np.zeros((d, d)), "N": np.zeros((d, d)),
+            "y": np.zeros(d), "kprev": np.zeros(d), "x": np.zeros((3, d)),
+        }
+        self._tmp = np.zeros((4, d))
+
+    # --- input -------------------------------------------------------------------------
+    @property
+    def samples(self) -> int:
+        """Samples used (sample ticks of the blocks so far, up to ``capacity`` for okf/swakf)."""
+        return int(self._s["ic"][0])
+
+    @property
+    def received(self) -> int:
+        """Samples received."""
+        return int(self._s["ic"][1])
+
+    def push_block(self, gyro_mean, accel_mean, count: int) -> None:
+        """Add the mean of ``count`` consecutive samples.
+
+        Parameters
+        ----------
+        gyro_mean : array_like, shape (3,)
+            Mean angular rate of the block, body FRD [rad/s].
+        accel_mean : array_like, shape (3,)
+            Mean specific force [m/s^2].
+        count : int
+            Samples in the block, ``>= 1``.
+
+        Raises
+        ------
+        ValueError
+            On a non-finite value or a bad count (nothing is added then).
+        """
+        z = np.asarray(gyro_mean, dtype=float).reshape(-1)
+        f = np.asarray(accel_mean, dtype=float).reshape(-1)
+        if z.shape != (3,) or f.shape != (3,):
+            raise ValueError(f"gyro_mean and accel_mean must have shape (3,), got {z.shape} and {f.shape}")
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+            raise ValueError(f"count must be an integer >= 1, got {count!r}")
+        for name, arr in (("gyro", z), ("accel", f)):
+            if not np.all(np.isfinite(arr)):
+                j = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise ValueError(f"{name}_{'xyz'[j]} input is {float(arr[j])} at sample {self.received}; "
+                                 "all inputs must be finite")
+        m = int(count)
+        ic = self._s["ic"]
+        ic[1] += m
+        if self.capacity is not None:
+            m = min(m, self.capacity - int(ic[0]))
+            if m <= 0:
+                return
+        if self._filter is not None:
+            self._filter_block(z, m)
+        s = self._s
+        _block_kernel(np.ascontiguousarray(z), np.ascontiguousarray(f), m, self._best, self._low_a, self._gls_a,
+                      self._gls_q, self._gls_p0, self._gls_r, s["ic"], s["gy"], s["sh"], s["acc"], s["mo"], s["seg"],
+                      s["part"], s["qf"], s["P"], s["M"], s["N"], s["y"], s["kprev"], s["x"], self._tmp)
+
+    def push(self, gyro, accel) -> None:
+        """Add samples one by one; shape (3,) or (m, 3) each [rad/s], [m/s^2].
+
+        Raises
+        ------
+        ValueError
+            On a non-finite value (nothing of the call is added then) or a wrong shape.
+        """
+        g = np.atleast_2d(np.asarray(gyro, dtype=float))
+        a = np.atleast_2d(np.asarray(accel, dtype=float))
+        if g.ndim != 2 or g.shape[1] != 3 or a.shape != g.shape:
+            raise ValueError(f"gyro and accel must both have shape (3,) or (m, 3), got {g.shape} and {a.shape}")
+        for name, arr in (("gyro", g), ("accel", a)):
+            if not np.all(np.isfinite(arr)):
+                i, j = np.argwhere(~np.isfinite(arr))[0]
+                raise ValueError(f"{name}_{'xyz'[int(j)]} input is {float(arr[i, j])} at sample "
+                                 f"{self.received + int(i)}; all inputs must be finite")
+        for i in range(g.shape[0]):
+            self.push_block(g[i], a[i], 1)
+
+    def _filter_block(self, z, m):
+        n0 = int(self._s["ic"][0])
+        res = self._filter.process(np.tile(z, (m, 1)))
+        settle = self.settle_n
+        for t in range(m):
+            k = n0 + t
+            if k <= settle:
+                self._prefix[k] = self._ftotal
+            self._ftotal = self._ftotal + res.filtered[t]
+        if self._fcfg.method is FilterMethod.OKF:
+            self._gains[0].extend(np.full(m, self._fcfg.r))
+        else:
+            for ax in range(3):
+                self._gains[ax].extend(res.R_hat[:, ax])
+
+    # --- output ------------------------------------------------------------------------
+    def _white(self, ax):
+        s = self._s
+        n = int(s["ic"][0])
+        blocks = int(s["ic"][2])
+        gy, sh = s["gy"], s["sh"]
+        mean = gy[1, ax] / n
+        s2 = gy[2, ax] - 2.0 * mean * gy[3, ax] + mean * mean * sh[0]
+        s11 = gy[4, ax] - mean * gy[5, ax] + mean * mean * sh[1]
+        return white_from_moments(s2, s11, n, blocks)
+
+    def _rate(self, ax, n):
+        """Estimate, and the (a, b, c) terms of its variance s_e^2 ((1 + t^2) a + 2 t b) + c."""
+        s = self._s
+        method = self.config.method
+        low = self._cov_low
+        if method is Method.RAW:
+            rate = s["gy"][7, ax] / n
+            c = 0.0
+            if self._has_low:
+                c = float(np.dot(self._low_s2, s["qf"][1])) / (n * n)
+                c += low.rrw_step**2 * (n + 1.0) * (2.0 * n + 1.0) / (6.0 * n)
+                c += low.turn_on_sigma**2
+            return rate, 1.0 / n, (n - 1) / n**2, c
+        if method is Method.BEST:
+            rate = s["x"][ax, 0]
+            a = s["M"][0, 0]
+            b = s["N"][0, 0]
+            c = 0.0
+            if self._has_low:
+                w_sum = s["y"][0]
+                c = s["P"][0, 0] - self._gls_r * a - (1.0 - w_sum) ** 2 * self._gls_p0[0]
+                c += low.turn_on_sigma**2 * w_sum * w_sum
+            return rate, a, b, c
+        start = self.settle_n if n > 2 * self.settle_n else n // 2
+        before = self._prefix[start, ax] if start > 0 else 0.0
+        rate = (self._ftotal[ax] - before) / (n - start)
+        gains = self._gains[0 if method is Method.OKF else ax].gains[:n]
+        a, b, c = _weight_terms(filtered_mean_weights(self._fcfg, gains, start, n), low)
+        return rate, a, b, c
+
+    def _static(self, n):
+        """The motion test of :func:`~fogcompass.model.gyrocompass.detect_motion` on the accumulators."""
+        s = self._s
+        seg_l = int(s["ic"][3])
+        if n < 2 * MOTION_SEGMENTS:
+            return True, 0.0, 0.0
+        k = int(s["ic"][4])
+        diffs = int(s["ic"][6])
+        low = self._cov_low
+        allowance = 0.0
+        if low.gm_sigma or low.rrw_step:
+            allowance = math.sqrt(sum(x * x for x in low.gm_sigma) + low.rrw_step**2 * n)
+        ratios = [0.0, 0.0]
+        for c in range(6):
+            means = s["seg"][c, :k] / seg_l
+            scatter = float(np.std(means))
+            mu = s["mo"][1, c] / diffs
+            noise2 = max(s["mo"][2, c] / diffs - mu * mu, 0.0)
+            gyro = c < 3
+            floor = _GYRO_MOTION_FLOOR if gyro else _ACCEL_MOTION_FLOOR
+            predicted = math.sqrt(noise2 / seg_l + (allowance**2 if gyro else 0.0) + floor**2)
+            ratios[0 if gyro else 1] = max(ratios[0 if gyro else 1], scatter / predicted)
+        return max(ratios) <= MOTION_THRESHOLD, ratios[0], ratios[1]
+
+    def result(self) -> Alignment | None:
+        """Alignment from the samples so far (None before 4 samples)."""
+        s = self._s
+        n = int(s["ic"][0])
+        if n < 4:
+            return None
+        cfg = self.config
+        blocks = int(s["ic"][2])
+        acc = s["acc"]
+        f_mean = acc[3] / n
+        f_var = np.maximum(acc[2] - acc[1] * acc[1] / n, 0.0) / blocks / n + cfg.accel_bias_sigma**2
+        rate = np.empty(3)
+        rate_var = np.empty(3)
+        for ax in range(3):
+            s_e, th = self._white(ax)
+            r, a, b, c = self._rate(ax, n)
+            rate[ax] = r
+            rate_var[ax] = s_e**2 * ((1.0 + th * th) * a + 2.0 * th * b) + c
+        roll, pitch = level(f_mean)
+        heading = _heading(cfg.formula, rate, f_mean, cfg.latitude)
+        sigma = _heading_sigma(cfg.formula, rate, f_mean, cfg.latitude, rate_var, f_var)
+        static, g_ratio, a_ratio = self._static(n)
+        notes = ()
+        if not static:
+            msg = (f"the IMU is not static: segment-mean scatter {g_ratio:.1f}x (gyro) and {a_ratio:.1f}x (accel) "
+                   f"the noise prediction, threshold {MOTION_THRESHOLD:g}x")
+            if cfg.on_motion is MotionPolicy.ERROR:
+                raise ValueError(msg)
+            if cfg.on_motion is MotionPolicy.WARN:
+                warnings.warn(msg, MotionWarning, stacklevel=2)
+            notes = (msg,)
+        settled = n > 2 * self.settle_n if cfg.method in (Method.OKF, Method.SWAKF) else True
+        aligned = bool(sigma <= cfg.requirement and settled and static and math.isfinite(heading))
+        acos = None
+        if cfg.formula is Formula.ACOS:
+            acos = heading_acos(rate, float(roll), float(pitch), cfg.latitude)
+        return Alignment(float(heading), float(sigma), float(roll), float(pitch), aligned, cfg.method.value,
+                         cfg.formula.value, n / self.sample_rate_hz, rate, np.sqrt(rate_var), static,
+                         cfg.requirement, acos, notes)
+
+    # --- state -------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything needed to continue exactly (copies)."""
+        state = {k: v.copy() for k, v in self._s.items()}
+        if self._filter is not None:
+            state["filter"] = self._filter.get_state()
+            state["gains"] = [g.get_state() for g in self._gains]
+            state["prefix"] = self._prefix.copy()
+            state["ftotal"] = self._ftotal.copy()
+        return state
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state from :meth:`get_state` of a stream with the same configuration."""
+        for k, v in self._s.items():
+            arr = np.asarray(state[k], dtype=v.dtype)
+            if arr.shape != v.shape:
+                raise ValueError(f"state[{k!r}] has shape {arr.shape}, this stream {v.shape}")
+            v[...] = arr
+        if self._filter is not None:
+            self._filter.set_state(state["filter"])
+            for g, gs in zip(self._gains, state["gains"]):
+                g.set_state(gs)
+            self._prefix[...] = state["prefix"]
+            self._ftotal = np.array(state["ftotal"], dtype=float)
