@@ -32,7 +32,7 @@ import zipfile
 from pathlib import Path
 
 import fogcompass
-from fogcompass.fmu.slavebase import UNITS
+from fogcompass.fmu.contract import UNITS
 
 __all__ = ["FMU_NAMES", "build_fmus", "build_fmu", "BuildError"]
 
@@ -63,6 +63,7 @@ def _stage_package(dest: Path) -> Path:
         shutil.copy2(f, root / "model" / f.name)
     (root / "fmu" / "__init__.py").write_text('"""fogcompass FMU support code (bundled)."""\n', encoding="utf-8")
     shutil.copy2(_HERE / "slavebase.py", root / "fmu" / "slavebase.py")
+    shutil.copy2(_HERE / "contract.py", root / "fmu" / "contract.py")
     # the hardware adapter (FogImu's serial:/replay: sources) with its built-in frame profiles
     hw_dir = Path(importlib.import_module("fogcompass.hw").__file__).resolve().parent
     (root / "hw" / "profiles").mkdir(parents=True)
@@ -168,7 +169,7 @@ def build_fmu(name: str, output_dir, binary: str = "shim") -> Path:
         fmu = FmuBuilder.build_FMU(
             script, dest=output_dir / f"{name}.fmu", project_files=[staged],
             needsExecutionTool="true", canGetAndSetFMUstate="true", canSerializeFMUstate="true",
-            canHandleVariableCommunicationStepSize="false", canBeInstantiatedOnlyOncePerProcess="false",
+            canHandleVariableCommunicationStepSize="true", canBeInstantiatedOnlyOncePerProcess="false",
         )
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as z:

@@ -415,7 +415,8 @@ def chain_spec(fmu_dir, *, heading_deg=30.0, pitch_deg=0.0, roll_deg=0.0, latitu
               ("imu", "profile", profile), ("imu", "seed", seed), ("imu", "sample_rate_hz", sample_rate_hz),
               ("imu", "latitude_deg", latitude_deg),
               ("compass", "latitude_deg", latitude_deg), ("compass", "method", method),
-              ("compass", "formula", formula), ("compass", "profile", profile if profile != "ideal" else "none")]
+              ("compass", "formula", formula), ("compass", "profile", profile if profile != "ideal" else "none"),
+              ("compass", "sample_rate_hz", sample_rate_hz)]
     for alias, extra in (("platform", platform), ("imu", imu), ("compass", compass)):
         for k, v in (extra or {}).items():
             params.append((alias, k, v))

@@ -1,13 +1,19 @@
 """FogImu FMU: the FOG IMU noise model (or, later, a live or recorded IMU stream).
 
 Inputs are the platform attitude and body rates; they are interpolated
-linearly over each communication step (from the value at the previous
-communication point to the current one).  The sensor samples at
-``sample_rate_hz`` from power-on (t = start time); a step from t to t + h
-produces the samples whose intervals end in (t, t + h] -- none skipped, none
-doubled, whatever h -- and the outputs are the MEAN of those samples (a step
-of one sample period outputs the sample itself; a step with no new sample
-holds the previous outputs).  ``samples_in_step`` says how many were averaged.
+linearly over each communication step, from the value at the previous
+communication point (at the first step: the value set at initialisation) to
+the current one.  The sensor samples on its own clock, at ``sample_rate_hz``
+from power-on (t = start time), whatever steps the master takes (variable
+steps are allowed): a step from t to t + h produces the samples whose
+intervals end in (t, t + h] -- none skipped, none doubled -- and the outputs
+are the MEAN of those samples (a step of one sample period outputs the sample
+itself; a step with no new sample holds the previous outputs).
+``samples_in_step`` says how many were averaged: connect it to the
+Gyrocompass and Swakf, which run their estimators on the sensor's sample clock
+(their ``sample_rate_hz``).  The native FogImu (``--binary native``) draws the
+same random numbers in the same order (:mod:`fogcompass.model.rng`) and gives
+the same samples.
 
 ``source``: ``simulated`` (the noise model of ``profile``), ``serial:<url>?...``
 (a live IMU on a serial port) or ``replay:<path>?...`` (a recording made with
@@ -39,7 +45,8 @@ import math
 
 import numpy as np
 
-from fogcompass.fmu.slavebase import FogcompassSlave, Var, require
+from fogcompass.fmu import contract
+from fogcompass.fmu.slavebase import FogcompassSlave, require
 from fogcompass.model import units
 from fogcompass.model.earth import ideal_imu
 from fogcompass.model.noise import ImuModel, get_profile, profile_names
@@ -52,37 +59,8 @@ _OUT = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y
 class FogImu(FogcompassSlave):
     """FOG IMU: gyro and accelerometer outputs, mean over each communication step."""
 
-    description = "fogcompass FogImu: FOG IMU noise model (means over each communication step)"
-    VARIABLES = (
-        Var("profile", "string", "parameter", "imu500", "noise profile: " + ", ".join(profile_names())),
-        Var("seed", "integer", "parameter", 0, "random seed", None, 0, None),
-        Var("sample_rate_hz", "real", "parameter", 100.0, "sensor sample rate (live sources: the frame profile's data rate instead)", "Hz", 1e-6, 1e6),
-        Var("latitude_deg", "real", "parameter", 21.0278, "site latitude", "deg", -90.0, 90.0),
-        Var("height_m", "real", "parameter", 0.0, "ellipsoidal height [m]", None, -1e4, 1e5),
-        Var("source", "string", "parameter", "simulated", "simulated | serial:<url>?profile=<p>&baud=<b> | replay:<path>?profile=<p> (see fogcompass.hw.source)"),
-        Var("arw_deg_sqrt_h", "real", "parameter", -1.0, "override ARW (-1: profile value)", "deg/sqrt(h)", -1.0, None),
-        Var("bias_instability_deg_h", "real", "parameter", -1.0, "override bias instability (-1: profile value)", "deg/h", -1.0, None),
-        Var("rrw_deg_h_sqrt_h", "real", "parameter", -1.0, "override RRW (-1: profile value)", "deg/h/sqrt(h)", -1.0, None),
-        Var("turn_on_bias_sigma_deg_h", "real", "parameter", -1.0, "override run-to-run bias 1-sigma (-1: profile value)", "deg/h", -1.0, None),
-        Var("override_theta", "boolean", "parameter", False, "use ma1_theta instead of the profile's"),
-        Var("ma1_theta", "real", "parameter", 0.0576, "MA(1) theta (paper eq. 1) when override_theta", None, -0.999, 0.999),
-        Var("roll_deg", "real", "input", 0.0, "platform roll", "deg"),
-        Var("pitch_deg", "real", "input", 0.0, "platform pitch", "deg"),
-        Var("heading_deg", "real", "input", 0.0, "platform heading", "deg"),
-        Var("rate_x_deg_s", "real", "input", 0.0, "platform body rate x", "deg/s"),
-        Var("rate_y_deg_s", "real", "input", 0.0, "platform body rate y", "deg/s"),
-        Var("rate_z_deg_s", "real", "input", 0.0, "platform body rate z", "deg/s"),
-        Var("gyro_x_deg_h", "real", "output", 0.0, "gyro x, mean over the step", "deg/h"),
-        Var("gyro_y_deg_h", "real", "output", 0.0, "gyro y, mean over the step", "deg/h"),
-        Var("gyro_z_deg_h", "real", "output", 0.0, "gyro z, mean over the step", "deg/h"),
-        Var("accel_x_m_s2", "real", "output", 0.0, "specific force x, mean over the step", "m/s2"),
-        Var("accel_y_m_s2", "real", "output", 0.0, "specific force y, mean over the step", "m/s2"),
-        Var("accel_z_m_s2", "real", "output", 0.0, "specific force z, mean over the step", "m/s2"),
-        Var("sensor_ok", "boolean", "output", True, "all samples of the step valid"),
-        Var("frames_dropped", "integer", "output", 0, "frames lost since power-on (live sources)"),
-        Var("samples_in_step", "integer", "output", 0, "samples averaged in the last step"),
-        Var("time_since_power_on_s", "real", "output", 0.0, "time of the last sample", "s"),
-    )
+    description = "fogcompass FogImu: FOG IMU noise model (sensor clock from power-on; means over each communication step)"
+    VARIABLES = contract.FOG_IMU
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -102,29 +80,24 @@ class FogImu(FogcompassSlave):
         if self.source != "simulated":
             self._open_live()
             return
-        try:
-            profile = get_profile(self.profile)
-        except ValueError:
-            raise ValueError(f"profile = {self.profile!r} is not one of {', '.join(profile_names())}") from None
-        fs = self.sample_rate_hz
-        require(math.isfinite(fs) and fs > 0, f"sample_rate_hz = {fs} must be > 0")
-        require(math.isfinite(self.latitude_deg) and abs(self.latitude_deg) <= 90.0,
-                f"latitude_deg = {self.latitude_deg} is outside -90..90")
-        require(self.seed >= 0, f"seed = {self.seed} must be >= 0")
+        self.check_declared()
+        profile = get_profile(self.profile)
         overrides = {}
         for name in ("arw_deg_sqrt_h", "bias_instability_deg_h", "rrw_deg_h_sqrt_h", "turn_on_bias_sigma_deg_h"):
             v = getattr(self, name)
-            require(math.isfinite(v) and (v >= 0 or v == -1.0), f"{name} = {v} must be >= 0 (or -1 for the profile value)")
+            require(v >= 0 or v == -1.0, f"{name} = {v:g} must be >= 0 (or -1 for the profile value)")
             if v >= 0:
                 overrides[name] = float(v)
         if self.override_theta:
-            require(abs(self.ma1_theta) < 1.0, f"ma1_theta = {self.ma1_theta} must satisfy |theta| < 1")
             overrides["ma1_theta"] = float(self.ma1_theta)
         if overrides:
             profile = profile.with_gyro(**overrides)
-        self._model = ImuModel(profile, float(fs), np.random.default_rng(int(self.seed)))
+        self._model = ImuModel(profile, float(self.sample_rate_hz), int(self.seed))
         self._generated = 0
-        self._prev = None
+        self._prev = self._inputs()
+        if not np.all(np.isfinite(self._prev)):
+            bad = _INPUTS[int(np.flatnonzero(~np.isfinite(self._prev))[0])]
+            raise ValueError(f"input {bad} = {getattr(self, bad):g} at initialisation is not finite")
         self.initialized = True
 
     # --- live and replayed sources (fogcompass.hw) ------------------------------------------
@@ -191,9 +164,10 @@ class FogImu(FogcompassSlave):
         if not np.all(np.isfinite(now)):
             self.sensor_ok = False
             bad = _INPUTS[int(np.flatnonzero(~np.isfinite(now))[0])]
-            raise ValueError(f"input {bad} = {getattr(self, bad)} at t = {current_time:g} s is not finite; "
+            raise ValueError(f"input {bad} = {getattr(self, bad):g} at t = {current_time:g} s is not finite; "
                              "outputs held, sensor_ok = false")
-        prev = now if self._prev is None else self._prev
+        require(step_size >= 0, f"communication step = {step_size:g} s must be >= 0")
+        prev = self._prev
         fs = self._model.sample_rate_hz
         t_end = current_time + step_size - self._t0
         total = int(math.floor(t_end * fs + 1e-7))
@@ -202,7 +176,7 @@ class FogImu(FogcompassSlave):
         if n <= 0:
             self.samples_in_step = 0
             return True
-        # sample k covers [k/fs, (k+1)/fs): interpolate the inputs at its mid-time
+        # sample k covers [k/fs, (k+1)/fs): the inputs are interpolated at its mid-time
         t_step0 = current_time - self._t0
         k = np.arange(self._generated, total)
         mid = (k + 0.5) / fs
@@ -214,8 +188,13 @@ class FogImu(FogcompassSlave):
         truth = ideal_imu(math.radians(self.latitude_deg), rad[:, 0], rad[:, 1], rad[:, 2], rad[:, 3:6], self.height_m)
         rec = self._model.generate(truth.gyro, truth.accel)
         self._generated = total
-        gyro = rec.gyro.mean(axis=0) / units.DEG_PER_H
-        accel = rec.accel.mean(axis=0)
+        gyro = np.zeros(3)
+        accel = np.zeros(3)
+        for i in range(n):  # sequential sums: the native FogImu adds in the same order
+            gyro += rec.gyro[i]
+            accel += rec.accel[i]
+        gyro = gyro / n / units.DEG_PER_H
+        accel = accel / n
         self.gyro_x_deg_h, self.gyro_y_deg_h, self.gyro_z_deg_h = (float(v) for v in gyro)
         self.accel_x_m_s2, self.accel_y_m_s2, self.accel_z_m_s2 = (float(v) for v in accel)
         self.samples_in_step = int(n)

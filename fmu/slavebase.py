@@ -1,9 +1,10 @@
 """Common base of the fogcompass FMU slaves (pythonfmu ``Fmi2Slave``).
 
-A slave declares its FMI variables once, in ``VARIABLES``, with unit, range and
-description; the base class registers them with pythonfmu and the build
-(:mod:`fogcompass.fmu.build`) completes the model description from the same
-table (UnitDefinitions, TypeDefinitions, min/max, ModelStructure).
+A slave's FMI variables are its table in :mod:`fogcompass.fmu.contract` (the one
+contract of the Python and the native build), set as ``VARIABLES``; the base class
+registers them with pythonfmu, :meth:`FogcompassSlave.check_declared` enforces their
+declared ranges and allowed strings, and the build (:mod:`fogcompass.fmu.build`)
+completes the model description from the same table.
 
 The full internal state (models, filters, windows, random generators) is part
 of the FMU state: ``_get_fmu_state`` returns the variable values plus a deep
@@ -22,47 +23,12 @@ from __future__ import annotations
 import copy
 import math
 import pickle
-from typing import Any, NamedTuple
 
+from fogcompass.fmu.contract import UNITS, Var, check_parameters
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial
 
-__all__ = ["Var", "FogcompassSlave", "UNITS"]
-
-#: unit name -> (quantity, base-unit exponents {kg,m,s,A,K,mol,cd,rad}, factor) ; None: no SI base form
-UNITS = {
-    "deg": ("Angle", {"rad": 1}, math.pi / 180.0),
-    "deg/s": ("AngularVelocity", {"rad": 1, "s": -1}, math.pi / 180.0),
-    "deg/h": ("AngularVelocity", {"rad": 1, "s": -1}, math.pi / 180.0 / 3600.0),
-    "m/s2": ("Acceleration", {"m": 1, "s": -2}, 1.0),
-    "s": ("Time", {"s": 1}, 1.0),
-    "Hz": ("Frequency", {"s": -1}, 1.0),
-    "deg/sqrt(h)": ("AngleRandomWalk", None, None),
-    "deg/h/sqrt(h)": ("RateRandomWalk", None, None),
-}
-
-
-class Var(NamedTuple):
-    """One FMI variable of a slave.
-
-    kind : 'real' | 'integer' | 'boolean' | 'string'
-    causality : 'parameter' | 'input' | 'output'
-    start : start value (also the initial attribute value)
-    unit : key of :data:`UNITS` or None
-    min, max : optional range (Real/Integer)
-    initial_exact : an output whose start value may be set before initialisation
-    """
-
-    name: str
-    kind: str
-    causality: str
-    start: Any
-    description: str
-    unit: str | None = None
-    min: float | None = None
-    max: float | None = None
-    initial_exact: bool = False
-
+__all__ = ["Var", "FogcompassSlave", "UNITS", "require"]
 
 _KIND = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
 
@@ -94,6 +60,11 @@ class FogcompassSlave(Fmi2Slave):
             self.register_variable(cls(v.name, **kw))
 
     # --- helpers for subclasses ---------------------------------------------------------
+    def check_declared(self) -> None:
+        """Raise ValueError for the first parameter outside its declared range or allowed strings."""
+        check_parameters(self.VARIABLES, {v.name: getattr(self, v.name) for v in self.VARIABLES
+                                          if v.causality == "parameter"})
+
     def check_finite_inputs(self, names) -> None:
         """Raise ValueError naming the first non-finite input."""
         for name in names:

@@ -95,7 +95,7 @@ def _cmd_simulate(args) -> int:
         heading=args.heading * units.DEG,
         pitch=args.pitch * units.DEG,
         roll=args.roll * units.DEG,
-        rng=np.random.default_rng(args.seed),
+        rng=int(args.seed),
     )
     metadata = {
         "generator": f"fogcompass {__version__} simulate",

@@ -243,7 +243,7 @@ class Emulator:
         #: true angular rate [rad/s] and specific force [m/s^2], body axes, shape (3,)
         self.true_gyro = np.asarray(truth.gyro, dtype=float)
         self.true_accel = np.asarray(truth.accel, dtype=float)
-        self._model = ImuModel(self.noise, self.rate_hz, np.random.default_rng(self.seed))
+        self._model = ImuModel(self.noise, self.rate_hz, int(self.seed))
         fseed = self.faults.seed if self.faults.seed is not None else self.seed + 1
         self._fault_rng = np.random.default_rng(fseed)
         self._gyro_div = self.rate_hz if self.profile.gyro_is_delta else 1.0

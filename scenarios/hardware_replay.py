@@ -47,7 +47,7 @@ def write_recording(path: Path, heading_deg: float, seed: int, duration_s: float
     profile = load_profile(PROFILE)
     n = int(round(duration_s * rate_hz))
     truth = ideal_imu(math.radians(latitude_deg), 0.0, 0.0, math.radians(heading_deg))
-    model = ImuModel(get_profile(noise_profile), rate_hz, np.random.default_rng(int(seed)))
+    model = ImuModel(get_profile(noise_profile), rate_hz, int(seed))
     rec = model.generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
     gyro = rec.gyro / rate_hz if profile.gyro_is_delta else rec.gyro
     accel = rec.accel / rate_hz if profile.accel_is_delta else rec.accel

@@ -227,7 +227,7 @@ def _study_task(args):
     raw_fmu = np.array([_wrap(float(heading_atan2(gyro[:n].mean(0), *level(accel[:n].mean(0)))) - psi) for n in counts])
     sway_fmu = _wrap(inertial_alignment_curve(gyro, accel, fs, lat, t_list).heading - truth_end)
     # model-level twin: same seed, same (phase 0) motion, full-rate samples
-    rec, _ = simulate_sway(get_profile(profile), state, FMU_HEADING_DEG, max(t_list), np.random.default_rng(int(seed)))
+    rec, _ = simulate_sway(get_profile(profile), state, FMU_HEADING_DEG, max(t_list), int(seed))
     n100 = [int(round(t * RATE_HZ)) for t in t_list]
     raw_model = np.array([_wrap(float(heading_atan2(rec.gyro[:n].mean(0), *level(rec.accel[:n].mean(0)))) - psi)
                           for n in n100])

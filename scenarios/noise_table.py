@@ -175,7 +175,7 @@ def fmu_filter_check(fmu_dir, seconds: float, seed: int = 7) -> dict:
     fmu_gyro = np.stack([res[f"imu.gyro_{a}_deg_h"][1:] for a in "xyz"], axis=1)
     n = fmu_gyro.shape[0]
     truth = ideal_imu(_lat(), 0.0, 0.0, 0.0)
-    model = ImuModel(get_profile(PROFILE), RATE_HZ, np.random.default_rng(seed))
+    model = ImuModel(get_profile(PROFILE), RATE_HZ, int(seed))
     rec = model.generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
     out = {"seconds": float(seconds), "samples": int(n), "step_s": step,
            "samples_per_step_max": int(np.max(res["imu.samples_in_step"][1:])),

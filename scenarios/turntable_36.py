@@ -141,12 +141,12 @@ def _records(reading: str, base: int, seed_index: int, positions):
     accel = np.empty_like(gyro)
     model = None
     if reading == "continuous":
-        model = ImuModel(profile, RATE_HZ, np.random.default_rng(continuous_seed(base, seed_index)))
+        model = ImuModel(profile, RATE_HZ, continuous_seed(base, seed_index))
     for i, k in enumerate(positions):
         heading = math.radians(STEP_DEG * k)
         if model is None:
             rec = simulate_static(profile, WINDOW_S, RATE_HZ, _lat(), heading,
-                                  rng=np.random.default_rng(position_seed(base, seed_index, k)))
+                                  rng=position_seed(base, seed_index, k))
         else:
             truth = ideal_imu(_lat(), 0.0, 0.0, heading)
             rec = model.generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
@@ -270,7 +270,7 @@ def _fmu_task(args):
 
 
 def fogimu_step_means(seed: int, heading_deg: float, duration_s: float = WINDOW_S, step_s: float = 1.0):
-    """What the FogImu FMU outputs for a static Platform: the per-step means, [deg/h] and [m/s^2].
+    """What the FogImu FMU outputs for a static Platform: the per-step means, [deg/h] and [m/s^2], and counts.
 
     The same ImuModel, seed, block sizes (one block per step) and truth computation as
     :mod:`fogcompass.fmu.fog_imu_fmu` (the Platform's heading output, converted as the FMUs do).
@@ -278,12 +278,13 @@ def fogimu_step_means(seed: int, heading_deg: float, duration_s: float = WINDOW_
     from fogcompass.model.noise import ImuModel, get_profile
     from fogcompass.model.platform import PlatformConfig, PlatformMode, platform_motion
 
-    model = ImuModel(get_profile(PROFILE), RATE_HZ, np.random.default_rng(int(seed)))
+    model = ImuModel(get_profile(PROFILE), RATE_HZ, int(seed))
     pf = PlatformConfig(mode=PlatformMode.STATIC, heading=math.radians(heading_deg), pitch=0.0, roll=0.0)
     h_out = math.degrees(float(platform_motion(pf, np.array([0.0])).heading[0]))
     steps = int(math.ceil(duration_s / step_s - 1e-9))
     gyro = np.empty((steps, 3))
     accel = np.empty((steps, 3))
+    counts = np.empty(steps, dtype=int)
     generated = 0
     for k in range(steps):
         total = int(math.floor((k + 1) * step_s * RATE_HZ + 1e-7))
@@ -293,24 +294,30 @@ def fogimu_step_means(seed: int, heading_deg: float, duration_s: float = WINDOW_
         truth = ideal_imu(math.radians(PAPER_LATITUDE_DEG), rad[:, 0], rad[:, 1], rad[:, 2], rad[:, 3:6], 0.0)
         rec = model.generate(truth.gyro, truth.accel)
         generated = total
-        gyro[k] = [float(v) for v in rec.gyro.mean(axis=0) / units.DEG_PER_H]
-        accel[k] = [float(v) for v in rec.accel.mean(axis=0)]
-    return gyro, accel
+        g_sum = np.zeros(3)
+        a_sum = np.zeros(3)
+        for i in range(n):  # sequential sums, as the FogImu FMU
+            g_sum += rec.gyro[i]
+            a_sum += rec.accel[i]
+        gyro[k] = g_sum / n / units.DEG_PER_H
+        accel[k] = a_sum / n
+        counts[k] = n
+    return gyro, accel, counts
 
 
 def _replica_task(args):
-    """Model-level replica of one FMU position: GyrocompassStream on the 1 s means, as the Gyrocompass FMU."""
-    from fogcompass.model.gyrocompass import GyrocompassStream
+    """Model-level replica of one FMU position: GyrocompassStream on the 1 s means and counts, as the Gyrocompass FMU."""
+    from fogcompass.model.alignment_stream import GyrocompassStream
 
     seed, heading_deg = args
-    gyro, accel = fogimu_step_means(seed, heading_deg)
+    gyro, accel, counts = fogimu_step_means(seed, heading_deg)
     h = np.empty((len(METHODS), len(FORMULAS)))
     s = np.empty_like(h)
     for m_i, m in enumerate(METHODS):
         for f_i, f in enumerate(FORMULAS):
-            stream = GyrocompassStream(_gyrocompass_config(m, f, white_from_data=True), 1.0, 3600.0)
+            stream = GyrocompassStream(_gyrocompass_config(m, f), RATE_HZ, 3600.0)
             for k in range(gyro.shape[0]):
-                stream.push(gyro[k] * units.DEG_PER_H, accel[k])
+                stream.push_block(gyro[k] * units.DEG_PER_H, accel[k], int(counts[k]))
             res = stream.result()
             h[m_i, f_i], s[m_i, f_i] = math.degrees(res.heading), math.degrees(res.heading_sigma)
     return h, s

@@ -179,7 +179,7 @@ def _fmu_task(args):
     ib = slice(int(b0) + 1, int(b0 + dwell) + 1)
     lat = _lat()
     fmu_res = two_position_heading(gyro[ia].mean(0), gyro[ib].mean(0), accel[ia].mean(0), accel[ib].mean(0), lat)
-    ga, gb, fa, fb, b_true = simulate_two_position(prof, total_dwell_s, heading_deg, np.random.default_rng(int(seed)))
+    ga, gb, fa, fb, b_true = simulate_two_position(prof, total_dwell_s, heading_deg, int(seed))
     model_res = two_position_heading(ga, gb, fa, fb, lat)
     heading_a = res["platform.heading_deg"][int(dwell)]
     heading_b = res["platform.heading_deg"][int(b0 + dwell)]

@@ -101,8 +101,8 @@ def _slave(fmu_dir, name, tmp, instance="a"):
 
 @pytest.mark.parametrize("name,setting,pattern", [
     ("Gyrocompass", ("latitude_deg", 85.0), "latitude_deg = 85 is outside the usable range"),
-    ("FogImu", ("sample_rate_hz", 0.0), "sample_rate_hz = 0.0 must be > 0"),
-    ("FogImu", ("profile", "nope"), "profile = 'nope' is not one of"),
+    ("FogImu", ("sample_rate_hz", 0.0), "sample_rate_hz = 0 is outside 1e-06..1e+06"),
+    ("FogImu", ("profile", "nope"), "profile = 'nope' is not one of ideal, imu500, imu500-white, kvh1750"),
     ("Gyrocompass", ("method", "mean"), "method = 'mean' is not one of raw, okf, swakf, best"),
     ("Swakf", ("method", "kalman"), "method = 'kalman' is not one of okf, swakf"),
 ])

@@ -116,8 +116,13 @@ def test_step_failure_and_bad_spec_are_errors_naming_the_cause(fmu_dir):
     imu = {"imu": fmu_dir / "FogImu.fmu"}
     bad_input = SystemSpec(fmus=imu, parameters=[("imu", "roll_deg", "nan")], records=[("imu", "gyro_x_deg_h")],
                            step=1.0, stop=3.0)
-    with pytest.raises(CosimError, match=r"step from t = 0 s failed(.|\n)*input roll_deg = nan"):
+    with pytest.raises(CosimError, match=r"SIGABRT(.|\n)*input roll_deg = nan at initialisation is not finite"):
         run(bad_input)
+    # a doStep failure: the Gyrocompass's sample clock (100 Hz) cannot hold a 1 kHz IMU's samples
+    wrong_rate = chain_spec(fmu_dir, step=1.0, stop=5.0, imu={"sample_rate_hz": 1000.0},
+                            compass={"sample_rate_hz": 100.0})
+    with pytest.raises(CosimError, match=r"step from t = 1 s failed(.|\n)*more than sample_rate_hz = 100 allows"):
+        run(wrong_rate)
     with pytest.raises(CosimError, match="FMU 'compass' has no variable 'nosuch'"):
         run(chain_spec(fmu_dir, stop=5.0, compass={"nosuch": 1}), isolate=False)
     with pytest.raises(CosimError, match=r"step = 1.5e-10 s is not a whole number of nanoseconds"):
