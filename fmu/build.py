@@ -150,14 +150,29 @@ def _rewrite_zip(fmu: Path, replace: dict) -> None:
     tmp.replace(fmu)
 
 
-def build_fmu(name: str, output_dir, binary: str = "shim") -> Path:
-    """Build one FMU (``name`` in :data:`FMU_NAMES`) into ``output_dir``; returns its path."""
-    from pythonfmu import FmuBuilder
+BINARIES = ("native", "shim", "pythonfmu")
 
+
+def build_fmu(name: str, output_dir, binary: str = "native") -> Path:
+    """Build one FMU (``name`` in :data:`FMU_NAMES`) into ``output_dir``; returns its path.
+
+    ``binary``: ``native`` (default: the C FMU of :mod:`fogcompass.fmu.native`, no Python needed),
+    ``shim`` (the pythonfmu slave behind the fogcompass FMI shim) or ``pythonfmu`` (the stock
+    pythonfmu binary).
+    """
     if name not in SLAVES:
         raise BuildError(f"unknown FMU {name!r}; expected one of {', '.join(FMU_NAMES)}")
-    if binary not in ("shim", "pythonfmu"):
-        raise BuildError(f"binary must be 'shim' or 'pythonfmu', got {binary!r}")
+    if binary not in BINARIES:
+        raise BuildError(f"binary must be one of {', '.join(BINARIES)}, got {binary!r}")
+    if binary == "native":
+        from fogcompass.fmu.native import NativeBuildError, build_native_fmu
+
+        try:
+            return build_native_fmu(name, output_dir)
+        except NativeBuildError as exc:
+            raise BuildError(str(exc)) from None
+    from pythonfmu import FmuBuilder
+
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     module_name = SLAVES[name]
@@ -185,6 +200,6 @@ def build_fmu(name: str, output_dir, binary: str = "shim") -> Path:
     return fmu
 
 
-def build_fmus(output_dir="build/fmu", names=FMU_NAMES, binary: str = "shim") -> list:
+def build_fmus(output_dir="build/fmu", names=FMU_NAMES, binary: str = "native") -> list:
     """Build the FMUs into ``output_dir`` (default ``build/fmu``); returns their paths."""
     return [build_fmu(n, output_dir, binary=binary) for n in names]

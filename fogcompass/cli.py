@@ -842,11 +842,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("build-fmus", help="build the four FMI 2.0 co-simulation FMUs",
-                       description="Build Platform, FogImu, Swakf and Gyrocompass FMUs (pythonfmu slaves with the "
-                                   "fogcompass model code bundled in their resources) and validate them with fmpy.")
+                       description="Build Platform, FogImu, Swakf and Gyrocompass FMUs and validate them with fmpy. "
+                                   "native (default): C99 FMUs compiled with the system C compiler, no Python needed "
+                                   "to run them; shim / pythonfmu: the pythonfmu slaves with the fogcompass model code "
+                                   "bundled in their resources (the Python build; the FogImu serial/replay sources).")
     p.add_argument("-o", "--output-dir", default="build/fmu", metavar="DIR", help="output folder (default build/fmu)")
-    p.add_argument("--binary", default="shim", choices=["shim", "pythonfmu"],
-                   help="FMI binary: the fogcompass C shim compiled here (default) or pythonfmu's stock binary")
+    p.add_argument("--binary", default="native", choices=["native", "shim", "pythonfmu"],
+                   help="native C FMUs (default), the pythonfmu slaves behind the fogcompass C shim, or behind "
+                        "pythonfmu's stock binary")
     p.add_argument("--fmu", action="append", choices=["Platform", "FogImu", "Swakf", "Gyrocompass"],
                    help="build only this FMU (repeatable)")
     p.add_argument("--no-validate", action="store_true", help="skip fmpy.validation.validate_fmu")

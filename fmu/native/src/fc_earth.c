@@ -1,0 +1,38 @@
+/* fc_earth: the expressions of fogcompass.model.earth, in the same order. */
+#include "fc_earth.h"
+
+#include <math.h>
+
+#include "fc_tables.h"
+
+double fc_normal_gravity(double latitude, double height)
+{
+    double s = sin(latitude);
+    double s2 = s * s;
+    double gamma = FC_GAMMA_E * (1.0 + FC_SOMIGLIANA_K * s2) / sqrt(1.0 - FC_E2 * s2);
+    double a = FC_WGS84_A;
+    double correction = 1.0 - 2.0 / a * (1.0 + FC_WGS84_F + FC_M_RATIO - 2.0 * FC_WGS84_F * s2) * height
+                        + 3.0 * (height * height) / (a * a);
+    return gamma * correction;
+}
+
+void fc_ideal_imu(const double w_ie[3], double g, double roll, double pitch, double heading, const double rate[3],
+                  double gyro[3], double accel[3])
+{
+    double cr = cos(roll), sr = sin(roll), cp = cos(pitch), sp = sin(pitch), ch = cos(heading), sh = sin(heading);
+    double c[3][3]; /* C_b^n = Rz(heading) Ry(pitch) Rx(roll) */
+    int i;
+    c[0][0] = ch * cp;
+    c[0][1] = ch * sp * sr - sh * cr;
+    c[0][2] = ch * sp * cr + sh * sr;
+    c[1][0] = sh * cp;
+    c[1][1] = sh * sp * sr + ch * cr;
+    c[1][2] = sh * sp * cr - ch * sr;
+    c[2][0] = -sp;
+    c[2][1] = cp * sr;
+    c[2][2] = cp * cr;
+    for (i = 0; i < 3; ++i) { /* C_n^b = (C_b^n)^T */
+        gyro[i] = (c[0][i] * w_ie[0] + c[1][i] * w_ie[1] + c[2][i] * w_ie[2]) + rate[i];
+        accel[i] = c[2][i] * -g;
+    }
+}

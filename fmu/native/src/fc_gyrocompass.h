@@ -1,0 +1,86 @@
+/*
+ * fc_gyrocompass: the recursive gyrocompass of fogcompass.model.alignment_stream (GyrocompassStream)
+ * with the levelling, heading formulas and heading sigma of fogcompass.model.gyrocompass, in C.
+ *
+ * Blocks (the mean of m sensor samples) are processed as m ticks holding the mean; raw and best
+ * are recursive (O(1) memory), okf/swakf keep their gain history for at most `capacity` samples.
+ */
+#ifndef FC_GYROCOMPASS_H
+#define FC_GYROCOMPASS_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fc_kalman.h"
+#include "fc_tables.h"
+
+enum { FC_GC_RAW = 0, FC_GC_OKF = 1, FC_GC_SWAKF = 2, FC_GC_BEST = 3 };
+enum { FC_GC_ATAN2 = 0, FC_GC_ACOS = 1 };
+
+#define FC_GC_SEG_SLOTS 32
+#define FC_GC_SEGMENTS 16
+#define FC_GLS_MAX (FC_MAX_GM_AXIS + 2)
+
+/* a gyro noise prior at one sample rate: the low-frequency terms of fogcompass.model.covariance */
+typedef struct {
+    int present;
+    double white_sigma, theta, arw;       /* rad/s per sample; ARW [rad/sqrt(s)] */
+    int nlow;
+    double gm_sigma[FC_MAX_GM_AXIS], gm_t[FC_MAX_GM_AXIS];
+    double rrw_step, turn_on_sigma;
+} fc_prior;
+
+typedef struct {
+    double latitude, fs, requirement, accel_bias_sigma;
+    int method, formula;
+    int64_t settle_n, capacity; /* capacity: okf/swakf history [samples], 0 for raw/best */
+    fc_prior prior;
+    double low_a[FC_MAX_GM_AXIS], low_s2[FC_MAX_GM_AXIS];
+    int has_low;
+    int d;
+    double gls_a[FC_GLS_MAX], gls_q[FC_GLS_MAX], gls_p0[FC_GLS_MAX], gls_r;
+    fc_kf_config kf;
+    int histories;
+} fc_gc_config;
+
+typedef struct {
+    int64_t n, received, blocks, seg_l, seg_k, seg_fill, diffs;
+    double gy[8][3], sh[3], acc[4][3], mo[3][6], seg[6][FC_GC_SEG_SLOTS], part[6];
+    double qf[2][FC_MAX_GM_AXIS];
+    double P[FC_GLS_MAX][FC_GLS_MAX], M[FC_GLS_MAX][FC_GLS_MAX], N[FC_GLS_MAX][FC_GLS_MAX];
+    double y[FC_GLS_MAX], kprev[FC_GLS_MAX], x[3][FC_GLS_MAX];
+    /* okf / swakf */
+    fc_kf_state kf;
+    double pg[FC_KF_CHANNELS][FC_KF_N][FC_KF_N]; /* gain-history covariances */
+    double ftotal[3];
+    double *kf_buf;  /* n_window x 3 */
+    double *gains;   /* histories x capacity x FC_KF_N */
+    double *prefix;  /* (settle_n + 1) x 3 */
+    double *work;    /* 2 x (capacity + 1): weights and the adjoint's difference array */
+} fc_gc_stream;
+
+typedef struct {
+    double heading, heading_sigma, roll, pitch, duration_s;
+    double rate[3], rate_sigma[3];
+    int aligned, is_static;
+    double gyro_ratio, accel_ratio;
+} fc_gc_result;
+
+/* the prior of a profile's x gyro at fs (NoiseCovariance.from_gyro_noise) */
+void fc_prior_from_terms(fc_prior *prior, const fc_gyro_terms *g, double fs);
+/* 0 or -1 (the message says why: a filter window below 2 samples) */
+int fc_gc_config_init(fc_gc_config *c, double latitude, double fs, int method, int formula, double requirement,
+                      double settling_s, double swakf_window_s, double max_duration_s, const fc_prior *prior,
+                      char *why, int why_len);
+/* bytes of the heap arrays the stream needs */
+double fc_gc_heap_bytes(const fc_gc_config *c);
+/* allocation through the caller's functions; returns 0 or -1 (out of memory) */
+int fc_gc_stream_alloc(fc_gc_stream *s, const fc_gc_config *c, void *(*alloc)(void *, size_t), void *env);
+void fc_gc_stream_free(fc_gc_stream *s, void (*release)(void *, void *), void *env);
+void fc_gc_stream_reset(fc_gc_stream *s, const fc_gc_config *c);
+/* add the mean of m >= 1 samples: gyro [rad/s], accel [m/s^2] */
+void fc_gc_push_block(const fc_gc_config *c, fc_gc_stream *s, const double z[3], const double f[3], int64_t m);
+/* 0, or -1 before 4 samples */
+int fc_gc_result_get(const fc_gc_config *c, fc_gc_stream *s, fc_gc_result *r);
+
+#endif

@@ -1,0 +1,276 @@
+/* Native Gyrocompass FMU: fogcompass.fmu.gyrocompass_fmu on fc_gyrocompass. */
+#include <math.h>
+#include <string.h>
+
+#include "fc_fmi.h"
+#include "fc_gyrocompass.h"
+#include "fc_tables.h"
+#include "fc_vars.h"
+
+#define FC_PI 3.14159265358979323846
+#define FC_DEG_TO_RAD (FC_PI / 180.0)
+#define FC_RAD_TO_DEG (180.0 / FC_PI)
+#define MAX_LATITUDE_DEG 80.0
+#define SAMPLE_CLOCK_SLACK 1
+
+static const int imu_in[6] = {VR_gyro_x_deg_h, VR_gyro_y_deg_h, VR_gyro_z_deg_h,
+                              VR_accel_x_m_s2, VR_accel_y_m_s2, VR_accel_z_m_s2};
+
+typedef struct {
+    fc_gc_config cfg;
+    fc_gc_stream st;
+    int have_update;
+    double last_update;
+} gc_model;
+
+static void *host_alloc(void *env, size_t n) { return fc_alloc((fc_inst *)env, n); }
+static void host_free(void *env, void *p) { fc_free((fc_inst *)env, p); }
+
+static int method_of(const char *s)
+{
+    return strcmp(s, "okf") == 0 ? FC_GC_OKF : strcmp(s, "swakf") == 0 ? FC_GC_SWAKF
+                                             : strcmp(s, "best") == 0 ? FC_GC_BEST : FC_GC_RAW;
+}
+
+static int configure(fc_inst *in, gc_model *m)
+{
+    double lat = in->r[VR_latitude_deg] * FC_DEG_TO_RAD, lat_deg = lat * FC_RAD_TO_DEG;
+    double fs = in->r[VR_sample_rate_hz], req = in->r[VR_required_accuracy_deg];
+    const char *prof = in->s[VR_profile];
+    int method = method_of(in->s[VR_method]);
+    fc_prior prior;
+    char why[256];
+    double bytes;
+    int i;
+    if (fabs(lat_deg) > MAX_LATITUDE_DEG) {
+        fc_log(in, fmi2Error,
+               "latitude_deg = %g is outside the usable range |lat| <= %g deg: the horizontal Earth rate is only "
+               "%.3g deg/h there, too small to gyrocompass",
+               lat_deg, MAX_LATITUDE_DEG, FC_EARTH_RATE * cos(lat) / FC_DEG_PER_H);
+        return -1;
+    }
+    memset(&prior, 0, sizeof(prior));
+    if (strcmp(prof, "none") != 0) {
+        for (i = 0; i < fc_profile_count; ++i)
+            if (strcmp(fc_profiles[i].name, prof) == 0)
+                fc_prior_from_terms(&prior, &fc_profiles[i].gyro[0], fs);
+    } else if (method == FC_GC_OKF || method == FC_GC_SWAKF) {
+        fc_log(in, fmi2Error, "method = '%s' needs a noise prior to set up its filter: profile = 'none'",
+               in->s[VR_method]);
+        return -1;
+    }
+    if (fc_gc_config_init(&m->cfg, lat, fs, method, strcmp(in->s[VR_formula], "acos") == 0 ? FC_GC_ACOS : FC_GC_ATAN2,
+                          req == 0 ? 0.3 * FC_DEG / cos(lat) : req * FC_DEG_TO_RAD, in->r[VR_settling_s],
+                          in->r[VR_swakf_window_s], in->r[VR_max_duration_s], &prior, why, (int)sizeof(why)) != 0) {
+        fc_log(in, fmi2Error, "%s", why);
+        return -1;
+    }
+    bytes = fc_gc_heap_bytes(&m->cfg);
+    if (bytes > FC_MEMORY_BUDGET_BYTES) {
+        fc_log(in, fmi2Error,
+               "max_duration_s = %g s at %g Hz needs %.0f MiB for the %s history, more than the %.0f MiB budget; "
+               "shorten max_duration_s (raw and best need no history)",
+               in->r[VR_max_duration_s], fs, bytes / 1048576.0, in->s[VR_method], FC_MEMORY_BUDGET_BYTES / 1048576.0);
+        return -1;
+    }
+    if (fc_gc_stream_alloc(&m->st, &m->cfg, host_alloc, in) != 0) {
+        fc_gc_stream_free(&m->st, host_free, in);
+        fc_log(in, fmi2Error, "out of memory for the %s history of %.0f MiB", in->s[VR_method], bytes / 1048576.0);
+        return -1;
+    }
+    fc_gc_stream_reset(&m->st, &m->cfg);
+    return 0;
+}
+
+fmi2Status fc_model_exit_init(fc_inst *in)
+{
+    gc_model *m;
+    fc_model_free(in);
+    m = (gc_model *)fc_alloc(in, sizeof(gc_model));
+    if (!m) {
+        fc_log(in, fmi2Error, "out of memory");
+        return fmi2Error;
+    }
+    memset(m, 0, sizeof(*m));
+    in->model = m;
+    if (configure(in, m) != 0)
+        return fmi2Error;
+    m->have_update = 0;
+    in->r[VR_alignment_time_s] = -1.0;
+    in->iv[VR_aligned] = 0;
+    return fmi2OK;
+}
+
+fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
+{
+    gc_model *m = (gc_model *)in->model;
+    double x[6], tt, due_t;
+    int64_t mm, due;
+    char buf[64];
+    int i;
+    for (i = 0; i < 6; ++i) {
+        x[i] = in->r[imu_in[i]];
+        if (!isfinite(x[i])) {
+            in->iv[VR_status_ok] = 0;
+            in->iv[VR_aligned] = 0;
+            fc_log(in, fmi2Error, "input %s = %s at t = %g s is not finite; aligned = false", fc_vars[imu_in[i]].name,
+                   fc_fmt_value(in, imu_in[i], buf, sizeof(buf)), t);
+            return fmi2Error;
+        }
+    }
+    mm = in->iv[VR_samples_in_step];
+    if (mm <= 0)
+        return fmi2OK;
+    tt = t + h;
+    due = (int64_t)floor((tt - in->t0) * m->cfg.fs + 1e-7);
+    if (m->st.received + mm > due + SAMPLE_CLOCK_SLACK) {
+        in->iv[VR_status_ok] = 0;
+        in->iv[VR_aligned] = 0;
+        fc_log(in, fmi2Error,
+               "samples_in_step inputs add up to %lld samples by t = %g s, more than sample_rate_hz = %g allows "
+               "(%lld): set sample_rate_hz to the IMU's sample rate",
+               (long long)(m->st.received + mm), tt, m->cfg.fs, (long long)due);
+        return fmi2Error;
+    }
+    {
+        double z[3];
+        for (i = 0; i < 3; ++i)
+            z[i] = x[i] * FC_DEG_PER_H;
+        fc_gc_push_block(&m->cfg, &m->st, z, x + 3, mm);
+    }
+    due_t = in->r[VR_update_interval_s] - 1e-9 * (tt > 1.0 ? tt : 1.0);
+    if (!m->have_update || tt - m->last_update >= due_t) {
+        fc_gc_result r;
+        if (fc_gc_result_get(&m->cfg, &m->st, &r) == 0) {
+            m->have_update = 1;
+            m->last_update = tt;
+            in->r[VR_heading_deg] = r.heading * FC_RAD_TO_DEG;
+            in->r[VR_heading_sigma_deg] = r.heading_sigma * FC_RAD_TO_DEG;
+            in->r[VR_pitch_deg] = r.pitch * FC_RAD_TO_DEG;
+            in->r[VR_roll_deg] = r.roll * FC_RAD_TO_DEG;
+            in->iv[VR_aligned] = r.aligned ? 1 : 0;
+            in->iv[VR_static] = r.is_static ? 1 : 0;
+            if (r.aligned && in->r[VR_alignment_time_s] < 0)
+                in->r[VR_alignment_time_s] = tt - in->t0;
+        }
+    }
+    in->iv[VR_samples] = (int)(m->st.n > 2147483647 ? 2147483647 : m->st.n);
+    in->iv[VR_status_ok] = 1;
+    return fmi2OK;
+}
+
+void fc_model_free(fc_inst *in)
+{
+    gc_model *m = (gc_model *)in->model;
+    if (!m)
+        return;
+    fc_gc_stream_free(&m->st, host_free, in);
+    fc_free(in, m);
+    in->model = NULL;
+}
+
+/* the stream's state, field by field (fc_gyrocompass.h) */
+void fc_model_write_state(fc_inst *in, fc_writer *w)
+{
+    gc_model *m = (gc_model *)in->model;
+    fc_gc_stream *s = &m->st;
+    const fc_gc_config *c = &m->cfg;
+    int64_t used = c->capacity ? s->n : 0;
+    fc_w_i64(w, m->have_update);
+    fc_w_f64(w, m->last_update);
+    fc_w_i64(w, s->n);
+    fc_w_i64(w, s->received);
+    fc_w_i64(w, s->blocks);
+    fc_w_i64(w, s->seg_l);
+    fc_w_i64(w, s->seg_k);
+    fc_w_i64(w, s->seg_fill);
+    fc_w_i64(w, s->diffs);
+    fc_w_f64s(w, &s->gy[0][0], 8 * 3);
+    fc_w_f64s(w, s->sh, 3);
+    fc_w_f64s(w, &s->acc[0][0], 4 * 3);
+    fc_w_f64s(w, &s->mo[0][0], 3 * 6);
+    fc_w_f64s(w, &s->seg[0][0], 6 * FC_GC_SEG_SLOTS);
+    fc_w_f64s(w, s->part, 6);
+    fc_w_f64s(w, &s->qf[0][0], 2 * FC_MAX_GM_AXIS);
+    fc_w_f64s(w, &s->P[0][0], FC_GLS_MAX * FC_GLS_MAX);
+    fc_w_f64s(w, &s->M[0][0], FC_GLS_MAX * FC_GLS_MAX);
+    fc_w_f64s(w, &s->N[0][0], FC_GLS_MAX * FC_GLS_MAX);
+    fc_w_f64s(w, s->y, FC_GLS_MAX);
+    fc_w_f64s(w, s->kprev, FC_GLS_MAX);
+    fc_w_f64s(w, &s->x[0][0], 3 * FC_GLS_MAX);
+    if (c->capacity) {
+        int h;
+        fc_w_i64(w, s->kf.step);
+        fc_w_f64s(w, &s->kf.x[0][0], FC_KF_CHANNELS * FC_KF_N);
+        fc_w_f64s(w, &s->kf.P[0][0][0], FC_KF_CHANNELS * FC_KF_N * FC_KF_N);
+        fc_w_f64s(w, &s->kf.sums[0][0], FC_KF_CHANNELS * 2);
+        fc_w_f64s(w, s->kf_buf, (size_t)c->kf.n_window * 3);
+        fc_w_f64s(w, &s->pg[0][0][0], FC_KF_CHANNELS * FC_KF_N * FC_KF_N);
+        fc_w_f64s(w, s->ftotal, 3);
+        fc_w_f64s(w, s->prefix, ((size_t)c->settle_n + 1) * 3);
+        fc_w_i64(w, used);
+        for (h = 0; h < c->histories; ++h)
+            fc_w_f64s(w, s->gains + (size_t)h * (size_t)c->capacity * FC_KF_N, (size_t)used * FC_KF_N);
+    }
+}
+
+int fc_model_read_state(fc_inst *in, fc_reader *r)
+{
+    gc_model *m = (gc_model *)fc_alloc(in, sizeof(gc_model));
+    fc_gc_stream *s;
+    const fc_gc_config *c;
+    int64_t cap;
+    if (!m) {
+        fc_r_fail(r, "out of memory");
+        return -1;
+    }
+    memset(m, 0, sizeof(*m));
+    in->model = m;
+    if (configure(in, m) != 0) {
+        fc_r_fail(r, "the state's parameters do not make a gyrocompass");
+        return -1;
+    }
+    s = &m->st;
+    c = &m->cfg;
+    cap = c->capacity ? c->capacity : INT64_MAX;
+    m->have_update = (int)fc_r_i64_range(r, 0, 1, "update flag");
+    m->last_update = fc_r_f64(r);
+    s->n = fc_r_i64_range(r, 0, cap, "samples used");
+    s->received = fc_r_i64_range(r, s->n, INT64_MAX, "samples received");
+    s->blocks = fc_r_i64_range(r, 0, s->n, "blocks");
+    s->seg_l = fc_r_i64_range(r, 1, (int64_t)1 << 62, "segment length");
+    s->seg_k = fc_r_i64_range(r, 0, FC_GC_SEG_SLOTS - 1, "segments");
+    s->seg_fill = fc_r_i64_range(r, 0, s->seg_l - 1, "segment fill");
+    s->diffs = fc_r_i64_range(r, 0, s->blocks, "block differences");
+    fc_r_f64s(r, &s->gy[0][0], 8 * 3);
+    fc_r_f64s(r, s->sh, 3);
+    fc_r_f64s(r, &s->acc[0][0], 4 * 3);
+    fc_r_f64s(r, &s->mo[0][0], 3 * 6);
+    fc_r_f64s(r, &s->seg[0][0], 6 * FC_GC_SEG_SLOTS);
+    fc_r_f64s(r, s->part, 6);
+    fc_r_f64s(r, &s->qf[0][0], 2 * FC_MAX_GM_AXIS);
+    fc_r_f64s(r, &s->P[0][0], FC_GLS_MAX * FC_GLS_MAX);
+    fc_r_f64s(r, &s->M[0][0], FC_GLS_MAX * FC_GLS_MAX);
+    fc_r_f64s(r, &s->N[0][0], FC_GLS_MAX * FC_GLS_MAX);
+    fc_r_f64s(r, s->y, FC_GLS_MAX);
+    fc_r_f64s(r, s->kprev, FC_GLS_MAX);
+    fc_r_f64s(r, &s->x[0][0], 3 * FC_GLS_MAX);
+    if (c->capacity) {
+        int64_t used;
+        int h;
+        s->kf.step = fc_r_i64_range(r, 0, s->n, "filter step");
+        fc_r_f64s(r, &s->kf.x[0][0], FC_KF_CHANNELS * FC_KF_N);
+        fc_r_f64s(r, &s->kf.P[0][0][0], FC_KF_CHANNELS * FC_KF_N * FC_KF_N);
+        fc_r_f64s(r, &s->kf.sums[0][0], FC_KF_CHANNELS * 2);
+        fc_r_f64s(r, s->kf_buf, (size_t)c->kf.n_window * 3);
+        fc_r_f64s(r, &s->pg[0][0][0], FC_KF_CHANNELS * FC_KF_N * FC_KF_N);
+        fc_r_f64s(r, s->ftotal, 3);
+        fc_r_f64s(r, s->prefix, ((size_t)c->settle_n + 1) * 3);
+        used = fc_r_i64_range(r, s->n, s->n, "gain history length");
+        if (r->failed)
+            return -1;
+        for (h = 0; h < c->histories; ++h)
+            fc_r_f64s(r, s->gains + (size_t)h * (size_t)c->capacity * FC_KF_N, (size_t)used * FC_KF_N);
+    }
+    return r->failed ? -1 : 0;
+}

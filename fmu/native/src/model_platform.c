@@ -1,0 +1,123 @@
+/* Native Platform FMU: fogcompass.fmu.platform_fmu on fc_platform (see fc_fmi.h for the interface). */
+#include <math.h>
+#include <string.h>
+
+#include "fc_fmi.h"
+#include "fc_platform.h"
+#include "fc_vars.h"
+
+#define FC_DEG_TO_RAD (3.14159265358979323846 / 180.0)
+#define FC_RAD_TO_DEG (180.0 / 3.14159265358979323846)
+
+typedef struct {
+    fc_platform_config cfg;
+} platform_model;
+
+static int mode_of(const char *s)
+{
+    return strcmp(s, "turntable") == 0 ? FC_PLATFORM_TURNTABLE : strcmp(s, "sway") == 0 ? FC_PLATFORM_SWAY
+                                                                                           : FC_PLATFORM_STATIC;
+}
+
+/* the configuration from the parameters; the attitude from the values given (start values or state) */
+static void configure(fc_inst *in, platform_model *m, double roll, double pitch, double heading)
+{
+    fc_platform_config *c = &m->cfg;
+    memset(c, 0, sizeof(*c));
+    c->mode = mode_of(in->s[VR_mode]);
+    c->heading = heading;
+    c->pitch = pitch;
+    c->roll = roll;
+    c->step = in->r[VR_step_deg] * FC_DEG_TO_RAD;
+    c->dwell_s = in->r[VR_dwell_s];
+    c->slew_rate = in->r[VR_slew_rate_deg_s] * FC_DEG_TO_RAD;
+    c->positions = in->iv[VR_positions];
+    c->sway_amplitude[0] = in->r[VR_sway_roll_amplitude_deg] * FC_DEG_TO_RAD;
+    c->sway_amplitude[1] = in->r[VR_sway_pitch_amplitude_deg] * FC_DEG_TO_RAD;
+    c->sway_amplitude[2] = in->r[VR_sway_yaw_amplitude_deg] * FC_DEG_TO_RAD;
+    c->sway_period_s[0] = in->r[VR_sway_roll_period_s];
+    c->sway_period_s[1] = in->r[VR_sway_pitch_period_s];
+    c->sway_period_s[2] = in->r[VR_sway_yaw_period_s];
+}
+
+static void publish(fc_inst *in, double t)
+{
+    platform_model *m = (platform_model *)in->model;
+    double roll, pitch, heading, rate[3];
+    fc_platform_motion(&m->cfg, t - in->t0, &roll, &pitch, &heading, rate);
+    in->r[VR_roll_deg] = roll * FC_RAD_TO_DEG;
+    in->r[VR_pitch_deg] = pitch * FC_RAD_TO_DEG;
+    in->r[VR_heading_deg] = heading * FC_RAD_TO_DEG;
+    in->r[VR_rate_x_deg_s] = rate[0] * FC_RAD_TO_DEG;
+    in->r[VR_rate_y_deg_s] = rate[1] * FC_RAD_TO_DEG;
+    in->r[VR_rate_z_deg_s] = rate[2] * FC_RAD_TO_DEG;
+}
+
+fmi2Status fc_model_exit_init(fc_inst *in)
+{
+    static const int attitude[3] = {VR_roll_deg, VR_pitch_deg, VR_heading_deg};
+    platform_model *m;
+    char buf[64];
+    int i;
+    for (i = 0; i < 3; ++i)
+        if (!isfinite(in->r[attitude[i]])) {
+            fc_log(in, fmi2Error, "%s = %s is not finite", fc_vars[attitude[i]].name,
+                   fc_fmt_value(in, attitude[i], buf, sizeof(buf)));
+            return fmi2Error;
+        }
+    if (!(fabs(in->r[VR_pitch_deg]) < 90.0)) {
+        fc_log(in, fmi2Error, "pitch_deg = %g must satisfy |pitch| < 90", in->r[VR_pitch_deg]);
+        return fmi2Error;
+    }
+    fc_model_free(in);
+    m = (platform_model *)fc_alloc(in, sizeof(platform_model));
+    if (!m) {
+        fc_log(in, fmi2Error, "out of memory");
+        return fmi2Error;
+    }
+    in->model = m;
+    configure(in, m, in->r[VR_roll_deg] * FC_DEG_TO_RAD, in->r[VR_pitch_deg] * FC_DEG_TO_RAD,
+              in->r[VR_heading_deg] * FC_DEG_TO_RAD);
+    publish(in, in->t0);
+    return fmi2OK;
+}
+
+fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
+{
+    publish(in, t + h);
+    return fmi2OK;
+}
+
+void fc_model_free(fc_inst *in)
+{
+    fc_free(in, in->model);
+    in->model = NULL;
+}
+
+void fc_model_write_state(fc_inst *in, fc_writer *w)
+{
+    platform_model *m = (platform_model *)in->model;
+    fc_w_f64(w, m->cfg.roll);
+    fc_w_f64(w, m->cfg.pitch);
+    fc_w_f64(w, m->cfg.heading);
+}
+
+int fc_model_read_state(fc_inst *in, fc_reader *r)
+{
+    platform_model *m;
+    double roll = fc_r_f64(r), pitch = fc_r_f64(r), heading = fc_r_f64(r);
+    if (r->failed)
+        return -1;
+    if (!isfinite(roll) || !isfinite(heading) || !(fabs(pitch) < 3.14159265358979323846 / 2.0)) {
+        fc_r_fail(r, "the platform attitude of the state is not finite or |pitch| >= 90 deg");
+        return -1;
+    }
+    m = (platform_model *)fc_alloc(in, sizeof(platform_model));
+    if (!m) {
+        fc_r_fail(r, "out of memory");
+        return -1;
+    }
+    in->model = m;
+    configure(in, m, roll, pitch, heading);
+    return 0;
+}
