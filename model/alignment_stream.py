@@ -492,10 +492,10 @@ class GyrocompassStream:
         """The motion test of :func:`~fogcompass.model.gyrocompass.detect_motion` on the accumulators."""
         s = self._s
         seg_l = int(s["ic"][3])
-        if n < 2 * MOTION_SEGMENTS:
-            return True, 0.0, 0.0
-        k = int(s["ic"][4])
         diffs = int(s["ic"][6])
+        if n < 2 * MOTION_SEGMENTS or diffs < 2:
+            return True, 0.0, 0.0  # too short for the test (or no noise level yet)
+        k = int(s["ic"][4])
         low = self._cov_low
         allowance = 0.0
         if low.gm_sigma or low.rrw_step:

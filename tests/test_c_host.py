@@ -58,7 +58,7 @@ def _script(spec, root):
         mds[alias] = {v.name: v for v in md.modelVariables}
         unzip = Path(extract(str(path), unzipdir=str(root / alias)))
         lib = unzip / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-        lines.append(f"fmu {lib} {(unzip / 'resources').as_uri()} {alias}")
+        lines.append(f"fmu {lib} {(unzip / 'resources').as_uri()} {alias} {md.guid}")
     kinds = {"Real": "real", "Integer": "int", "Boolean": "bool", "String": "string"}
     for alias, var, value in spec.parameters:
         v = mds[alias][var]

@@ -8,7 +8,7 @@
  *
  * usage: chain_host SCRIPT
  * SCRIPT lines (FMUs listed in execution order):
- *   fmu LIB RESOURCE_URI INSTANCE_NAME
+ *   fmu LIB RESOURCE_URI INSTANCE_NAME GUID
  *   real|int|bool FMU_INDEX VR VALUE          start value / parameter, set before initialisation
  *   string FMU_INDEX VR VALUE
  *   connect SRC_INDEX SRC_VR DST_INDEX DST_VR  Real output -> Real input
@@ -31,7 +31,8 @@
 typedef struct {
     void *lib;
     fmi2Component c;
-    char name[64];
+    char name[128];
+    double step_seconds;
     fmi2InstantiateTYPE *instantiate;
     fmi2FreeInstanceTYPE *free_instance;
     fmi2SetupExperimentTYPE *setup;
@@ -113,11 +114,11 @@ int main(int argc, char **argv)
     f = fopen(argv[1], "r");
     if (!f) { perror(argv[1]); return 1; }
     while (fgets(line, sizeof line, f)) {
-        char a[512], b[512], c[128], word[32];
+        char a[512], b[512], c[128], g[128], word[32];
         int i1, i2;
         unsigned v1, v2;
         if (sscanf(line, "%31s", word) != 1 || word[0] == '#') continue;
-        if (!strcmp(word, "fmu") && sscanf(line, "fmu %511s %511s %127s", a, b, c) == 3) {
+        if (!strcmp(word, "fmu") && sscanf(line, "fmu %511s %511s %127s %127s", a, b, c, g) == 4) {
             Fmu *m = &fmus[n_fmus];
             m->lib = dlopen(a, RTLD_NOW | RTLD_LOCAL);
             if (!m->lib) { fprintf(stderr, "dlopen %s: %s\n", a, dlerror()); return 2; }
@@ -136,7 +137,7 @@ int main(int argc, char **argv)
             m->do_step = sym(m->lib, "fmi2DoStep");
             m->terminate = sym(m->lib, "fmi2Terminate");
             snprintf(m->name, sizeof m->name, "%s", c);
-            m->c = m->instantiate(m->name, fmi2CoSimulation, "", b, &cb, fmi2False, fmi2False);
+            m->c = m->instantiate(m->name, fmi2CoSimulation, g, b, &cb, fmi2False, fmi2False);
             if (!m->c) { fprintf(stderr, "fmi2Instantiate(%s) returned NULL\n", c); return 5; }
             n_fmus++;
         } else if ((!strcmp(word, "real") || !strcmp(word, "int") || !strcmp(word, "bool") || !strcmp(word, "string"))

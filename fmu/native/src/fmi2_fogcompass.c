@@ -49,13 +49,23 @@ void fc_log(fc_inst *in, fmi2Status status, const char *fmt, ...)
     const char *category = status == fmi2Error ? "logStatusError"
                          : status == fmi2Warning ? "logStatusWarning"
                          : status == fmi2Fatal ? "logStatusFatal" : "logAll";
+    char escaped[2 * sizeof(in->msg)];
+    size_t i, j;
     if (status == fmi2OK && !in->logging)
         return;
     va_start(ap, fmt);
     vsnprintf(in->msg, sizeof(in->msg), fmt, ap);
     va_end(ap);
+    /* the message goes out as the format string itself (hosts such as fmpy do not apply printf),
+       with every '%' doubled for the hosts that do */
+    for (i = 0, j = 0; in->msg[i] && j + 2 < sizeof(escaped); ++i) {
+        escaped[j++] = in->msg[i];
+        if (in->msg[i] == '%')
+            escaped[j++] = '%';
+    }
+    escaped[j] = 0;
     if (in->cb.logger)
-        in->cb.logger(in->cb.componentEnvironment, in->name, status, category, "%s", in->msg);
+        in->cb.logger(in->cb.componentEnvironment, in->name, status, category, escaped);
 }
 
 const char *fc_fmt_value(const fc_inst *in, int vr, char *buf, size_t len)
