@@ -22,10 +22,10 @@ from fogcompass.fmu.cosim import chain_spec, run_system
 HERE = Path(__file__).parent
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    d = tmp_path_factory.mktemp("chost")
-    build_fmus(d / "fmu")
+@pytest.fixture(scope="module", params=["native", "shim"])
+def built(request, tmp_path_factory):
+    d = tmp_path_factory.mktemp(f"chost_{request.param}")
+    build_fmus(d / "fmu", binary=request.param)
     cc = shutil.which("cc") or shutil.which("gcc")
     assert cc, "a C compiler is required (gcc is part of the project's machine)"
     inc = Path(fmpy.__file__).parent / "c-code"
@@ -77,8 +77,7 @@ def test_all_four_fmus_in_a_c_host_exit_0_and_match_fmpy(built, tmp_path):
     spec = _spec(d / "fmu")
     script = tmp_path / "system.txt"
     script.write_text(_script(spec, tmp_path), encoding="utf-8")
-    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}
-    proc = subprocess.run([str(exe), str(script)], capture_output=True, text=True, env=env, timeout=300)
+    proc = subprocess.run([str(exe), str(script)], capture_output=True, text=True, env={}, timeout=300)  # env -i
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert proc.stderr == ""
     results = {ln.split()[1]: float(ln.split()[2]) for ln in proc.stdout.splitlines() if ln.startswith("RESULT")}
@@ -95,8 +94,7 @@ def test_c_host_sees_fmi2error_for_a_bad_latitude(built, tmp_path):
     spec = chain_spec(d / "fmu", stop=5.0, compass={"latitude_deg": 85.0})
     script = tmp_path / "bad.txt"
     script.write_text(_script(spec, tmp_path), encoding="utf-8")
-    proc = subprocess.run([str(exe), str(script)], capture_output=True, text=True,
-                          env={"PATH": os.environ.get("PATH", "/usr/bin:/bin")}, timeout=300)
+    proc = subprocess.run([str(exe), str(script)], capture_output=True, text=True, env={}, timeout=300)
     assert proc.returncode == 3
     assert "fmus[k].exit_init(fmus[k].c) returned status 3" in proc.stderr
     assert "latitude_deg = 85 is outside the usable range" in proc.stdout

@@ -24,11 +24,11 @@ RECORDS = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("compa
     ("imu", n) for n in IMU_OUT]
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    d = tmp_path_factory.mktemp("container")
+@pytest.fixture(scope="module", params=["native", "pythonfmu"])
+def built(request, tmp_path_factory):
+    d = tmp_path_factory.mktemp(f"container_{request.param}")
     fmus = d / "fmus"
-    build_fmus(fmus, names=("Platform", "FogImu", "Gyrocompass"), binary="pythonfmu")
+    build_fmus(fmus, names=("Platform", "FogImu", "Gyrocompass"), binary=request.param)
     container = build_chain_container(fmus, d / "out" / "FogcompassChain.fmu", **CHAIN)
     return fmus, container
 
@@ -52,7 +52,8 @@ def test_container_validates_and_exposes_the_chain(built):
     for name, start in main.items():
         assert v[name].causality == "parameter" and v[name].start == start
     assert v["imu_profile"].start == "imu500" and v["compass_method"].start == "best"
-    assert md.coSimulation.needsExecutionTool  # the nested pythonfmu FMUs need a Python
+    native = "native" in str(container)
+    assert md.coSimulation.needsExecutionTool == (not native)  # nested pythonfmu FMUs need a Python
     with zipfile.ZipFile(container) as z:
         assert "Container.zip" not in z.namelist()  # fmpy's self-included archive is dropped
         conf = json.loads(z.read("resources/container.json"))

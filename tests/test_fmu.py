@@ -21,11 +21,15 @@ from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system
 DATA = Path(__file__).parent / "data"
 
 
+@pytest.fixture(scope="module", params=["native", "shim"])
+def fmu_dir(request, fmu_builds):
+    """Every test of this module runs on both builds of the one contract."""
+    return fmu_builds(request.param)
+
+
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("fmus")
-    build_fmus(d)
-    return d
+def python_fmu_dir(fmu_builds):
+    return fmu_builds("shim")
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)
@@ -273,8 +277,9 @@ def test_system_file_round_trip_and_errors(fmu_dir, tmp_path):
         run_system(bad)
 
 
-def test_fmus_run_in_a_fresh_venv_without_fogcompass(fmu_dir, tmp_path):
-    """The FMUs carry the fogcompass.model code: a venv with numpy/scipy/fmpy but no fogcompass runs them."""
+def test_fmus_run_in_a_fresh_venv_without_fogcompass(python_fmu_dir, tmp_path):
+    """The Python FMUs carry the fogcompass.model code: a venv with numpy/scipy/fmpy but no fogcompass runs them."""
+    fmu_dir = python_fmu_dir
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"

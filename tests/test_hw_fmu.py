@@ -31,7 +31,7 @@ SIGNALS = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "acce
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("hw_fmus")
-    build_fmus(d, names=["FogImu", "Gyrocompass"])
+    build_fmus(d, names=["FogImu", "Gyrocompass"], binary="shim")  # serial/replay: the Python build
     return d
 
 

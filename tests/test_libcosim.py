@@ -27,12 +27,13 @@ RECORDS = ([("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("comp
            + [("imu", n) for n in IMU_OUT])
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
+@pytest.fixture(scope="module", params=["native", "pythonfmu"])
+def fmu_dir(request, tmp_path_factory):
+    """The native FMUs and the pythonfmu slaves with pythonfmu's stock binary."""
     if LIBCOSIM_SKIP_REASON:
         pytest.skip(LIBCOSIM_SKIP_REASON)
-    d = tmp_path_factory.mktemp("fmus")
-    build_fmus(d, names=("Platform", "FogImu", "Gyrocompass"), binary="pythonfmu")
+    d = tmp_path_factory.mktemp(f"fmus_{request.param}")
+    build_fmus(d, names=("Platform", "FogImu", "Gyrocompass"), binary=request.param)
     return d
 
 
