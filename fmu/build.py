@@ -74,6 +74,12 @@ def _stage_package(dest: Path) -> Path:
     return root
 
 
+def _start_text(v) -> str:
+    from fogcompass.fmu.native import _start_text as text
+
+    return text(v)
+
+
 def _unit_name_to_type(unit: str) -> str:
     return "type_" + unit.replace("/", "_per_").replace("(", "").replace(")", "")
 
@@ -112,6 +118,8 @@ def _complete_model_description(xml_bytes: bytes, slave_cls) -> bytes:
             child.set("min", repr(float(v.min)) if v.kind == "real" else str(int(v.min)))
         if v.max is not None and v.kind in ("real", "integer"):
             child.set("max", repr(float(v.max)) if v.kind == "real" else str(int(v.max)))
+        if child.get("start") is not None:
+            child.set("start", _start_text(v))  # exact (pythonfmu prints 6 significant digits)
         if v.causality == "output":
             outputs.append(index)
             if not v.initial_exact:

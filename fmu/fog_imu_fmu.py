@@ -48,7 +48,7 @@ import numpy as np
 from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import FogcompassSlave, require
 from fogcompass.model import units
-from fogcompass.model.earth import ideal_imu
+from fogcompass.model.earth import ideal_imu_sequential
 from fogcompass.model.noise import ImuModel, get_profile, profile_names
 
 _SOURCES = ("simulated",)
@@ -184,8 +184,7 @@ class FogImu(FogcompassSlave):
         d_heading = (now[2] - prev[2] + 180.0) % 360.0 - 180.0
         att = prev[None, :] + frac[:, None] * (now - prev)[None, :]
         att[:, 2] = prev[2] + frac * d_heading
-        rad = np.radians(att)
-        truth = ideal_imu(math.radians(self.latitude_deg), rad[:, 0], rad[:, 1], rad[:, 2], rad[:, 3:6], self.height_m)
+        truth = ideal_imu_sequential(math.radians(self.latitude_deg), att, self.height_m)
         rec = self._model.generate(truth.gyro, truth.accel)
         self._generated = total
         gyro = np.zeros(3)

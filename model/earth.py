@@ -14,9 +14,15 @@ References
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
+
+try:  # numba is a declared dependency; plain Python gives the same numbers without it
+    import numba
+except ImportError:  # pragma: no cover - only where numba is missing
+    numba = None
 
 __all__ = [
     "EARTH_RATE",
@@ -27,6 +33,7 @@ __all__ = [
     "dcm_body_to_nav",
     "euler_from_dcm",
     "ideal_imu",
+    "ideal_imu_sequential",
     "IdealImu",
 ]
 
@@ -204,4 +211,71 @@ def ideal_imu(latitude, roll, pitch, heading, body_rate=(0.0, 0.0, 0.0), height=
     f_n = np.array([0.0, 0.0, -g])
     gyro = c_nb @ w_ie + _as_float_array(body_rate, "body_rate")
     accel = c_nb @ f_n
+    return IdealImu(gyro, accel)
+
+
+def _ideal_kernel(w_ie, g, att_deg, deg_to_rad, gyro, accel):  # pragma: no cover - compiled; tested via results
+    for k in range(att_deg.shape[0]):
+        r = att_deg[k, 0] * deg_to_rad
+        p = att_deg[k, 1] * deg_to_rad
+        h = att_deg[k, 2] * deg_to_rad
+        cr, sr, cp, sp, ch, sh = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(h), math.sin(h)
+        c00 = ch * cp
+        c01 = ch * sp * sr - sh * cr
+        c02 = ch * sp * cr + sh * sr
+        c10 = sh * cp
+        c11 = sh * sp * sr + ch * cr
+        c12 = sh * sp * cr - ch * sr
+        c20 = -sp
+        c21 = cp * sr
+        c22 = cp * cr
+        gyro[k, 0] = (c00 * w_ie[0] + c10 * w_ie[1] + c20 * w_ie[2]) + att_deg[k, 3] * deg_to_rad
+        gyro[k, 1] = (c01 * w_ie[0] + c11 * w_ie[1] + c21 * w_ie[2]) + att_deg[k, 4] * deg_to_rad
+        gyro[k, 2] = (c02 * w_ie[0] + c12 * w_ie[1] + c22 * w_ie[2]) + att_deg[k, 5] * deg_to_rad
+        accel[k, 0] = c20 * -g
+        accel[k, 1] = c21 * -g
+        accel[k, 2] = c22 * -g
+
+
+if numba is not None:
+    _ideal_kernel = numba.njit(cache=True, nogil=True)(_ideal_kernel)
+
+
+def ideal_imu_sequential(latitude: float, attitude_deg, height: float = 0.0) -> IdealImu:
+    """:func:`ideal_imu` sample by sample with scalar libm calls, from attitudes and rates in degrees.
+
+    The FogImu FMU's truth: the same expressions as :func:`ideal_imu`, evaluated one sample at a
+    time in the operation order of the native FogImu (``fmu/native/src/fc_earth.c``), so the two
+    builds agree to the last bit where they share a libm (numpy's vectorised trigonometry may
+    differ from libm in the last bit).
+
+    Parameters
+    ----------
+    latitude : float
+        Geodetic latitude [rad].
+    attitude_deg : array_like, shape (n, 6)
+        Roll, pitch, heading [deg] and the body rate relative to NED [deg/s] of each sample.
+    height : float
+        Ellipsoidal height [m].
+
+    Returns
+    -------
+    IdealImu
+        gyro (n, 3) [rad/s], accel (n, 3) [m/s^2].
+    """
+    att = np.ascontiguousarray(attitude_deg, dtype=float)
+    if att.ndim != 2 or att.shape[1] != 6:
+        raise ValueError(f"attitude_deg must have shape (n, 6), got {att.shape}")
+    lat = float(latitude)
+    w_ie = np.array([EARTH_RATE * math.cos(lat), EARTH_RATE * 0.0, EARTH_RATE * -math.sin(lat)])
+    s = math.sin(lat)
+    s2 = s * s
+    gamma = _GAMMA_E * (1.0 + _SOMIGLIANA_K * s2) / math.sqrt(1.0 - _E2 * s2)
+    h = float(height)
+    a = WGS84_A
+    correction = 1.0 - 2.0 / a * (1.0 + WGS84_F + _M - 2.0 * WGS84_F * s2) * h + 3.0 * (h * h) / (a * a)
+    g = gamma * correction
+    gyro = np.empty((att.shape[0], 3))
+    accel = np.empty((att.shape[0], 3))
+    _ideal_kernel(w_ie, g, att, math.pi / 180.0, gyro, accel)
     return IdealImu(gyro, accel)

@@ -21,18 +21,21 @@ White rate noise and MA(1) (paper eq. 1)
     ``sigma_e^2 (1 + theta)^2 / m``, so ``sigma_e = N sqrt(fs) / (1 + theta)``
     and the Allan curve of the generated signal shows the N that was set.
 Bias instability
-    A sum of first-order Gauss-Markov processes with correlation times
-    ``T_j`` spaced three per decade, equal variance
-    ``s^2 = B^2 ln(r) / pi`` each (r the spacing ratio).  Their summed
-    one-sided PSD ``sum 4 s^2 T_j / (1 + (2 pi f T_j)^2) ~ s^2 / (f ln r)``
-    approximates the flicker PSD of IEEE Std 952 (C.1.3), two-sided
-    ``B^2 / (2 pi f)``, i.e. one-sided ``B^2 / (pi f)``, between
-    ``1 / (2 pi T_max)`` and ``1 / (2 pi T_min)``, so
-    the Allan deviation is flat at ``0.664 B`` for tau in
-    [``flicker_tau_min_s``, ``flicker_tau_max_s``] (the ``T_j`` run from
-    ``tau_min / 1.89`` to ``tau_max / 1.89``: a Gauss-Markov process peaks in
-    Allan deviation at tau = 1.89 T).  The processes start from their
-    stationary distribution, so there is no artificial transient.
+    A sum of first-order Gauss-Markov processes whose Allan deviation is the
+    flat flicker floor ``0.664 B`` of IEEE Std 952 (C.1.3; two-sided PSD
+    ``B^2 / (2 pi f)``) over [``flicker_tau_min_s``, ``flicker_tau_max_s``].
+    The correlation times ``T_j`` are spaced three per decade from
+    ``tau_min / 1.89`` to ``tau_max / 1.89`` (a Gauss-Markov process peaks in
+    Allan deviation at tau = 1.89 T).  Equal variances ``B^2 ln(r) / pi``
+    give the flat floor only far from the ends of an infinite grid: on the
+    finite grid the floor sags to 0.75-0.8 of 0.664 B at the ends of the
+    range.  So the variances are fitted (:func:`flicker_components`) by
+    non-negative least squares to the Allan variance of the sum, from the
+    Gauss-Markov Allan variance ``s^2 (T/tau)^2 (2x - 3 + 4 e^-x - e^-2x)``,
+    ``x = tau / T`` [4]: the floor is 0.664 B within 2.5 % over the whole
+    range; the end components carry the flicker beyond it (about 3.6 times
+    the interior variance) and their neighbours drop out.  The processes start
+    from their stationary distribution, so there is no artificial transient.
 Rate random walk
     ``r_k = r_{k-1} + K sqrt(dt) n_k`` starting at 0 at power-on.
 Quantisation
@@ -55,6 +58,10 @@ References
 .. [2] Yen, Long, Ket, "An enhanced random noise suppression method for fiber
    optic gyroscopes to improve gyrocompass performance", J. Mil. Sci. Technol.
    105 (2025) 52-59, eq. 1 and Table 3.
+.. [4] N. El-Sheimy, H. Hou, X. Niu, "Analysis and modeling of inertial sensors
+   using Allan variance", IEEE Trans. Instrum. Meas. 57(1) (2008) 140-149,
+   doi:10.1109/TIM.2007.908635 (Allan variance of a first-order Gauss-Markov
+   process).
 .. [3] KVH Industries, "1750 IMU" datasheet (doc. 12-0383): gyro ARW
    <= 0.012 deg/sqrt(h), bias instability <= 0.05 deg/h (1 sigma); accelerometer
    noise <= 0.12 mg/sqrt(Hz), bias instability <= 0.05 mg.
@@ -63,11 +70,13 @@ References
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+from scipy.optimize import nnls
 
 from fogcompass.model import units
 from fogcompass.model.earth import ideal_imu
@@ -91,12 +100,15 @@ __all__ = [
     "get_profile",
     "profile_names",
     "flicker_components",
+    "gm_allan_variance",
     "simulate_static",
     "simulate_imu",
 ]
 
 _GM_PER_DECADE = 3
 _GM_ALLAN_PEAK = 1.89  # tau of the Allan-deviation peak of a Gauss-Markov process, in units of T
+#: flat Allan deviation of flicker rate noise over B, sqrt(2 ln 2 / pi) (IEEE Std 952 C.1.3)
+_FLICKER_ALLAN_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
 
 
 @dataclass(frozen=True)
@@ -370,8 +382,47 @@ class FlickerComponents(NamedTuple):
     sigma: np.ndarray
 
 
+#: smoothness penalty on the interior component variances of the flicker fit
+_FLICKER_SMOOTHING = 0.03
+#: tau points per fit of the flicker component variances
+_FLICKER_FIT_POINTS = 200
+
+
+def gm_allan_variance(sigma2, correlation_time_s, tau_s):
+    """Allan variance of a first-order Gauss-Markov process of variance ``sigma2`` [u^2].
+
+    ``sigma2 (T / tau)^2 (2 x - 3 + 4 exp(-x) - exp(-2 x))`` with ``x = tau / T`` (the
+    continuous-time form; exact for T much longer than the sample interval), [4].
+    """
+    x = np.asarray(tau_s, dtype=float) / correlation_time_s
+    return sigma2 * (4.0 * np.exp(-x) - np.exp(-2.0 * x) + 2.0 * x - 3.0) / (x * x)
+
+
+@functools.lru_cache(maxsize=64)
+def _flicker_fit(tau_min_s: float, tau_max_s: float):
+    t_lo = tau_min_s / _GM_ALLAN_PEAK
+    t_hi = tau_max_s / _GM_ALLAN_PEAK
+    decades = math.log10(t_hi / t_lo)
+    m = max(2, int(math.ceil(decades * _GM_PER_DECADE)) + 1)
+    times = np.geomspace(t_lo, t_hi, m)
+    base = math.log(times[1] / times[0]) / math.pi
+    taus = np.geomspace(tau_min_s, tau_max_s, _FLICKER_FIT_POINTS)
+    target = _FLICKER_ALLAN_FACTOR**2
+    a = np.column_stack([gm_allan_variance(1.0, t, taus) for t in times]) / target
+    rows = [np.zeros(m)] * 0
+    for i in range(1, m - 3):  # second differences of the interior variances
+        r = np.zeros(m)
+        r[i:i + 3] = (1.0, -2.0, 1.0)
+        rows.append(r * _FLICKER_SMOOTHING / base)
+    lhs = np.vstack([a] + rows) if rows else a
+    rhs = np.concatenate([np.ones(len(taus)), np.zeros(len(rows))])
+    w, _ = nnls(lhs, rhs)
+    keep = w > 1e-9 * w.max()
+    return times[keep], np.sqrt(w[keep])
+
+
 def flicker_components(bias_instability: float, tau_min_s: float, tau_max_s: float) -> FlickerComponents:
-    """Gauss-Markov processes whose sum approximates flicker rate noise.
+    """Gauss-Markov processes whose sum has the Allan deviation of flicker rate noise.
 
     Parameters
     ----------
@@ -384,17 +435,14 @@ def flicker_components(bias_instability: float, tau_min_s: float, tau_max_s: flo
     Returns
     -------
     FlickerComponents
-        Correlation times three per decade and equal standard deviations
-        ``B sqrt(ln r / pi)`` (r the spacing ratio).
+        Correlation times (three per decade from ``tau_min / 1.89`` to ``tau_max / 1.89``,
+        those the fit leaves a variance) and standard deviations ``B sqrt(w_j)``, with
+        ``w_j`` fitted by non-negative least squares (a small smoothness penalty on the
+        interior) so that the Allan deviation of the sum, :func:`gm_allan_variance`, is
+        0.664 B within 2.5 % for tau in [tau_min_s, tau_max_s] (see the module docstring).
     """
-    t_lo = tau_min_s / _GM_ALLAN_PEAK
-    t_hi = tau_max_s / _GM_ALLAN_PEAK
-    decades = math.log10(t_hi / t_lo)
-    m = max(2, int(math.ceil(decades * _GM_PER_DECADE)) + 1)
-    times = np.geomspace(t_lo, t_hi, m)
-    ratio = (t_hi / t_lo) ** (1.0 / (m - 1))
-    sigma = np.full(m, bias_instability * math.sqrt(math.log(ratio) / math.pi))
-    return FlickerComponents(times, sigma)
+    times, factors = _flicker_fit(float(tau_min_s), float(tau_max_s))
+    return FlickerComponents(times.copy(), bias_instability * factors)
 
 
 class ImuRecord(NamedTuple):

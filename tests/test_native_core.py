@@ -61,7 +61,7 @@ def test_c_deviates_equal_the_python_generator_bit_for_bit(core, seed, domain, k
 def _terms(profile: ImuProfile, max_axis: int):
     gyro = np.zeros(33)
     count = np.zeros(3, dtype=np.int32)
-    factor = np.zeros(3)
+    factor = np.zeros(3 * max_axis)
     times = np.zeros(3 * max_axis)
     for ax, g in enumerate(profile.gyro):
         gyro[11 * ax:11 * ax + 11] = (g.arw_deg_sqrt_h, g.ma1_theta, g.bias_instability_deg_h, g.rrw_deg_h_sqrt_h,
@@ -71,7 +71,7 @@ def _terms(profile: ImuProfile, max_axis: int):
         comps = flicker_components(1.0, g.flicker_tau_min_s, g.flicker_tau_max_s)
         assert len(comps.correlation_times_s) <= max_axis
         count[ax] = len(comps.correlation_times_s)
-        factor[ax] = comps.sigma[0]
+        factor[ax * max_axis:ax * max_axis + count[ax]] = comps.sigma
         times[ax * max_axis:ax * max_axis + count[ax]] = comps.correlation_times_s
     accel = np.array([[a.vrw_m_s_sqrt_h, a.bias_m_s2, a.bias_sigma_m_s2, a.scale_factor_ppm] for a in profile.accel])
     return (gyro, count, factor, times, accel.ravel(), np.array(profile.gyro_misalignment_mrad, dtype=float).ravel(),

@@ -96,13 +96,32 @@ def test_low_frequency_level_is_the_arw_that_was_set(seed):
     assert means.std() == pytest.approx(expected, rel=4 * math.sqrt(0.5 / k))
 
 
-def test_flicker_components_cover_the_range():
-    comps = noise.flicker_components(1e-6, 10.0, 1e4)
-    assert comps.correlation_times_s[0] == pytest.approx(10.0 / 1.89)
-    assert comps.correlation_times_s[-1] == pytest.approx(1e4 / 1.89)
-    assert len(comps.sigma) == 10
-    ratio = comps.correlation_times_s[1] / comps.correlation_times_s[0]
-    assert comps.sigma[0] == pytest.approx(1e-6 * math.sqrt(math.log(ratio) / math.pi))
+@pytest.mark.parametrize("tau_min,tau_max", [(10.0, 1e4), (10.0, 2000.0), (100.0, 3000.0), (1.0, 1e5), (3.0, 9.0)])
+def test_flicker_components_give_the_flat_allan_floor_over_the_range(tau_min, tau_max):
+    """Closed form: the Allan variance of the Gauss-Markov sum (El-Sheimy et al. 2008) is 0.664 B within
+    2.5 % for every tau in the range; equal variances on the same grid sag to < 0.8 at the ends."""
+    b = 1e-6
+    comps = noise.flicker_components(b, tau_min, tau_max)
+    assert comps.correlation_times_s[0] == pytest.approx(tau_min / 1.89)
+    assert comps.correlation_times_s[-1] == pytest.approx(tau_max / 1.89)
+    assert np.all(comps.sigma > 0)
+    taus = np.geomspace(tau_min, tau_max, 400)
+    adev = np.sqrt(sum(noise.gm_allan_variance(s * s, t, taus)
+                       for s, t in zip(comps.sigma, comps.correlation_times_s)))
+    floor = math.sqrt(2.0 * math.log(2.0) / math.pi) * b
+    assert np.all(np.abs(adev / floor - 1.0) < 0.025)
+    if tau_max / tau_min > 100:
+        grid = np.geomspace(tau_min / 1.89, tau_max / 1.89, int(math.ceil(math.log10(tau_max / tau_min) * 3)) + 1)
+        equal = b * math.sqrt(math.log(grid[1] / grid[0]) / math.pi)
+        sag = np.sqrt(sum(noise.gm_allan_variance(equal**2, t, taus[[0, -1]]) for t in grid)) / floor
+        assert np.all(sag < 0.8)
+
+
+def test_gm_allan_variance_peaks_at_1_89_t():
+    taus = np.geomspace(0.1, 100.0, 20001)
+    av = noise.gm_allan_variance(1.0, 1.0, taus)
+    assert taus[np.argmax(av)] == pytest.approx(1.89, rel=0.01)
+    assert math.sqrt(av.max()) == pytest.approx(0.618, abs=1e-3)  # the peak quoted in IEEE Std 952-era literature
 
 
 def test_deterministic_terms_turn_on_warmup_ramp_scale_misalignment():

@@ -18,8 +18,8 @@ void fc_test_normals(uint64_t seed, uint32_t domain, uint64_t k0, int64_t count,
         fc_rng_normals(key, domain, k0 + (uint64_t)t, s_lo, s_hi, out + t * (s_hi - s_lo));
 }
 
-/* gyro: 3 x 11 terms in the order of fc_gyro_terms; flicker_times: 3 x FC_MAX_GM_AXIS; accel: 3 x 4 */
-void fc_test_imu(const double *gyro, const int *flicker_count, const double *flicker_factor,
+/* gyro: 3 x 11 terms in the order of fc_gyro_terms; flicker factors and times: 3 x FC_MAX_GM_AXIS; accel: 3 x 4 */
+void fc_test_imu(const double *gyro, const int *flicker_count, const double *flicker_factors,
                  const double *flicker_times, const double *accel, const double *gyro_mis, const double *accel_mis,
                  double fs, uint64_t seed, int64_t n, const double *true_gyro, const double *true_accel,
                  double *gyro_out, double *accel_out)
@@ -46,9 +46,10 @@ void fc_test_imu(const double *gyro, const int *flicker_count, const double *fli
         x->warmup_time_constant_s = g[9];
         x->scale_factor_ppm = g[10];
         x->flicker_count = flicker_count[ax];
-        x->flicker_sigma_factor = flicker_factor[ax];
-        for (j = 0; j < FC_MAX_GM_AXIS; ++j)
+        for (j = 0; j < FC_MAX_GM_AXIS; ++j) {
+            x->flicker_sigma_factors[j] = flicker_factors[ax * FC_MAX_GM_AXIS + j];
             x->flicker_times_s[j] = flicker_times[ax * FC_MAX_GM_AXIS + j];
+        }
         t.accel[ax].vrw_m_s_sqrt_h = accel[4 * ax + 0];
         t.accel[ax].bias_m_s2 = accel[4 * ax + 1];
         t.accel[ax].bias_sigma_m_s2 = accel[4 * ax + 2];

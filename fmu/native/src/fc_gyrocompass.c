@@ -23,7 +23,7 @@ void fc_prior_from_terms(fc_prior *p, const fc_gyro_terms *g, double fs)
     p->arw = g->arw_deg_sqrt_h * FC_DEG_PER_SQRT_H;
     if (g->bias_instability_deg_h > 0) {
         for (j = 0; j < g->flicker_count; ++j) {
-            p->gm_sigma[j] = g->bias_instability_deg_h * FC_DEG_PER_H * g->flicker_sigma_factor;
+            p->gm_sigma[j] = g->bias_instability_deg_h * FC_DEG_PER_H * g->flicker_sigma_factors[j];
             p->gm_t[j] = g->flicker_times_s[j];
         }
         p->nlow = g->flicker_count;

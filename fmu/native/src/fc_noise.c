@@ -38,7 +38,7 @@ void fc_imu_params_init(fc_imu_params *p, const fc_imu_terms *t, double fs)
         p->gm_start[ax] = p->gm_total;
         if (x->bias_instability_deg_h > 0) {
             for (j = 0; j < x->flicker_count && p->gm_total < FC_MAX_GM; ++j) {
-                double s = x->bias_instability_deg_h * FC_DEG_PER_H * x->flicker_sigma_factor;
+                double s = x->bias_instability_deg_h * FC_DEG_PER_H * x->flicker_sigma_factors[j];
                 double a = exp(-p->dt / x->flicker_times_s[j]);
                 p->gm_a[p->gm_total] = a;
                 p->gm_b[p->gm_total] = s * sqrt(1.0 - a * a);
