@@ -1,79 +1,106 @@
-"""Real-time factor of the Platform -> FogImu -> Gyrocompass FMU chain.
+"""Real-time factor of the Platform -> FogImu -> Gyrocompass chain at the IMU rate, both binaries.
 
-10 simulated minutes of a static imu500 alignment (method best) through the
-fogcompass co-simulation master (fmpy FMU2Slave), with the IMU sampling at
-100 Hz and at 1 kHz, and -- in the same run -- the same work done by calling
-the model library directly (simulate 10 min, average over each communication
-step, align on all step means so far at every communication point).  The communication step is 1 s by default (the FogImu outputs the mean
-of the 100 or 1000 samples of each step); ``--step`` changes it.
+One sample per communication step (step = 1 / sample rate), static imu500 alignment, method best:
 
-Prints, last line: ``bench_cosim: rtf_100hz=... rtf_1khz=... model_rtf_100hz=... model_rtf_1khz=...
-step_s=... binary=...`` (rtf = simulated time / wall time).  Target: rtf_100hz >= 500.
+1. the native FMUs in the C master (``fogcompass.fmu.native.host``), 100 Hz and 1 kHz, with the
+   wall time of each FMU's doStep calls (two clock reads per call, ~40 ns, are included);
+2. the native FMUs in the fogcompass fmpy master (``fogcompass cosim``) at a 0.01 s step, with the
+   master's own share of the wall time (everything outside the FMUs' doStep calls);
+3. the Python build (pythonfmu slaves behind the fogcompass shim) in the same fmpy master at 0.01 s.
+
+Targets (issue "Native FMUs"): C master >= 10,000x real time at 100 Hz and >= 1,000x at 1 kHz;
+FogImu and Gyrocompass (best) doStep <= 1 us for one sample; fmpy master >= 200x at 0.01 s.
+
+Prints, last line: ``bench_cosim: native_rtf_100hz_c=... native_rtf_1khz_c=... native_rtf_100hz_fmpy=...
+pythonfmu_rtf_100hz_fmpy=... ratio_fmpy=... fogimu_us=... gyrocompass_us=... platform_us=...
+fmpy_master_share=... simulated_s=...`` (rtf = simulated time / wall time of the step loop).
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import os
+import subprocess
 import tempfile
-import time
 from pathlib import Path
 
-import numpy as np
+
+def _c_master(host, fmu_dir, rate, stop, tmp):
+    from fogcompass.fmu.cosim import chain_spec
+    from fogcompass.fmu.native.host import host_script
+
+    spec = chain_spec(fmu_dir, sample_rate_hz=rate, step=1.0 / rate, stop=stop, seed=1, method="best")
+    spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg")]
+    script = Path(tmp) / f"chain_{int(rate)}.txt"
+    script.write_text(host_script(spec, Path(tmp) / f"x{int(rate)}", timing=True), encoding="utf-8")
+    proc = subprocess.run([str(host), str(script)], capture_output=True, text=True, env={}, timeout=3600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"C master failed ({proc.returncode}): {proc.stderr[-2000:]}")
+    loop, steps, per = None, None, {}
+    heading = None
+    for ln in proc.stdout.splitlines():
+        w = ln.split()
+        if w[0] == "TIMING":
+            loop, steps = float(w[1]), int(w[2])
+        elif w[0] == "TIMING_FMU":
+            per[w[1]] = float(w[2])
+        elif w[0] == "RESULT" and w[1] == "compass.heading_deg":
+            heading = float(w[2])
+    return loop, steps, per, heading
 
 
-def _chain(fmu_dir, rate, step, stop):
+def _fmpy_master(fmu_dir, rate, step, stop):
     from fogcompass.fmu.cosim import chain_spec, run_system
 
-    spec = chain_spec(fmu_dir, sample_rate_hz=rate, step=step, stop=stop, seed=1)
-    t0 = time.perf_counter()
-    res = run_system(spec)
-    return time.perf_counter() - t0, res
-
-
-def _model(rate, step, stop):
-    from fogcompass.model.gyrocompass import GyrocompassConfig, alignment_curve
-    from fogcompass.model.noise import get_profile, simulate_static
-
-    prof = get_profile("imu500")
-    lat = math.radians(21.0278)
-    t0 = time.perf_counter()
-    rec = simulate_static(prof, stop, rate, lat, heading=math.radians(30.0), rng=1)
-    per = int(round(step * rate))
-    n = rec.gyro.shape[0] // per
-    gyro = rec.gyro[: n * per].reshape(n, per, 3).mean(axis=1)  # what FogImu outputs: the step means
-    accel = rec.accel[: n * per].reshape(n, per, 3).mean(axis=1)
-    cfg = GyrocompassConfig(latitude=lat, method="best", noise=prof.gyro[0], on_motion="ignore", white_from_data=True)
-    for k in range(4, n + 1):  # what the Gyrocompass FMU does: align on all samples so far, every step
-        alignment_curve(gyro[:k], accel[:k], 1.0 / step, cfg, [k * step], capacity=n)
-    return time.perf_counter() - t0
+    spec = chain_spec(fmu_dir, sample_rate_hz=rate, step=step, stop=stop, seed=1, method="best")
+    res = run_system(spec, timing=True)
+    return res.loop_seconds, res.step_seconds, float(res["compass.heading_deg"][-1])
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="2 simulated minutes instead of 10")
-    ap.add_argument("--step", type=float, default=1.0, help="communication step [s] (default 1)")
-    ap.add_argument("--binary", default="shim", choices=["shim", "pythonfmu"], help="FMU binary")
+    ap.add_argument("--quick", action="store_true", help="shorter runs (under a minute in all)")
     args = ap.parse_args(argv)
-    stop = 120.0 if args.quick else 600.0
+    c_stop = 120.0 if args.quick else 3600.0
+    fmpy_stop = 60.0 if args.quick else 600.0
+    py_stop = 10.0 if args.quick else 60.0
     from fogcompass.fmu.build import build_fmus
+    from fogcompass.fmu.native.host import compile_host
 
+    names = ("Platform", "FogImu", "Gyrocompass")
     with tempfile.TemporaryDirectory() as tmp:
-        build_fmus(tmp, names=("Platform", "FogImu", "Gyrocompass"), binary=args.binary)
-        _chain(tmp, 100.0, args.step, 10.0)  # warm-up: numba caches, imports
-        _model(100.0, args.step, 10.0)
+        nat = Path(tmp) / "native"
+        py = Path(tmp) / "shim"
+        build_fmus(nat, names=names, binary="native")
+        build_fmus(py, names=names, binary="shim")
+        host = compile_host(Path(tmp) / "host")
         out = {}
         for rate in (100.0, 1000.0):
-            wall, res = _chain(tmp, rate, args.step, stop)
-            mwall = _model(rate, args.step, stop)
-            out[rate] = (stop / wall, stop / mwall)
-            print(f"{rate:6.0f} Hz, step {args.step:g} s, {stop:g} s simulated: chain {wall:.3f} s "
-                  f"(RTF {stop / wall:.0f}), model library {mwall:.3f} s (RTF {stop / mwall:.0f}); "
-                  f"final heading {res['compass.heading_deg'][-1]:.3f} deg")
-    print(f"bench_cosim: rtf_100hz={out[100.0][0]:.1f} rtf_1khz={out[1000.0][0]:.1f} "
-          f"model_rtf_100hz={out[100.0][1]:.1f} model_rtf_1khz={out[1000.0][1]:.1f} "
-          f"step_s={args.step:g} binary={args.binary} simulated_s={stop:g}")
+            loop, steps, per, heading = _c_master(host, nat, rate, c_stop, tmp)
+            out[rate] = (c_stop / loop, {k: v / steps * 1e6 for k, v in per.items()})
+            print(f"C master, native, {rate:6.0f} Hz, one sample per step, {c_stop:g} s simulated: loop {loop:.3f} s, "
+                  f"RTF {c_stop / loop:,.0f}; doStep per sample: "
+                  + ", ".join(f"{k} {v:.3f} us" for k, v in out[rate][1].items())
+                  + f"; final heading {heading:.3f} deg")
+        _fmpy_master(nat, 100.0, 0.01, 2.0)  # warm-up (imports)
+        wall, spent, heading = _fmpy_master(nat, 100.0, 0.01, fmpy_stop)
+        share = 1.0 - sum(spent.values()) / wall
+        rtf_fmpy = fmpy_stop / wall
+        print(f"fmpy master, native, 100 Hz, step 0.01 s, {fmpy_stop:g} s simulated: loop {wall:.3f} s, RTF "
+              f"{rtf_fmpy:,.0f}; FMU doStep {sum(spent.values()):.3f} s, master's own share {share:.0%}; "
+              f"final heading {heading:.3f} deg")
+        _fmpy_master(py, 100.0, 0.01, 1.0)  # warm-up (numba caches)
+        wall_py, spent_py, heading_py = _fmpy_master(py, 100.0, 0.01, py_stop)
+        rtf_py = py_stop / wall_py
+        print(f"fmpy master, pythonfmu (shim), 100 Hz, step 0.01 s, {py_stop:g} s simulated: loop {wall_py:.3f} s, "
+              f"RTF {rtf_py:,.1f}; FMU doStep {sum(spent_py.values()):.3f} s; final heading {heading_py:.3f} deg")
+    per = out[100.0][1]
+    print(f"bench_cosim: native_rtf_100hz_c={out[100.0][0]:.0f} native_rtf_1khz_c={out[1000.0][0]:.0f} "
+          f"native_rtf_100hz_fmpy={rtf_fmpy:.1f} pythonfmu_rtf_100hz_fmpy={rtf_py:.2f} "
+          f"ratio_fmpy={rtf_fmpy / rtf_py:.1f} fogimu_us={per['imu']:.3f} gyrocompass_us={per['compass']:.3f} "
+          f"platform_us={per['platform']:.3f} fmpy_master_share={share:.2f} simulated_s={c_stop:g}")
 
 
 if __name__ == "__main__":
+    os.environ.setdefault("PYTHONHASHSEED", "0")
     main()

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -147,11 +148,17 @@ class SystemSpec:
 
 @dataclass
 class CosimResult:
-    """Recorded variables: ``time`` (n,) [s] and ``values[name]`` (n,) for name = 'alias.variable'."""
+    """Recorded variables: ``time`` (n,) [s] and ``values[name]`` (n,) for name = 'alias.variable'.
+
+    ``step_seconds``: with ``run(timing=True)``, the wall time spent in each FMU's ``fmi2DoStep``
+    calls [s] by alias, and ``loop_seconds`` the wall time of the whole step loop.
+    """
 
     time: np.ndarray
     values: dict
     logs: dict
+    step_seconds: dict = field(default_factory=dict)
+    loop_seconds: float = 0.0
 
     def __getitem__(self, name):
         return self.values[name]
@@ -279,8 +286,8 @@ class CoSimulation:
         msgs = "; ".join(m for s, _, m in self.logs.get(alias, []) if s >= 2) or "no log message"
         raise CosimError(f"{alias}: {what} at t = {t:g} s failed ({exc}); log: {msgs}") from None
 
-    def run(self) -> CosimResult:
-        """Run from start to stop; returns the recorded variables."""
+    def run(self, timing: bool = False) -> CosimResult:
+        """Run from start to stop; returns the recorded variables (and, with ``timing``, doStep wall times)."""
         from fmpy.fmi1 import FMICallException
 
         spec = self.spec
@@ -357,13 +364,22 @@ class CoSimulation:
                 fetch(alias)
             out[0] = buf[rec_idx]
             what = "doStep"
+            spent = {a: 0.0 for a in self.order}
+            clock = time.perf_counter
+            loop0 = clock()
             for k in range(n_steps):
                 t = spec.start + k * h
                 for alias in self.order:
                     push(alias)
-                    self.units[alias].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+                    if timing:
+                        c0 = clock()
+                        self.units[alias].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+                        spent[alias] += clock() - c0
+                    else:
+                        self.units[alias].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
                     fetch(alias)
                 out[k + 1] = buf[rec_idx]
+            loop_seconds = clock() - loop0
             for alias in self.order:
                 what = "terminate"
                 self.units[alias].fmu.terminate()
@@ -374,7 +390,7 @@ class CoSimulation:
         except Exception as exc:  # a set/get call with a bad value (e.g. wrong type in the system file)
             self._fail(alias, what, t, exc)
         values = {f"{a}.{v}": out[:, i] for i, (a, v) in enumerate(spec.records)}
-        return CosimResult(times, values, self.logs)
+        return CosimResult(times, values, self.logs, spent if timing else {}, loop_seconds)
 
     def close(self) -> None:
         """Free every instance and remove the extracted FMUs."""
@@ -387,10 +403,10 @@ class CoSimulation:
         shutil.rmtree(self._tmp, ignore_errors=True)
 
 
-def run_system(spec: SystemSpec) -> CosimResult:
-    """Load, run and close a system."""
+def run_system(spec: SystemSpec, timing: bool = False) -> CosimResult:
+    """Load, run and close a system (``timing``: record each FMU's doStep wall time)."""
     with CoSimulation(spec) as sim:
-        return sim.run()
+        return sim.run(timing=timing)
 
 
 CHAIN_CONNECTIONS = (

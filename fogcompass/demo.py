@@ -21,25 +21,29 @@ METHODS = ("raw", "okf", "swakf", "best")
 def _fmus_fresh(fmu_dir: Path, names) -> bool:
     import fogcompass
 
-    src = [p for p in Path(fogcompass.__file__).resolve().parent.parent.rglob("*.py")
-           if p.parent.name in ("model", "fmu", "shim")]
+    src = [p for p in Path(fogcompass.__file__).resolve().parent.parent.rglob("*")
+           if p.suffix in (".py", ".c", ".h") and p.parent.name in ("model", "fmu", "shim", "native", "src", "host")]
     newest = max((p.stat().st_mtime for p in src), default=0.0)
     return all((fmu_dir / f"{n}.fmu").is_file() and (fmu_dir / f"{n}.fmu").stat().st_mtime > newest for n in names)
 
 
 def ensure_fmus(fmu_dir: Path, names=("Platform", "FogImu", "Gyrocompass")) -> tuple:
-    """Build the FMUs unless up to date; returns (dir, binary used, note)."""
+    """Build the FMUs unless up to date; returns (dir, binary used, note).
+
+    The native FMUs (C, compiled here) are the default; without a C compiler the Python build
+    (pythonfmu's stock binary) is used instead, and the note says so.
+    """
     from fogcompass.fmu.build import build_fmus
 
     fmu_dir = Path(fmu_dir)
     if _fmus_fresh(fmu_dir, names):
         return fmu_dir, "existing", ""
     try:
-        build_fmus(fmu_dir, names=names, binary="shim")
-        return fmu_dir, "shim", ""
-    except Exception as exc:  # noqa: BLE001 - no C compiler or no shared libpython: stock binary still works here
+        build_fmus(fmu_dir, names=names, binary="native")
+        return fmu_dir, "native", ""
+    except Exception as exc:  # noqa: BLE001 - no C compiler: the Python build still runs here
         build_fmus(fmu_dir, names=names, binary="pythonfmu")
-        return fmu_dir, "pythonfmu", f"(fogcompass shim unavailable: {exc}; using pythonfmu's binary)"
+        return fmu_dir, "pythonfmu", f"(native build unavailable: {exc}; using the Python FMUs)"
 
 
 def run_demo(output_dir: Path, seed: int = 2025, heading_deg: float = 30.0, duration_s: float = 600.0,

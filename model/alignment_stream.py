@@ -358,6 +358,7 @@ class GyrocompassStream:
             "y": np.zeros(d), "kprev": np.zeros(d), "x": np.zeros((3, d)),
         }
         self._tmp = np.zeros((4, d))
+        self._cached = None  # (samples, result): no new sample used since, the same result
 
     # --- input -------------------------------------------------------------------------
     @property
@@ -513,11 +514,23 @@ class GyrocompassStream:
         return max(ratios) <= MOTION_THRESHOLD, ratios[0], ratios[1]
 
     def result(self) -> Alignment | None:
-        """Alignment from the samples so far (None before 4 samples)."""
+        """Alignment from the samples so far (None before 4 samples).
+
+        Without a new sample since the last call (okf/swakf past ``max_duration_s``) the last
+        result is returned again (it would be computed the same).
+        """
         s = self._s
         n = int(s["ic"][0])
         if n < 4:
             return None
+        if self._cached is not None and self._cached[0] == n:
+            return self._cached[1]
+        res = self._compute(n)
+        self._cached = (n, res)
+        return res
+
+    def _compute(self, n):
+        s = self._s
         cfg = self.config
         blocks = int(s["ic"][2])
         acc = s["acc"]
@@ -565,6 +578,7 @@ class GyrocompassStream:
 
     def set_state(self, state: dict) -> None:
         """Restore a state from :meth:`get_state` of a stream with the same configuration."""
+        self._cached = None
         for k, v in self._s.items():
             arr = np.asarray(state[k], dtype=v.dtype)
             if arr.shape != v.shape:

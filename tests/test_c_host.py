@@ -1,6 +1,6 @@
 """All four fogcompass FMUs in a non-Python C host (issue: FMUs that run in any FMI 2.0 host).
 
-A small C master (tests/c_host/chain_host.c, compiled here, linked only with libdl) loads
+A small C master (fmu/native/host/chain_host.c, compiled here, linked only with libdl) loads
 Platform, FogImu, Gyrocompass and Swakf through the FMI 2.0 C API, runs a static 60 s
 scenario with a clean environment (no LD_PRELOAD, PYTHONPATH or PYTHONHOME), checks every
 status, prints the heading and unloads; it must exit 0 and agree with the same system run
@@ -18,6 +18,7 @@ from fmpy import extract, read_model_description
 
 from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.cosim import chain_spec, run_system
+from fogcompass.fmu.native.host import compile_host, host_script
 
 HERE = Path(__file__).parent
 
@@ -26,13 +27,7 @@ HERE = Path(__file__).parent
 def built(request, tmp_path_factory):
     d = tmp_path_factory.mktemp(f"chost_{request.param}")
     build_fmus(d / "fmu", binary=request.param)
-    cc = shutil.which("cc") or shutil.which("gcc")
-    assert cc, "a C compiler is required (gcc is part of the project's machine)"
-    inc = Path(fmpy.__file__).parent / "c-code"
-    exe = d / "chain_host"
-    subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-I", str(inc), str(HERE / "c_host" / "chain_host.c"),
-                    "-o", str(exe), "-ldl"], check=True)
-    return d, exe
+    return d, compile_host(d)
 
 
 def _spec(fmu_dir):
@@ -49,27 +44,7 @@ def _spec(fmu_dir):
 
 
 def _script(spec, root):
-    order = list(spec.fmus)  # chain_spec lists the FMUs upstream first; 'filter' depends on imu only
-    idx = {a: i for i, a in enumerate(order)}
-    lines, mds = [], {}
-    for alias in order:
-        path = Path(spec.fmus[alias])
-        md = read_model_description(str(path))
-        mds[alias] = {v.name: v for v in md.modelVariables}
-        unzip = Path(extract(str(path), unzipdir=str(root / alias)))
-        lib = unzip / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-        lines.append(f"fmu {lib} {(unzip / 'resources').as_uri()} {alias} {md.guid}")
-    kinds = {"Real": "real", "Integer": "int", "Boolean": "bool", "String": "string"}
-    for alias, var, value in spec.parameters:
-        v = mds[alias][var]
-        lines.append(f"{kinds[v.type]} {idx[alias]} {v.valueReference} {value}")
-    for sa, sv, da, dv in spec.connections:
-        word = "iconnect" if mds[sa][sv].type == "Integer" else "connect"
-        lines.append(f"{word} {idx[sa]} {mds[sa][sv].valueReference} {idx[da]} {mds[da][dv].valueReference}")
-    for alias, var in spec.records:
-        lines.append(f"print {idx[alias]} {mds[alias][var].valueReference} {alias}.{var}")
-    lines += [f"step {spec.step!r}", f"stop {spec.stop!r}"]
-    return "\n".join(lines) + "\n"
+    return host_script(spec, root)
 
 
 def test_all_four_fmus_in_a_c_host_exit_0_and_match_fmpy(built, tmp_path):

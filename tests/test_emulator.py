@@ -43,7 +43,7 @@ def test_frames_are_the_noise_model_output_byte_for_byte():
     em.open()
     em.run(max_frames=300)
     truth = earth.ideal_imu(math.radians(45.0), math.radians(-2.0), math.radians(1.0), math.radians(40.0))
-    model = ImuModel(get_profile("kvh1750"), 1000.0, np.random.default_rng(7))
+    model = ImuModel(get_profile("kvh1750"), 1000.0, 7)
     rec = model.generate(np.tile(truth.gyro, (300, 1)), np.tile(truth.accel, (300, 1)))
     expected = [encode_frame(KVH, rec.gyro[k] / 1000.0, rec.accel[k], sequence=k, temperature=25.0) for k in range(300)]
     assert [s.frame for s in em.sent] == expected

@@ -599,3 +599,30 @@ def test_compliance_checker_reports_no_warning_and_no_error(nat, tmp_path):
         bad = [ln for ln in text.splitlines() if "[WARNING]" in ln or "[ERROR]" in ln or "[FATAL]" in ln]
         assert bad == [], bad
         assert "0 Warning(s)" in text and "0 Error(s)" in text
+
+
+def test_24_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
+    """The C master runs Platform -> FogImu -> Gyrocompass (best; okf with max_duration_s = 600) and Swakf
+    at 100 Hz, one sample per step, for 24 simulated hours: the resident set grows by less than 1 MiB
+    between hour 2 and hour 24 (raw/best are recursive; the okf history is allocated at initialisation)."""
+    from fogcompass.fmu.native.host import compile_host, host_script
+
+    host = compile_host(tmp_path / "host")
+    spec = chain_spec(nat, sample_rate_hz=100.0, step=0.01, stop=86400.0, seed=5, method="best")
+    spec.fmus["okf"] = nat / "Gyrocompass.fmu"
+    spec.parameters += [("okf", "method", "okf"), ("okf", "max_duration_s", 600.0)]
+    spec.connections += [(s, sv, "okf", dv) for s, sv, d, dv in list(spec.connections) if d == "compass"]
+    spec.fmus["filter"] = nat / "Swakf.fmu"
+    spec.connections += [("imu", f"gyro_{a}_deg_h", "filter", f"gyro_{a}_deg_h") for a in "xyz"]
+    spec.connections.append(("imu", "samples_in_step", "filter", "samples_in_step"))
+    spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("okf", "heading_deg")]
+    script = tmp_path / "soak.txt"
+    script.write_text(host_script(spec, tmp_path) + "rss 7200\nrss 86400\n", encoding="utf-8")
+    proc = subprocess.run([str(host), str(script)], capture_output=True, text=True, env={}, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rss = {float(ln.split()[1]): int(ln.split()[2]) for ln in proc.stdout.splitlines() if ln.startswith("RSS")}
+    assert set(rss) == {7200.0, 86400.0}
+    assert rss[86400.0] - rss[7200.0] < 1024, rss
+    results = {ln.split()[1]: float(ln.split()[2]) for ln in proc.stdout.splitlines() if ln.startswith("RESULT")}
+    err = (results["compass.heading_deg"] - 30.0 + 180.0) % 360.0 - 180.0
+    assert abs(err) < 4.0 * results["compass.heading_sigma_deg"]

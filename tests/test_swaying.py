@@ -151,14 +151,15 @@ def test_velocity_offset_removes_the_initial_surge_velocity():
 
 
 def test_sway_does_not_change_the_noise_error():
-    """Seeded: same noise with and without moderate sway: heading errors agree to 6 % + 0.5 arcmin per run
-    (the sway changes how body-axis noise projects onto north/east by a few per cent)."""
+    """Seeded: same noise with and without moderate sway: heading errors agree to 6 % + 2 arcmin per run
+    (the sway changes how body-axis noise projects onto north/east: over 20 seeds the difference has an
+    RMS of 0.52 arcmin against errors of 26 arcmin RMS; 2 arcmin is about 4 of its sigma)."""
     for seed in range(5):
         a, cfg = _sway_record(60.0, MODERATE, 300.0, profile="imu500", seed=seed)
         b, cfg0 = _sway_record(60.0, ((0.0, 0.0, 0.0), MODERATE[1]), 300.0, profile="imu500", seed=seed)
         ea = _wrap(inertial_alignment(a.gyro, a.accel, FS, LAT).heading - platform_motion(cfg, [300.0]).heading[0])
         eb = _wrap(inertial_alignment(b.gyro, b.accel, FS, LAT).heading - platform_motion(cfg0, [300.0]).heading[0])
-        assert abs(ea - eb) < 0.06 * abs(eb) + 0.5 * units.ARCMIN
+        assert abs(ea - eb) < 0.06 * abs(eb) + 2.0 * units.ARCMIN
 
 
 @pytest.mark.parametrize("call, message", [

@@ -21,6 +21,10 @@ typedef struct {
     fc_gc_stream st;
     int have_update;
     double last_update;
+    /* the last result and the samples it used: no new sample (okf/swakf past max_duration_s), same result */
+    int have_cached;
+    int64_t cached_n;
+    fc_gc_result cached;
 } gc_model;
 
 static void *host_alloc(void *env, size_t n) { return fc_alloc((fc_inst *)env, n); }
@@ -141,7 +145,17 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
     due_t = in->r[VR_update_interval_s] - 1e-9 * (tt > 1.0 ? tt : 1.0);
     if (!m->have_update || tt - m->last_update >= due_t) {
         fc_gc_result r;
-        if (fc_gc_result_get(&m->cfg, &m->st, &r) == 0) {
+        int ok = 0;
+        if (m->have_cached && m->cached_n == m->st.n) {
+            r = m->cached;
+            ok = 1;
+        } else if (fc_gc_result_get(&m->cfg, &m->st, &r) == 0) {
+            m->cached = r;
+            m->cached_n = m->st.n;
+            m->have_cached = 1;
+            ok = 1;
+        }
+        if (ok) {
             m->have_update = 1;
             m->last_update = tt;
             in->r[VR_heading_deg] = r.heading * FC_RAD_TO_DEG;

@@ -1,5 +1,5 @@
 /*
- * chain_host: a minimal FMI 2.0 co-simulation master in C, for the fogcompass tests.
+ * chain_host: a minimal FMI 2.0 co-simulation master in C, for the fogcompass tests and benchmarks.
  *
  * Loads every FMU binary with dlopen/dlsym (the host links only libdl: no libpython),
  * runs them Gauss-Seidel along the order given (the same order and semantics as
@@ -17,12 +17,20 @@
  *   printbool FMU_INDEX VR LABEL
  *   step H
  *   stop T
+ *   timing                                     measure the wall time of the step loop and of each
+ *                                              FMU's doStep calls (two clock reads per call, ~40 ns)
+ *   rss T                                      print "RSS T KB" (resident set size) once the
+ *                                              simulated time reaches T (repeatable)
+ * With timing it prints "TIMING loop_s N_STEPS" and "TIMING_FMU INSTANCE SECONDS" lines.
  */
+#define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
+#include <unistd.h>
 #include "fmi2FunctionTypes.h"
 
 #define MAX_FMUS 8
@@ -61,6 +69,28 @@ static Link links[MAX_ITEMS];
 static int n_links;
 static Print prints[MAX_ITEMS];
 static int n_prints;
+static int timing;
+static double rss_times[MAX_ITEMS];
+static int n_rss;
+
+static long rss_kb(void)
+{
+    long pages = 0, resident = -1;
+    FILE *f = fopen("/proc/self/statm", "r");
+    if (!f)
+        return -1;
+    if (fscanf(f, "%ld %ld", &pages, &resident) != 2)
+        resident = -1;
+    fclose(f);
+    return resident * (sysconf(_SC_PAGESIZE) / 1024);
+}
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                    fmi2String category, fmi2String message, ...)
@@ -161,6 +191,10 @@ int main(int argc, char **argv)
             h = strtod(line + 4, NULL);
         } else if (!strcmp(word, "stop")) {
             stop = strtod(line + 4, NULL);
+        } else if (!strcmp(word, "timing")) {
+            timing = 1;
+        } else if (!strcmp(word, "rss") && n_rss < MAX_ITEMS) {
+            rss_times[n_rss++] = strtod(line + 3, NULL);
         } else {
             fprintf(stderr, "bad script line: %s", line);
             return 1;
@@ -186,13 +220,29 @@ int main(int argc, char **argv)
         if (fetch(k)) return 3;
     }
     long n_steps = (long)(stop / h + 0.5);
+    double loop0 = now_s();
     for (long s = 0; s < n_steps; s++) {
         double t = s * h;
         for (int k = 0; k < n_fmus; k++) {
             if (push(k)) return 3;
-            CHECK(fmus[k].do_step(fmus[k].c, t, h, fmi2True));
+            if (timing) {
+                double t0 = now_s();
+                fmi2Status st = fmus[k].do_step(fmus[k].c, t, h, fmi2True);
+                fmus[k].step_seconds += now_s() - t0;
+                if (st != fmi2OK) { fprintf(stderr, "doStep returned status %d\n", (int)st); return 3; }
+            } else {
+                CHECK(fmus[k].do_step(fmus[k].c, t, h, fmi2True));
+            }
             if (fetch(k)) return 3;
         }
+        for (int r = 0; r < n_rss; r++)
+            if (rss_times[r] > t && rss_times[r] <= t + h + 1e-9)
+                printf("RSS %.17g %ld\n", rss_times[r], rss_kb());
+    }
+    if (timing) {
+        printf("TIMING %.9f %ld\n", now_s() - loop0, n_steps);
+        for (int k = 0; k < n_fmus; k++)
+            printf("TIMING_FMU %s %.9f\n", fmus[k].name, fmus[k].step_seconds);
     }
     for (int i = 0; i < n_prints; i++) {
         Print *p = &prints[i];
