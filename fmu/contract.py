@@ -229,3 +229,25 @@ def check_parameters(table, values: dict) -> None:
                 raise ValueError(f"{v.name} = {format_value(value)} is outside {format_value(lo)}..{format_value(hi)}")
         if v.kind == "string" and v.choices is not None and value not in v.choices:
             raise ValueError(f"{v.name} = {format_value(value)} is not one of {', '.join(v.choices)}")
+
+
+def markdown_table() -> str:
+    """The README's FMU table (parameters, inputs, outputs with their units), generated from the contract."""
+
+    def cell(table, causality):
+        items = []
+        for v in table:
+            if v.causality != causality:
+                continue
+            label = f"`{v.name}`"
+            if v.unit:
+                label += f" [{v.unit}]"
+            if v.choices:
+                label += " (" + " \\| ".join(v.choices) + ")"
+            items.append(label)
+        return ", ".join(items) or "—"
+
+    rows = ["| FMU | parameters | inputs | outputs |", "|---|---|---|---|"]
+    for name, table in CONTRACTS.items():
+        rows.append(f"| `{name}` | {cell(table, 'parameter')} | {cell(table, 'input')} | {cell(table, 'output')} |")
+    return "\n".join(rows)

@@ -1,9 +1,11 @@
 """The main demo: rapid gyrocompass start-up through the FMU chain.
 
-Builds the FMUs (into ``build/fmu``, reused while newer than the sources), runs
-Platform -> FogImu -> Gyrocompass for 10 minutes from power-on at the paper's
-test site (21.0278 deg N, imu500 profile, 100 Hz, 1 s communication step) once
-per estimator on the same IMU noise (same seed), and prints the true heading,
+Builds the native FMUs (into ``build/fmu``, reused while newer than the sources),
+runs Platform -> FogImu -> Gyrocompass for 10 minutes from power-on at the paper's
+test site (21.0278 deg N, imu500 profile, 100 Hz, one sample per 0.01 s
+communication step, so every estimator -- the paper's OKF/SWAKF included --
+filters every sensor sample) once per estimator on the same IMU noise (same
+seed), and prints the true heading,
 each estimate, its error and sigma every minute, the time to 'aligned', and
 where the plot was written.  The chain runs and the plot are the FMU part of the
 ``rapid_startup`` scenario (the quick scenario's first case is this demo's run).
@@ -27,17 +29,21 @@ def _fmus_fresh(fmu_dir: Path, names) -> bool:
     return all((fmu_dir / f"{n}.fmu").is_file() and (fmu_dir / f"{n}.fmu").stat().st_mtime > newest for n in names)
 
 
-def ensure_fmus(fmu_dir: Path, names=("Platform", "FogImu", "Gyrocompass")) -> tuple:
+def ensure_fmus(fmu_dir: Path, names=("Platform", "FogImu", "Gyrocompass"), binary: str = "native") -> tuple:
     """Build the FMUs unless up to date; returns (dir, binary used, note).
 
-    The native FMUs (C, compiled here) are the default; without a C compiler the Python build
-    (pythonfmu's stock binary) is used instead, and the note says so.
+    ``binary="native"`` (default): the C FMUs; without a C compiler the Python build (pythonfmu's
+    stock binary) is used instead and the note says so.  ``binary="shim"``: the Python build
+    behind the fogcompass shim (what the FogImu's serial/replay sources need).
     """
     from fogcompass.fmu.build import build_fmus
 
     fmu_dir = Path(fmu_dir)
     if _fmus_fresh(fmu_dir, names):
         return fmu_dir, "existing", ""
+    if binary != "native":
+        build_fmus(fmu_dir, names=names, binary=binary)
+        return fmu_dir, binary, ""
     try:
         build_fmus(fmu_dir, names=names, binary="native")
         return fmu_dir, "native", ""
@@ -58,8 +64,8 @@ def run_demo(output_dir: Path, seed: int = 2025, heading_deg: float = 30.0, dura
     output_dir = Path(output_dir)
     fmu_dir, binary, note = ensure_fmus(fmu_dir)
     print(f"fogcompass demo: FMU chain Platform -> FogImu -> Gyrocompass from {fmu_dir} ({binary} binary) {note}".rstrip())
-    print(f"  imu500 profile, {rate_hz:g} Hz samples, 1 s communication step, {duration_s / 60:g} min from power-on, "
-          f"latitude {PAPER_LATITUDE_DEG} deg, seed {seed}")
+    print(f"  imu500 profile, {rate_hz:g} Hz samples, one sample per {1.0 / rate_hz:g} s communication step, "
+          f"{duration_s / 60:g} min from power-on, latitude {PAPER_LATITUDE_DEG} deg, seed {seed}")
     (run,) = run_fmu_chains(fmu_dir, [(seed, heading_deg)], duration_s=duration_s, rate_hz=rate_hz, methods=METHODS)
     requirement = requirement_deg(PAPER_LATITUDE_DEG)
     print(f"  true heading {heading_deg:g} deg; requirement 0.3 deg * sec(lat) = {requirement:.4f} deg")
@@ -74,8 +80,8 @@ def run_demo(output_dir: Path, seed: int = 2025, heading_deg: float = 30.0, dura
     for m in METHODS:
         t = run.aligned_time_s[m]
         print(f"  {m:<6} time to 'aligned': " + ("not within the run" if math.isnan(t) else f"{t:g} s"))
-    print("  note: in the FMU chain okf/swakf filter the 1 s step means the Gyrocompass receives, not the "
-          f"{rate_hz:g} Hz samples the paper filters; 'fogcompass evaluate' runs them at the sample rate")
+    print(f"  the Gyrocompass runs on the sensor's sample clock: okf/swakf filter every {rate_hz:g} Hz sample, as the "
+          "paper does; 'fogcompass evaluate' gives the statistics over many runs")
     path = plot_chain_errors([run], output_dir / "rapid_startup.png", PAPER_LATITUDE_DEG)
     print(f"  plot: {path}")
     return 0

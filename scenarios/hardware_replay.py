@@ -94,7 +94,7 @@ def run(ctx) -> ScenarioResult:
     step = 360.0 / n_pos
     duration = 60.0 if ctx.quick else 180.0
     method = "best"
-    fmu_dir = ctx.fmus()
+    fmu_dir = ctx.fmus(python=True)  # the replay source needs the Python build
     tasks = [(str(fmu_dir), str(ctx.out_dir), k, k * step, 1000 * (ctx.seed + 1) + k, duration, method)
              for k in range(n_pos)]
     rows = ctx.map(_position_task, tasks, label="positions")

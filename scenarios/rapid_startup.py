@@ -13,8 +13,9 @@ Three parts, all on the ``imu500`` profile at the paper's test site (21.0278 deg
 (b) **Heading error against time** after power-on (1..10 min) by the truth-referenced Monte
     Carlo of :func:`fogcompass.model.evaluation.run_monte_carlo` (true headings x seeds), every
     method against the GLS bound; time for the RMS (and p95) error to reach 0.3 deg * sec(lat).
-(c) **FMU chain** Platform -> FogImu -> Gyrocompass for 10 min per method (1 s communication
-    step): heading, error, reported sigma, time to 'aligned'.  :func:`run_fmu_chains` and
+(c) **FMU chain** Platform -> FogImu -> Gyrocompass for 10 min per method, one sample per
+    communication step (0.01 s: the paper's 100 Hz filters inside the chain): heading, error,
+    reported sigma, time to 'aligned'.  :func:`run_fmu_chains` and
     :func:`plot_chain_errors` are also what ``fogcompass demo`` runs.
 """
 
@@ -50,7 +51,8 @@ MC_DURATIONS_S = tuple(60.0 * k for k in range(1, 11))
 MC_HEADINGS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 MC_HEADINGS_QUICK_DEG = (0.0, 90.0, 180.0, 270.0)
 CHAIN_DURATION_S = 600.0
-CHAIN_STEP_S = 1.0
+#: one IMU sample per communication step: the estimators see every sample
+CHAIN_STEP_S = 1.0 / 100.0
 DEMO_SEED = 2025
 DEMO_HEADING_DEG = 30.0
 
@@ -107,7 +109,7 @@ def _chain_task(args):
 
     fmu_dir, seed, heading_deg, duration_s, rate_hz, profile, method = args
     spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=PAPER_LATITUDE_DEG, profile=profile, seed=seed,
-                      sample_rate_hz=rate_hz, method=method, step=CHAIN_STEP_S, stop=duration_s)
+                      sample_rate_hz=rate_hz, method=method, step=1.0 / rate_hz, stop=duration_s)
     res = run_system(spec)
     t_al = float(res["compass.alignment_time_s"][-1])
     return (np.asarray(res.time), np.asarray(res["compass.heading_deg"]), np.asarray(res["compass.heading_sigma_deg"]),
@@ -119,9 +121,9 @@ def run_fmu_chains(fmu_dir, cases, duration_s: float = CHAIN_DURATION_S, rate_hz
     """Run the FMU chain for every ``(seed, true_heading_deg)`` case and every method.
 
     Each run is Platform (static at the heading) -> FogImu (``profile``, ``seed``, ``rate_hz``)
-    -> Gyrocompass (``method``, atan2, noise prior = the profile) at the paper's latitude, 1 s
-    communication step, ``duration_s`` from power-on.  The Gyrocompass receives FogImu's 1 s
-    step MEANS, so its okf/swakf filter those means (at 1 Hz), not the ``rate_hz`` samples.
+    -> Gyrocompass (``method``, atan2, noise prior = the profile) at the paper's latitude, one
+    sample per communication step (``1 / rate_hz``), ``duration_s`` from power-on: the
+    Gyrocompass's estimators -- the paper's OKF/SWAKF included -- run on every sensor sample.
 
     Parameters
     ----------
@@ -164,6 +166,7 @@ def plot_chain_errors(runs, path, latitude_deg: float = PAPER_LATITUDE_DEG) -> P
     else:
         fig, axes = P.new_figure(2, 2, figsize=(11, 7.5), sharex=True, sharey=True)
         panels = [(ax, (m,)) for ax, m in zip(axes.ravel(), methods)]
+    run0_rate = runs[0].rate_hz
     for ax, ms in panels:
         for r_i, run in enumerate(runs):
             valid = run.times_s >= 5.0  # the first estimate needs 4 samples
@@ -182,7 +185,7 @@ def plot_chain_errors(runs, path, latitude_deg: float = PAPER_LATITUDE_DEG) -> P
         ax.set_ylabel("heading error [arcmin] (band: ±1σ reported)")
         ax.legend(fontsize=8, loc="upper right")
         if not single:
-            ax.set_title(f"{ms[0]} (Gyrocompass on 1 s step means)", fontsize=10)
+            ax.set_title(f"{ms[0]} (Gyrocompass on every {run0_rate:g} Hz sample)", fontsize=10)
     for ax, _ in panels[-2:] if not single else panels:
         ax.set_xlabel("time after power-on [min]")
     run0 = runs[0]
@@ -618,12 +621,12 @@ def _report(f6, mc, chains, chain_info, paper, quick) -> str:
     lines.append("## (c) FMU chain Platform → FogImu → Gyrocompass\n")
     lines.append(
         f"How obtained: `fogcompass.fmu.cosim.chain_spec` + `run_system` (fmpy), FMUs from `{chain_info['fmu_dir']}`, "
-        f"{len(chains)} case(s) (FogImu seed, true heading), {PROFILE}, {RATE_HZ:g} Hz samples, 1 s communication "
-        f"step, {CHAIN_DURATION_S / 60:g} min from power-on, one run per method on the same FogImu seed. "
-        f"**The chain's Gyrocompass receives FogImu's 1 s step means**, so its okf/swakf filter those 1 Hz means (AR "
-        f"model and R from the data's white level, `white_from_data=True`), not the 100 Hz samples the paper "
-        f"filters; raw and best use the same information as at 100 Hz (the mean of the means is the mean). "
-        f"`fogcompass demo` runs the first case ({DEMO_SEED} + 1000·seed, {DEMO_HEADING_DEG:g}°) with the same code.\n")
+        f"{len(chains)} case(s) (FogImu seed, true heading), {PROFILE}, {RATE_HZ:g} Hz samples, one sample per "
+        f"communication step ({1.0 / RATE_HZ:g} s), {CHAIN_DURATION_S / 60:g} min from power-on, one run per method on "
+        f"the same FogImu seed. The Gyrocompass runs on the sensor's sample clock, so every estimator -- the paper's "
+        f"OKF and SWAKF included -- filters the 100 Hz samples, exactly as `fogcompass align` does on the same "
+        f"samples. `fogcompass demo` runs the first case ({DEMO_SEED} + 1000·seed, {DEMO_HEADING_DEG:g}°) with the "
+        f"same code.\n")
     rows = []
     for run in chains:
         for m in run.methods:
@@ -718,7 +721,7 @@ def run(ctx) -> ScenarioResult:
         "fig6": f6,
         "heading_vs_time": mc,
         "fmu_chain": {"duration_s": CHAIN_DURATION_S, "step_s": CHAIN_STEP_S,
-                      "note": "the Gyrocompass FMU receives 1 s step means; okf/swakf there filter the means",
+                      "note": "one sample per step: the Gyrocompass FMU's estimators run on every 100 Hz sample",
                       "cases": chain_results},
         "paper": {"fig6_bias_of_mean": paper["fig6_bias_of_mean"],
                   "manufacturer_reference": paper["manufacturer_reference"]},

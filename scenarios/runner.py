@@ -81,6 +81,7 @@ class Context:
     dask_address: str | None = None
     paper: dict = field(default_factory=load_paper_results)
     _fmu_dir: Path | None = None
+    _python_fmu_dir: Path | None = None
 
     def n_seeds(self, full: int, quick: int) -> int:
         """Seeds to use: ``--seeds`` if given, else ``quick`` or ``full``."""
@@ -126,12 +127,18 @@ class Context:
                 progress.update()
         return out
 
-    def fmus(self) -> Path:
-        """The FMUs, built once per run into ``out_dir/fmu`` (reused if up to date)."""
-        if self._fmu_dir is None:
-            from fogcompass.demo import ensure_fmus
+    def fmus(self, python: bool = False) -> Path:
+        """The FMUs, built once per run into ``out_dir/fmu`` (reused if up to date): the native build, or
+        with ``python`` the Python build (``out_dir/fmu-python``; the FogImu's serial/replay sources)."""
+        from fogcompass.demo import ensure_fmus
 
-            self._fmu_dir, _, _ = ensure_fmus(self.out_dir / "fmu", names=("Platform", "FogImu", "Swakf", "Gyrocompass"))
+        names = ("Platform", "FogImu", "Swakf", "Gyrocompass")
+        if python:
+            if self._python_fmu_dir is None:
+                self._python_fmu_dir, _, _ = ensure_fmus(self.out_dir / "fmu-python", names=names, binary="shim")
+            return self._python_fmu_dir
+        if self._fmu_dir is None:
+            self._fmu_dir, _, _ = ensure_fmus(self.out_dir / "fmu", names=names)
         return self._fmu_dir
 
 

@@ -337,7 +337,7 @@ def _plot_fig7(err0, fmu_err, fmu_pos, paper, req_arcmin, path) -> Path:
             ax.plot(pos, e, "-o", color=c, ms=3.5, lw=1.2, label=f"{m} (model level, 100 Hz)")
             fe = fmu_err[m_i, f_i] / units.ARCMIN
             ax.plot(STEP_DEG * np.asarray(fmu_pos), fe, "o", mfc="none", mec=c, ms=9, mew=1.4,
-                    label=f"{m} (FMU chain, 1 s means)")
+                    label=f"{m} (FMU chain, 1 s step means)")
             notes.append(f"{m} {np.abs(e[1:]).max():.1f}′ (FMU {np.abs(fe[1:]).max():.1f}′)")
         ax.axhspan(-req_arcmin, req_arcmin, color="k", alpha=0.07, label=f"manufacturer ±{req_arcmin:.2f}′")
         for m, key in PAPER_KEYS.items():
@@ -710,8 +710,9 @@ def _report(results, stats, bound, paper, req, n_seeds, quick) -> str:
         f"Platform (static at the position's heading) → FogImu ({PROFILE}, {RATE_HZ:g} Hz, seed = that position's "
         f"seed of sweep seed 0) → one Gyrocompass FMU per method and formula, {WINDOW_S:g} s, 1 s communication step, "
         f"each position a separate power-on; positions {', '.join(f'{STEP_DEG * k:g}' for k in fm['positions'])}°. "
-        f"The Gyrocompass FMU works on FogImu's 1 s step MEANS (it runs at 1 Hz, white level and theta from the data: "
-        f"`white_from_data=True`). Two model-level comparisons on the same noise:\n")
+        f"Each 1 s step brings the Gyrocompass FMU FogImu's step MEAN of 100 samples and their count; it runs on the "
+        f"sensor's 100 Hz sample clock, processing the step as 100 ticks holding the mean (FMI 2.0 carries one value "
+        f"per step). Two model-level comparisons on the same noise:\n")
     rows = []
     for m in METHODS:
         rows.append([f"`{m}`", f"{fm['vs_replica_max_abs_heading_diff_arcmin'][m]:.1e}",
@@ -722,15 +723,15 @@ def _report(results, stats, bound, paper, req, n_seeds, quick) -> str:
                                "model at 100 Hz: max |Δψ| atan2 / acos [′]", "FMU max error atan2 / acos [′]"], rows))
     L.append("")
     L.append(
-        "- *Replica on 1 s means*: the FogImu step means recomputed from the same `ImuModel`, seed and 100-sample "
-        "blocks, fed to `GyrocompassStream` with the FMU's configuration — the same code path, so the FMU numbers are "
-        "reproduced exactly (differences at the rounding level) for every method.")
+        "- *Replica on 1 s means*: the FogImu step means and counts recomputed from the same `ImuModel`, seed and "
+        "100-sample blocks, fed to `GyrocompassStream.push_block` with the FMU's configuration — the same code path, "
+        "so the FMU numbers are reproduced (differences at the rounding level) for every method.")
     L.append(
-        "- *Model at 100 Hz* (the statistics sweep): `raw` agrees to rounding (the mean of the 1 s means is the mean of "
-        "the samples); `best` differs slightly (the FMU's GLS runs on 1 Hz means with the white level estimated from "
-        "the first 120 means instead of the profile's); `okf`/`swakf` differ because the FMU filters 1 Hz means (AR "
-        "model, gain and the 10-sample Sage window at 1 Hz) instead of the 100 Hz samples. With acos every difference "
-        "is amplified by 1/|sin ψ| near 0° and 180°.")
+        "- *Model at 100 Hz* (the statistics sweep): `raw` agrees to rounding (the mean of the held means is the mean "
+        "of the samples); `best` differs slightly (its GLS weighs the held ticks, not the samples within a step); "
+        "`okf`/`swakf` differ more: at the 100 Hz sample clock they filter the held step means, not the samples (the "
+        "SWAKF's Sage window sees no scatter within a step). A 0.01 s step gives every estimator the samples "
+        "(`rapid_startup`, `fogcompass demo`). With acos every difference is amplified by 1/|sin ψ| near 0° and 180°.")
     if len(fm["positions"]) < POSITIONS:
         L.append(f"- Quick run: {len(fm['positions'])} of the 36 positions through the FMU chain; the FMU max error "
                  f"is over those positions only.")

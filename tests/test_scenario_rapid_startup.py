@@ -82,7 +82,7 @@ def test_report_puts_the_papers_numbers_beside_ours(quick):
     out, result = quick
     report = (out / "report.md").read_text()
     for text in ("0.0795", "19.29", "SWAKF 3 min; manufacturer 10 min", "GLS bound", "0.8523 deg/h/√Hz",
-                 "1 s step means", "(b) Heading error", "(c) FMU chain"):
+                 "one sample per communication step", "(b) Heading error", "(c) FMU chain"):
         assert text in report, text
     assert not re.search(r"\bnan\b", report, flags=re.IGNORECASE)
     lines = report.splitlines()
