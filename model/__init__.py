@@ -25,12 +25,16 @@ Units
     RRW deg/h/sqrt(h)).  Conversions use the named constants of
     :mod:`fogcompass.model.units`, once, at the edge; never inside an algorithm.
 Randomness
-    A :class:`numpy.random.Generator` is passed in or built from an explicit seed;
-    there is no global random state anywhere.
+    An explicit seed or a :class:`numpy.random.Generator` is passed in; there is no
+    global random state anywhere.  The IMU noise draws from the counter-based
+    generator of :mod:`fogcompass.model.rng` (an integer seed, or one seed drawn
+    from a Generator), which the native FMUs share, so a seed gives the same
+    samples in the model and in both FMU builds.
 
 Modules
 -------
 units        named unit-conversion constants
+rng          counter-based random numbers (Philox4x64-10, ziggurat normals) shared with the native FMUs
 earth        Earth rate, normal gravity, attitude matrices, ideal IMU readings
 noise        per-axis FOG noise model, 3-axis IMU model, named profiles
 identify     ACF/PACF, Table 1 model choice, MA(1) theta (eq. 3), AR(inf) (eq. 2)
@@ -40,6 +44,7 @@ kalman_weights  the filters as linear estimators: gains and sample weights
 covariance   covariance of the FOG noise model, quadratic forms w'Cw
 gls          the `best` estimator: GLS of a constant in the modelled noise
 gyrocompass  levelling, eq. 9 and atan2 headings, estimators, sigma, 'aligned'
+alignment_stream  the gyrocompass updated sample by sample (or block by block) in bounded memory
 evaluation   truth-referenced Monte Carlo against the GLS bound
 parallel     single-threaded worker processes for Monte Carlo work
 platform     platform motion: static, turntable, sway
