@@ -101,6 +101,7 @@ __all__ = [
     "profile_names",
     "flicker_components",
     "gm_allan_variance",
+    "allan_variance_of",
     "simulate_static",
     "simulate_imu",
 ]
@@ -280,8 +281,8 @@ def _same3(item):
 #: 0.8523 deg/sqrt(h); read as the Allan deviation at tau = 1 s in deg/h, i.e.
 #: a noise density of 0.8523 deg/h/sqrt(Hz) = 0.8523/60 = 0.014205 deg/sqrt(h).
 #: The profile uses the second reading because (a) the paper puts the Allan
-#: minimum near 20 min: with N = 0.0142 deg/sqrt(h) and B = 0.0781 deg/h the
-#: white and flicker lines cross at tau ~ 270 s, with the literal reading only
+#: minimum near 20 min: with N = 0.0142 deg/sqrt(h) and B = 0.0576 deg/h the
+#: white and flicker lines cross at tau ~ 500 s, with the literal reading only
 #: at ~1e6 s; (b) its measured raw 3-min azimuth errors (max 56.3 arcmin over
 #: 36 positions) match sigma ~ 16 arcmin of the second reading, against ~16 deg
 #: of the literal one; (c) a navigation-grade FOG (TRS500 class) has ARW of
@@ -289,14 +290,21 @@ def _same3(item):
 IMU500_ARW_LITERAL_DEG_SQRT_H = 0.8523
 IMU500_ARW_DEG_SQRT_H = 0.8523 / 60.0
 IMU500_THETA = 0.0576
-IMU500_BIAS_INSTABILITY_DEG_H = 0.0781
+#: The paper's raw bias instability, 0.0781 deg/h, is an Allan read-off (the curve's
+#: minimum / 0.664).  The imu500 curve is a bowl -- white noise and rate random walk
+#: overlap the flicker floor near the minimum -- so the read-off exceeds the flicker
+#: coefficient: B = 0.0781 itself would read 0.0944 deg/h.  The model coefficient
+#: 0.0576 deg/h is the one whose curve reads the paper's 0.0781 deg/h; its minimum then
+#: lies at 20 min, where the paper puts it (closed form: ``tests/test_noise.py``).
+IMU500_BIAS_INSTABILITY_READOFF_DEG_H = 0.0781
+IMU500_BIAS_INSTABILITY_DEG_H = 0.0576
 #: Not given by the paper: chosen so the Allan minimum falls at 20 min as the
 #: paper states (tau_min = sqrt(3) N / K with N = 0.8523 deg/h*sqrt(s)).
 IMU500_RRW_DEG_H_SQRT_H = math.sqrt(3.0) * 0.8523 / 1200.0 * 60.0
 #: Not given by the paper: the flat (bias-instability) part of the Allan curve is
 #: taken to run from 10 s to 2000 s, ending near the paper's 20-min minimum.  With
 #: it the GLS heading bound at 21 deg N falls below the manufacturer's 19.29 arcmin
-#: after about 9 min of static data, consistent with the SINS500K's 10-min spec.
+#: after about 6 min of static data (340 s), within the SINS500K's 10-min spec.
 IMU500_FLICKER_TAU_MAX_S = 2000.0
 #: Not given by the paper: a navigation-grade accelerometer, 50 ug/sqrt(Hz).
 IMU500_ACCEL_VRW_M_S_SQRT_H = 50.0 * units.MICRO_G * 60.0
@@ -315,9 +323,9 @@ PROFILES = {
         name="imu500",
         description=(
             "Optolink IMU500 as identified in the paper: Table 3 input row (ARW read as "
-            "0.8523 deg/h/sqrt(Hz) = 0.0142 deg/sqrt(h), bias instability 0.0781 deg/h), "
-            "MA(1) theta = 0.0576 (Table 2); flicker flat 10..2000 s and RRW chosen for the "
-            "20-min Allan minimum; "
+            "0.8523 deg/h/sqrt(Hz) = 0.0142 deg/sqrt(h); bias instability coefficient 0.0576 deg/h, "
+            "whose Allan curve reads the table's 0.0781 deg/h), MA(1) theta = 0.0576 (Table 2); "
+            "flicker flat 10..2000 s and RRW chosen for the 20-min Allan minimum; "
             "sample rate 100 Hz and accelerometers (50 ug/sqrt(Hz)) assumed."
         ),
         gyro=_same3(_IMU500_GYRO),
@@ -396,6 +404,25 @@ def gm_allan_variance(sigma2, correlation_time_s, tau_s):
     """
     x = np.asarray(tau_s, dtype=float) / correlation_time_s
     return sigma2 * (4.0 * np.exp(-x) - np.exp(-2.0 * x) + 2.0 * x - 3.0) / (x * x)
+
+
+def allan_variance_of(gyro: GyroNoise, tau_s):
+    """Closed-form Allan variance [(rad/s)^2] of one axis' white, flicker and rate-random-walk terms.
+
+    ``N^2 / tau`` (white noise at its Allan level) plus the Gauss-Markov sum of the flicker
+    (:func:`gm_allan_variance`) plus ``K^2 tau / 3`` (IEEE Std 952 C.1); quantisation, ramp and
+    the deterministic terms are left out.
+    """
+    tau = np.asarray(tau_s, dtype=float)
+    n = gyro.arw_deg_sqrt_h * units.DEG_PER_SQRT_H
+    k = gyro.rrw_deg_h_sqrt_h * units.DEG_PER_H_PER_SQRT_H
+    total = n * n / tau + k * k * tau / 3.0
+    if gyro.bias_instability_deg_h > 0:
+        comps = flicker_components(gyro.bias_instability_deg_h * units.DEG_PER_H, gyro.flicker_tau_min_s,
+                                   gyro.flicker_tau_max_s)
+        for s, t in zip(comps.sigma, comps.correlation_times_s):
+            total = total + gm_allan_variance(s * s, t, tau)
+    return total
 
 
 @functools.lru_cache(maxsize=64)

@@ -443,7 +443,7 @@ def _report(stats, paper, hstats, bound, white, fmu, setup, headings, runs) -> s
         "(the minimum of a noisy curve is biased low, and here the white, flicker and RRW terms overlap near the "
         "minimum). The stricter flat-region rule of `read_noise_terms` (local slope within ±0.15 over two octaves) "
         f"finds a bias-instability region in {raw['bias_instability_deg_h']['found']} of "
-        f"{raw['bias_instability_deg_h']['of']} raw records: with N = 0.0142 deg/√h, B = 0.0781 deg/h and the RRW "
+        f"{raw['bias_instability_deg_h']['of']} raw records: with N = 0.0142 deg/√h, B = 0.0576 deg/h and the RRW "
         "chosen for a 20-min minimum, the imu500 curve has a bowl rather than a flat floor. "
         + "Under reading 1 the "
         "paper's input ARW would be 60× ours, a noise class (16° azimuth error after 3 min) the paper's own "
@@ -516,8 +516,9 @@ def _report(stats, paper, hstats, bound, white, fmu, setup, headings, runs) -> s
         "## Findings",
         "",
         f"- The raw read-offs reproduce the paper's input row under reading 2 (σ(1 s) {raw['adev_1s_deg_h']['mean']:.3f} "
-        f"vs 0.8523 deg/h; B = σ_min/0.664 {_fmt(raw['b_from_min_deg_h']['mean'])} vs 0.0781 deg/h) — by construction, since "
-        "the profile was set from that row.",
+        f"vs 0.8523 deg/h; B = σ_min/0.664 {_fmt(raw['b_from_min_deg_h']['mean'])} vs 0.0781 deg/h) — by construction: the "
+        "profile's coefficients were chosen so that its Allan curve reads that row (its flicker coefficient 0.0576 deg/h "
+        "reads 0.0781 deg/h at the 20-min minimum, where white noise and RRW overlap the floor).",
         f"- The filtered read-offs fall by about the paper's percentages at short τ (σ(1 s) −"
         f"{100 * (1 - stats['okf']['adev_1s_deg_h']['mean'] / raw['adev_1s_deg_h']['mean']):.1f} % OKF, −"
         f"{100 * (1 - stats['swakf']['adev_1s_deg_h']['mean'] / raw['adev_1s_deg_h']['mean']):.1f} % SWAKF, paper 98.9 % and "

@@ -33,7 +33,20 @@ def test_profiles_exist_and_imu500_uses_the_stated_arw_reading():
     p = noise.get_profile("imu500")
     assert p.gyro[0].arw_deg_sqrt_h == pytest.approx(0.8523 / 60.0)
     assert p.gyro[0].ma1_theta == 0.0576
-    assert p.gyro[0].bias_instability_deg_h == 0.0781
+    assert p.gyro[0].bias_instability_deg_h == 0.0576
+
+
+def test_imu500_allan_curve_reads_the_papers_bias_instability_with_the_minimum_at_20_min():
+    """Closed form (white + Gauss-Markov flicker + RRW): the minimum of the imu500 Allan curve over 0.664 is the
+    paper's raw 0.0781 deg/h (Table 3) and lies at 20 min; the coefficient 0.0781 itself would read 0.0944."""
+    g = noise.get_profile("imu500").gyro[0]
+    taus = np.geomspace(1.0, 2e4, 4000)
+    adev = np.sqrt(noise.allan_variance_of(g, taus))
+    k = int(np.argmin(adev))
+    assert adev[k] / 0.6643 / units.DEG_PER_H == pytest.approx(0.0781, rel=0.005)
+    assert taus[k] == pytest.approx(1200.0, rel=0.05)
+    literal = np.sqrt(noise.allan_variance_of(dataclasses.replace(g, bias_instability_deg_h=0.0781), taus))
+    assert literal.min() / 0.6643 / units.DEG_PER_H == pytest.approx(0.0944, rel=0.005)
     with pytest.raises(ValueError, match="profile must be one of .*'nope'"):
         noise.get_profile("nope")
 
