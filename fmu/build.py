@@ -24,15 +24,13 @@
 from __future__ import annotations
 
 import importlib
-import io
 import shutil
 import tempfile
-import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
 import fogcompass
-from fogcompass.fmu.contract import UNITS
+from fogcompass.fmu.model_description import complete
 
 __all__ = ["FMU_NAMES", "build_fmus", "build_fmu", "BuildError"]
 
@@ -72,74 +70,6 @@ def _stage_package(dest: Path) -> Path:
     for f in sorted((hw_dir / "profiles").glob("*.toml")):
         shutil.copy2(f, root / "hw" / "profiles" / f.name)
     return root
-
-
-def _start_text(v) -> str:
-    from fogcompass.fmu.native import _start_text as text
-
-    return text(v)
-
-
-def _unit_name_to_type(unit: str) -> str:
-    return "type_" + unit.replace("/", "_per_").replace("(", "").replace(")", "")
-
-
-def _complete_model_description(xml_bytes: bytes, slave_cls) -> bytes:
-    root = ET.fromstring(xml_bytes)
-    meta = {v.name: v for v in slave_cls.VARIABLES}
-    used_units = sorted({v.unit for v in slave_cls.VARIABLES if v.unit})
-    # UnitDefinitions and TypeDefinitions go right after CoSimulation (schema order)
-    cosim = root.find("CoSimulation")
-    pos = list(root).index(cosim) + 1
-    units_el = ET.Element("UnitDefinitions")
-    for u in used_units:
-        quantity, base, factor = UNITS[u]
-        ue = ET.SubElement(units_el, "Unit", name=u)
-        if base is not None:
-            attrs = {k: str(v) for k, v in base.items()}
-            if factor != 1.0:
-                attrs["factor"] = repr(factor)
-            ET.SubElement(ue, "BaseUnit", attrs)
-    types_el = ET.Element("TypeDefinitions")
-    for u in used_units:
-        st = ET.SubElement(types_el, "SimpleType", name=_unit_name_to_type(u))
-        ET.SubElement(st, "Real", quantity=UNITS[u][0], unit=u)
-    root.insert(pos, units_el)
-    root.insert(pos + 1, types_el)
-    # variables
-    outputs, initial_unknowns = [], []
-    for index, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
-        v = meta[sv.get("name")]
-        child = sv[0]
-        if v.kind == "real" and v.unit:
-            child.set("declaredType", _unit_name_to_type(v.unit))
-            child.set("unit", v.unit)
-        if v.min is not None and v.kind in ("real", "integer"):
-            child.set("min", repr(float(v.min)) if v.kind == "real" else str(int(v.min)))
-        if v.max is not None and v.kind in ("real", "integer"):
-            child.set("max", repr(float(v.max)) if v.kind == "real" else str(int(v.max)))
-        if child.get("start") is not None:
-            child.set("start", _start_text(v))  # exact (pythonfmu prints 6 significant digits)
-        if v.causality == "output":
-            outputs.append(index)
-            if not v.initial_exact:
-                initial_unknowns.append(index)
-        # attribute order inside <Real>: declaredType first reads better; start kept as pythonfmu wrote it
-    structure = root.find("ModelStructure")
-    for child in list(structure):
-        structure.remove(child)
-    if outputs:
-        out_el = ET.SubElement(structure, "Outputs")
-        for i in outputs:
-            ET.SubElement(out_el, "Unknown", index=str(i), dependencies="")
-    if initial_unknowns:
-        init_el = ET.SubElement(structure, "InitialUnknowns")
-        for i in initial_unknowns:
-            ET.SubElement(init_el, "Unknown", index=str(i))
-    ET.indent(root)
-    buf = io.BytesIO()
-    ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
-    return buf.getvalue()
 
 
 def _rewrite_zip(fmu: Path, replace: dict) -> None:
@@ -198,7 +128,7 @@ def build_fmu(name: str, output_dir, binary: str = "native") -> Path:
     with zipfile.ZipFile(fmu) as z:
         md = z.read("modelDescription.xml")
     _rewrite_zip(fmu, {
-        "modelDescription.xml": _complete_model_description(md, slave_cls),
+        "modelDescription.xml": complete(md, slave_cls.VARIABLES),
         "resources/slaveclass.txt": name.encode("utf-8"),
     })
     if binary == "shim":

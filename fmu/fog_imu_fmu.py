@@ -40,7 +40,6 @@ cannot be rewound).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -49,7 +48,7 @@ from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import FogcompassSlave, require
 from fogcompass.model import units
 from fogcompass.model.earth import ideal_imu_sequential
-from fogcompass.model.noise import ImuModel, get_profile, profile_names
+from fogcompass.model.noise import ImuModel, get_profile
 
 _SOURCES = ("simulated",)
 _INPUTS = ("roll_deg", "pitch_deg", "heading_deg", "rate_x_deg_s", "rate_y_deg_s", "rate_z_deg_s")

@@ -65,7 +65,7 @@ import numpy as np
 
 from fogcompass.model import units
 from fogcompass.model.covariance import NoiseCovariance
-from fogcompass.model.gls import DIFFUSE_PRIOR_RATIO, MIN_MEASUREMENT_VARIANCE
+from fogcompass.model.gls import gls_design
 from fogcompass.model.gyrocompass import (
     Alignment,
     Formula,
@@ -82,7 +82,6 @@ from fogcompass.model.gyrocompass import (
     _weight_terms,
     heading_acos,
     level,
-    motion_segment_length,
     white_from_moments,
 )
 from fogcompass.model.kalman import FilterConfig, KalmanStream
@@ -94,7 +93,7 @@ try:  # numba is a declared dependency; plain Python gives the same numbers with
 except ImportError:  # pragma: no cover - only where numba is missing
     numba = None
 
-__all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES", "gls_design"]
+__all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES"]
 
 #: most memory the okf/swakf history may take (bytes); more is refused when the stream is made
 MEMORY_BUDGET_BYTES = 2 * 1024**3
@@ -104,30 +103,6 @@ _SEG_SLOTS = 2 * MOTION_SEGMENTS
 
 def _jit(func):
     return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
-
-
-def gls_design(cov: NoiseCovariance | None, sample_rate_hz: float):
-    """The GLS filter of the ``best`` estimator: per-state decay a, process noise q, prior p0 and r.
-
-    The same construction as :class:`fogcompass.model.gls.GlsEstimator` (state ``[mu, g_1 .. g_M, r]``);
-    without a noise model the state is ``mu`` alone (its gains do not depend on r).
-    """
-    if cov is None:
-        cov = NoiseCovariance(sample_rate_hz, 1.0, 0.0)
-    a = [1.0]
-    q = [0.0]
-    r = max(cov.white_sigma**2 * (1.0 + cov.theta) ** 2, MIN_MEASUREMENT_VARIANCE)
-    p0 = [DIFFUSE_PRIOR_RATIO * max(r, sum(s * s for s in cov.gm_sigma))]
-    for s, t in zip(cov.gm_sigma, cov.gm_correlation_times_s):
-        aj = math.exp(-1.0 / (cov.sample_rate_hz * t))
-        a.append(aj)
-        q.append(s * s * (1.0 - aj * aj))
-        p0.append(s * s)
-    if cov.rrw_step > 0:
-        a.append(1.0)
-        q.append(cov.rrw_step**2)
-        p0.append(0.0)
-    return np.array(a), np.array(q), np.array(p0), float(r)
 
 
 @_jit

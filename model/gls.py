@@ -28,6 +28,7 @@ References
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -39,7 +40,7 @@ try:  # numba is a declared dependency; plain Python gives the same numbers with
 except ImportError:  # pragma: no cover - only where numba is missing
     numba = None
 
-__all__ = ["GlsEstimator", "GlsResult", "HAVE_NUMBA"]
+__all__ = ["GlsEstimator", "GlsResult", "HAVE_NUMBA", "gls_design"]
 
 HAVE_NUMBA = numba is not None
 
@@ -113,6 +114,39 @@ def _weights_kernel(a, gains, n, w):  # pragma: no cover - compiled; tested via 
             lam[i] = a[i] * (lam[i] - gl)
 
 
+def gls_design(cov: NoiseCovariance | None, sample_rate_hz: float = 1.0):
+    """The filter of the GLS estimator: per-state decay a, process noise q, prior variance p0, and r.
+
+    State ``[mu, g_1 .. g_M, r]``: the constant (a = 1, q = 0, diffuse prior
+    ``DIFFUSE_PRIOR_RATIO * max(r, sum s_j^2)``), the Gauss-Markov components
+    (``a_j = exp(-1 / (fs T_j))``, ``q_j = s_j^2 (1 - a_j^2)``, stationary prior ``s_j^2``) and the
+    rate random walk (a = 1, ``q = rrw_step^2``, prior 0); r the white variance ``s_e^2 (1 + theta)^2``
+    (floored at :data:`MIN_MEASUREMENT_VARIANCE`).  Without a noise model (``cov=None``, rate
+    ``sample_rate_hz``) the state is mu alone (its gains do not depend on r).  Scalar libm
+    arithmetic: the native Gyrocompass evaluates the same expressions.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray, numpy.ndarray, float)
+    """
+    if cov is None:
+        cov = NoiseCovariance(sample_rate_hz, 1.0, 0.0)
+    a = [1.0]
+    q = [0.0]
+    r = max(cov.white_sigma**2 * (1.0 + cov.theta) ** 2, MIN_MEASUREMENT_VARIANCE)
+    p0 = [DIFFUSE_PRIOR_RATIO * max(r, sum(s * s for s in cov.gm_sigma))]
+    for s, t in zip(cov.gm_sigma, cov.gm_correlation_times_s):
+        aj = math.exp(-1.0 / (cov.sample_rate_hz * t))
+        a.append(aj)
+        q.append(s * s * (1.0 - aj * aj))
+        p0.append(s * s)
+    if cov.rrw_step > 0:
+        a.append(1.0)
+        q.append(cov.rrw_step**2)
+        p0.append(0.0)
+    return np.array(a), np.array(q), np.array(p0), float(r)
+
+
 class GlsResult(NamedTuple):
     """Running GLS estimate.
 
@@ -140,22 +174,8 @@ class GlsEstimator:
             raise ValueError(f"n_max must be an integer >= 1, got {n_max!r}")
         self.cov = cov
         self.n_max = int(n_max)
-        a = [1.0]
-        q = [0.0]
-        r = max(cov.white_sigma**2 * (1.0 + cov.theta) ** 2, MIN_MEASUREMENT_VARIANCE)
-        p0 = [DIFFUSE_PRIOR_RATIO * max(r, sum(s * s for s in cov.gm_sigma))]
-        for s, aj in zip(cov.gm_sigma, cov.gm_coefficients()):
-            a.append(aj)
-            q.append(s * s * (1.0 - aj * aj))
-            p0.append(s * s)
-        if cov.rrw_step > 0:
-            a.append(1.0)
-            q.append(cov.rrw_step**2)
-            p0.append(0.0)
-        self._a = np.array(a)
-        self._q = np.array(q)
-        self._p0 = np.array(p0)
-        self._r = r
+        self._a, self._q, self._p0, self._r = gls_design(cov)
+        a = self._a
         self._gains = np.empty((self.n_max, len(a)))
         self._p_mu = np.empty(self.n_max)
         _gain_kernel(self._a, self._q, self._p0, self._r, self.n_max, self._gains, self._p_mu)

@@ -43,42 +43,8 @@ def _jit(func):
 
 
 @_jit
-def _gain_kernel(f, qd, r_used, p0, gains):  # pragma: no cover - compiled; tested via results
-    n = f.shape[0]
-    m = r_used.shape[0]
-    p = np.zeros((n, n))
-    for i in range(n):
-        p[i, i] = p0
-    tmp = np.zeros((n, n))
-    for k in range(m):
-        if k > 0:
-            for i in range(n):
-                for j in range(n):
-                    acc = 0.0
-                    for l in range(n):
-                        acc += f[i, l] * p[l, j]
-                    tmp[i, j] = acc
-            for i in range(n):
-                for j in range(n):
-                    acc = 0.0
-                    for l in range(n):
-                        acc += tmp[i, l] * f[j, l]
-                    p[i, j] = acc
-                p[i, i] += qd[i]
-        s = p[0, 0] + r_used[k]
-        for i in range(n):
-            gains[k, i] = p[i, 0] / s
-        for i in range(n):
-            for j in range(n):
-                tmp[i, j] = p[i, j] - gains[k, i] * p[0, j]
-        for i in range(n):
-            for j in range(n):
-                p[i, j] = 0.5 * (tmp[i, j] + tmp[j, i])
-
-
-@_jit
 def _gain_step_kernel(f, qd, r_used, p0, k_start, p, tmp, gains):  # pragma: no cover - compiled
-    """:func:`_gain_kernel` continued from step ``k_start`` with its covariance ``p`` (same operations)."""
+    """Gain vectors of steps k_start .. k_start + m - 1, continuing the covariance ``p`` (P_0 = p0 I at step 0)."""
     n = f.shape[0]
     m = r_used.shape[0]
     if k_start == 0:
@@ -189,11 +155,9 @@ def gain_history(config: FilterConfig, r_used) -> np.ndarray:
     r_used = np.ascontiguousarray(r_used, dtype=float)
     if r_used.ndim != 1 or not np.all(np.isfinite(r_used)) or np.any(r_used <= 0):
         raise ValueError("r_used must be a 1-D array of finite variances > 0")
-    f = transition_matrix(config.phi)
-    qd = np.diag(process_noise_matrix(config)).copy()
-    gains = np.empty((r_used.size, config.order + 1))
-    _gain_kernel(f, qd, r_used, config.p0_scale * config.r, gains)
-    return gains
+    history = GainHistory(config, max(1, r_used.size))
+    history.extend(r_used)
+    return history.gains.copy()
 
 
 @_jit

@@ -159,17 +159,14 @@ def test_sigma_is_calibrated_and_rms_error_meets_the_bound():
 
 
 def test_alignment_time_and_aligned_flag():
-    """imu500 at 21 deg N: best reaches 0.3 deg sec(lat) (19.28 arcmin) between 10 and 20 min in one position:
-    its GLS bound is 21.2 arcmin at 600 s and 18.6 arcmin at 1200 s (the bias instability, flat in Allan
-    deviation from 10 s to 2000 s, is a bias over minutes)."""
+    """imu500 at 21 deg N: best reaches 0.3 deg sec(lat) (19.28 arcmin) between 5 and 10 min in one position:
+    its GLS bound is 19.9 arcmin at 300 s and 16.9 arcmin at 600 s (it crosses the requirement at 340 s)."""
     prof = noise.get_profile("imu500")
-    rec = noise.simulate_static(prof, 1200.0, 20.0, LAT, heading=1.0, rng=3)
+    rec = noise.simulate_static(prof, 600.0, 20.0, LAT, heading=1.0, rng=3)
     cfg = GyrocompassConfig(latitude=LAT, method="best", noise=prof.gyro[0])
-    curve = alignment_curve(rec.gyro, rec.accel, 20.0, cfg, [120.0 * k for k in range(1, 11)])
+    curve = alignment_curve(rec.gyro, rec.accel, 20.0, cfg, [60.0 * k for k in range(1, 11)])
     assert np.all(np.diff(curve.heading_sigma) < 0)
-    assert not curve.aligned[4] and curve.aligned[-1]
-    assert 600.0 < curve.alignment_time_s <= 1200.0
-    assert curve.heading_sigma[4] / units.ARCMIN == pytest.approx(21.2, rel=0.05)
-    assert curve.heading_sigma[-1] / units.ARCMIN == pytest.approx(18.6, rel=0.05)
-
-
+    assert not curve.aligned[3] and curve.aligned[-1]
+    assert 300.0 < curve.alignment_time_s <= 600.0
+    assert curve.heading_sigma[4] / units.ARCMIN == pytest.approx(19.9, rel=0.05)
+    assert curve.heading_sigma[-1] / units.ARCMIN == pytest.approx(16.9, rel=0.05)

@@ -5,12 +5,10 @@ inputs every output of the native FMUs equals it (and fogcompass.model) to 1e-9 
 for angles) at every communication point.
 """
 
-import ctypes
 import math
 import os
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 

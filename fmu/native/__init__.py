@@ -21,19 +21,17 @@ multiply-add, so the arithmetic is the Python model's operation by operation) an
 from __future__ import annotations
 
 import hashlib
-import io
 import math
 import os
 import shutil
 import subprocess
 import tempfile
 import uuid
-import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-import fogcompass
-from fogcompass.fmu.contract import CONTRACTS, UNITS, Var
+from fogcompass.fmu.contract import CONTRACTS
+from fogcompass.fmu.model_description import DESCRIPTIONS, model_description
 
 __all__ = ["NativeBuildError", "SRC", "build_native_fmu", "model_description", "generate_sources",
            "find_c_compiler", "MEMORY_BUDGET_BYTES"]
@@ -43,24 +41,10 @@ CORE_SOURCES = {"Platform": ("fc_platform.c",), "FogImu": ("fc_rng.c", "fc_earth
                 "Swakf": ("fc_kalman.c",), "Gyrocompass": ("fc_kalman.c", "fc_gyrocompass.c")}
 MODEL_SOURCES = {"Platform": "model_platform.c", "FogImu": "model_fog_imu.c", "Swakf": "model_swakf.c",
                  "Gyrocompass": "model_gyrocompass.c"}
-DESCRIPTIONS = {
-    "Platform": "fogcompass Platform: static, turntable or sway motion of the IMU mount",
-    "FogImu": "fogcompass FogImu: FOG IMU noise model (sensor clock from power-on; means over each communication step)",
-    "Swakf": "fogcompass Swakf: the paper's OKF/SWAKF filter (eqs. 4-8) on three gyro channels",
-    "Gyrocompass": "fogcompass Gyrocompass: levelling, raw/okf/swakf/best Earth-rate estimates, atan2 or eq. 9 heading",
-}
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off", "-fno-math-errno", "-Wall",
           "-Wextra", "-Wno-unused-parameter")
 #: the most memory a native FMU allocates for a user-sized buffer (bytes); more is refused at initialisation
 MEMORY_BUDGET_BYTES = 2 * 1024**3
-LOG_CATEGORIES = (("logStatusWarning", "Log messages with fmi2Warning status."),
-                  ("logStatusDiscard", "Log messages with fmi2Discard status."),
-                  ("logStatusError", "Log messages with fmi2Error status."),
-                  ("logStatusFatal", "Log messages with fmi2Fatal status."),
-                  ("logAll", "Log all messages."))
-DEFAULT_EXPERIMENT = {"startTime": "0", "stopTime": "60", "stepSize": "0.01"}
-
-
 class NativeBuildError(RuntimeError):
     """A native FMU could not be built; the message says why (and how to fix it)."""
 
@@ -220,94 +204,7 @@ def generate_sources(name: str, dest, guid: str) -> None:
     (dest / "fc_vars.h").write_text(_vars_header(name, guid), encoding="utf-8")
 
 
-# --- model description ------------------------------------------------------------------------------
-def _unit_type(unit: str) -> str:
-    return "type_" + unit.replace("/", "_per_").replace("(", "").replace(")", "")
-
-
-def _start_text(v: Var) -> str:
-    if v.kind == "real":
-        return repr(float(v.start))
-    if v.kind == "integer":
-        return str(int(v.start))
-    if v.kind == "boolean":
-        return "true" if v.start else "false"
-    return str(v.start)
-
-
-def model_description(name: str, guid: str, binary: str = "native") -> bytes:
-    """The modelDescription.xml of FMU ``name`` from its contract table."""
-    table = CONTRACTS[name]
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": name, "guid": guid, "description": DESCRIPTIONS[name],
-        "author": "fogcompass", "version": getattr(fogcompass, "__version__", "0.1.0"), "license": "MIT",
-        "generationTool": f"fogcompass {getattr(fogcompass, '__version__', '0.1.0')} ({binary} build)",
-        "variableNamingConvention": "flat", "numberOfEventIndicators": "0"})
-    ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": name, "needsExecutionTool": "false", "canHandleVariableCommunicationStepSize": "true",
-        "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "false",
-        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
-    used_units = sorted({v.unit for v in table if v.unit})
-    units_el = ET.SubElement(root, "UnitDefinitions")
-    for u in used_units:
-        _quantity, base, factor = UNITS[u]
-        ue = ET.SubElement(units_el, "Unit", name=u)
-        if base is not None:
-            attrs = {k: str(val) for k, val in base.items()}
-            if factor != 1.0:
-                attrs["factor"] = repr(factor)
-            ET.SubElement(ue, "BaseUnit", attrs)
-    types_el = ET.SubElement(root, "TypeDefinitions")
-    for u in used_units:
-        st = ET.SubElement(types_el, "SimpleType", name=_unit_type(u))
-        ET.SubElement(st, "Real", quantity=UNITS[u][0], unit=u)
-    cats = ET.SubElement(root, "LogCategories")
-    for cat, desc in LOG_CATEGORIES:
-        ET.SubElement(cats, "Category", name=cat, description=desc)
-    ET.SubElement(root, "DefaultExperiment", DEFAULT_EXPERIMENT)
-    mv = ET.SubElement(root, "ModelVariables")
-    outputs, initial_unknowns = [], []
-    for index, v in enumerate(table, start=1):
-        attrs = {"name": v.name, "valueReference": str(index - 1), "description": v.description,
-                 "causality": v.causality}
-        if v.causality == "parameter":
-            attrs["variability"] = "fixed"
-        else:
-            attrs["variability"] = "continuous" if v.kind == "real" else "discrete"
-        if v.causality == "output":
-            attrs["initial"] = "exact" if v.initial_exact else "calculated"
-            outputs.append(index)
-            if not v.initial_exact:
-                initial_unknowns.append(index)
-        sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        child = {"real": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String"}[v.kind]
-        cattrs = {}
-        if v.kind == "real" and v.unit:
-            cattrs["declaredType"] = _unit_type(v.unit)
-            cattrs["unit"] = v.unit
-        if v.min is not None and v.kind in ("real", "integer"):
-            cattrs["min"] = repr(float(v.min)) if v.kind == "real" else str(int(v.min))
-        if v.max is not None and v.kind in ("real", "integer"):
-            cattrs["max"] = repr(float(v.max)) if v.kind == "real" else str(int(v.max))
-        if v.causality != "output" or v.initial_exact:
-            cattrs["start"] = _start_text(v)
-        ET.SubElement(sv, child, cattrs)
-    ms = ET.SubElement(root, "ModelStructure")
-    if outputs:
-        out_el = ET.SubElement(ms, "Outputs")
-        for i in outputs:
-            ET.SubElement(out_el, "Unknown", index=str(i), dependencies="")
-    if initial_unknowns:
-        init_el = ET.SubElement(ms, "InitialUnknowns")
-        for i in initial_unknowns:
-            ET.SubElement(init_el, "Unknown", index=str(i))
-    ET.indent(root)
-    buf = io.BytesIO()
-    ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
-    return buf.getvalue()
-
-
+# --- model description: fogcompass.fmu.model_description ----------------------------------------------
 def _guid(name: str) -> str:
     """A GUID that changes with the sources and the contract (same inputs, same GUID)."""
     h = hashlib.sha256()
