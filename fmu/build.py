@@ -1,19 +1,22 @@
-"""Build the fogcompass FMUs (FMI 2.0 co-simulation) with pythonfmu.
+"""Build the fogcompass FMUs (FMI 2.0 co-simulation).
 
-``build_fmus(output_dir)`` builds Platform, FogImu, Swakf and Gyrocompass:
+``build_fmus(output_dir, binary="native")`` builds Platform, FogImu, Swakf and Gyrocompass.
+
+``binary="native"`` (default): the C FMUs of :mod:`fogcompass.fmu.native`, compiled with the
+system C compiler; they need nothing but libc/libm to run.
+
+The Python build (``binary="shim"`` or ``"pythonfmu"``), the executable reference:
 
 1. pythonfmu packs the slave module with a copy of the ``fogcompass.model``
-   code it needs (plus ``fogcompass.fmu.slavebase``, and ``fogcompass.hw`` with
-   its ``profiles/*.toml`` for FogImu's serial/replay sources) under
+   code it needs (plus ``fogcompass.fmu.slavebase`` and ``fogcompass.fmu.contract``, and
+   ``fogcompass.hw`` with its ``profiles/*.toml`` for FogImu's serial/replay sources) under
    ``resources/``, so the FMU runs in a Python that has numpy/scipy (and
    pyserial for a serial source) but not fogcompass.
-2. The model description is completed: UnitDefinitions (with SI base units
-   where the unit has integer exponents), TypeDefinitions (one declared type
-   per unit), unit/min/max/description on every variable, and the
-   ModelStructure: every output listed with ``dependencies=""`` (no direct
-   feed-through: outputs change only in doStep) and the outputs computed at
-   initialisation listed as InitialUnknowns.
-3. With ``binary="shim"`` (default) the stock pythonfmu binary is replaced by
+2. The model description is completed from the contract by
+   :func:`fogcompass.fmu.model_description.complete` (units and their types, ranges, exact
+   start values, the ModelStructure, log categories, the default experiment), the same
+   helpers that write the native build's, so both declare the same variables.
+3. With ``binary="shim"`` the stock pythonfmu binary is replaced by
    the fogcompass FMI shim (:mod:`fogcompass.fmu.shim`), compiled with the
    system C compiler: exceptions become fmi2Error with the message in the log,
    libpython is loaded by the FMU itself, and the interpreter is never
