@@ -2,8 +2,9 @@
 
 One sample per communication step (step = 1 / sample rate), static imu500 alignment, method best:
 
-1. the native FMUs in the C master (``fogcompass.fmu.native.host``), 100 Hz and 1 kHz, with the
-   wall time of each FMU's doStep calls (two clock reads per call, ~40 ns, are included);
+1. the native FMUs in the C master (``fogcompass.fmu.native.host``), 100 Hz and 1 kHz: the wall
+   time of the step loop, and in a second run the wall time of each FMU's doStep calls (two clock
+   reads per call, ~40 ns, included);
 2. the native FMUs in the fogcompass fmpy master (``fogcompass cosim``) at a 0.01 s step, with the
    master's own share of the wall time (everything outside the FMUs' doStep calls);
 3. the Python build (pythonfmu slaves behind the fogcompass shim) in the same fmpy master at 0.01 s.
@@ -25,14 +26,14 @@ import tempfile
 from pathlib import Path
 
 
-def _c_master(host, fmu_dir, rate, stop, tmp):
+def _c_master(host, fmu_dir, rate, stop, tmp, timing):
     from fogcompass.fmu.cosim import chain_spec
     from fogcompass.fmu.native.host import host_script
 
     spec = chain_spec(fmu_dir, sample_rate_hz=rate, step=1.0 / rate, stop=stop, seed=1, method="best")
     spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg")]
-    script = Path(tmp) / f"chain_{int(rate)}.txt"
-    script.write_text(host_script(spec, Path(tmp) / f"x{int(rate)}", timing=True), encoding="utf-8")
+    script = Path(tmp) / f"chain_{int(rate)}_{timing}.txt"
+    script.write_text(host_script(spec, Path(tmp) / f"x{int(rate)}{timing}", timing=timing), encoding="utf-8")
     proc = subprocess.run([str(host), str(script)], capture_output=True, text=True, env={}, timeout=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"C master failed ({proc.returncode}): {proc.stderr[-2000:]}")
@@ -76,8 +77,9 @@ def main(argv=None):
         host = compile_host(Path(tmp) / "host")
         out = {}
         for rate in (100.0, 1000.0):
-            loop, steps, per, heading = _c_master(host, nat, rate, c_stop, tmp)
-            out[rate] = (c_stop / loop, {k: v / steps * 1e6 for k, v in per.items()})
+            loop, steps, _, heading = _c_master(host, nat, rate, c_stop, tmp, "loop")
+            _, steps_f, per, _ = _c_master(host, nat, rate, c_stop, tmp, "fmu")
+            out[rate] = (c_stop / loop, {k: v / steps_f * 1e6 for k, v in per.items()})
             print(f"C master, native, {rate:6.0f} Hz, one sample per step, {c_stop:g} s simulated: loop {loop:.3f} s, "
                   f"RTF {c_stop / loop:,.0f}; doStep per sample: "
                   + ", ".join(f"{k} {v:.3f} us" for k, v in out[rate][1].items())

@@ -30,10 +30,11 @@ def compile_host(dest, cc: str | None = None) -> Path:
     return exe
 
 
-def host_script(spec, root, timing: bool = False) -> str:
+def host_script(spec, root, timing: str | None = None) -> str:
     """The host's script for a :class:`~fogcompass.fmu.cosim.SystemSpec` (FMUs extracted under ``root``).
 
     The FMUs are listed in the spec's order, which must be an execution order (upstream first).
+    ``timing``: ``"loop"`` (the wall time of the step loop) or ``"fmu"`` (also each FMU's doStep time).
     """
     root = Path(root)
     order = list(spec.fmus)
@@ -59,6 +60,10 @@ def host_script(spec, root, timing: bool = False) -> str:
         word = "printbool" if mds[alias][var].type == "Boolean" else "print"
         lines.append(f"{word} {idx[alias]} {mds[alias][var].valueReference} {alias}.{var}")
     lines += [f"step {spec.step!r}", f"stop {spec.stop!r}"]
-    if timing:
+    if timing == "loop":
         lines.append("timing")
+    elif timing == "fmu":
+        lines.append("timing_fmu")
+    elif timing is not None:
+        raise ValueError(f"timing must be None, 'loop' or 'fmu', got {timing!r}")
     return "\n".join(lines) + "\n"

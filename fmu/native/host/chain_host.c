@@ -17,11 +17,12 @@
  *   printbool FMU_INDEX VR LABEL
  *   step H
  *   stop T
- *   timing                                     measure the wall time of the step loop and of each
- *                                              FMU's doStep calls (two clock reads per call, ~40 ns)
+ *   timing                                     measure the wall time of the step loop
+ *   timing_fmu                                 also the wall time of each FMU's doStep calls (two
+ *                                              clock reads per call, ~40 ns, counted in the loop)
  *   rss T                                      print "RSS T KB" (resident set size) once the
  *                                              simulated time reaches T (repeatable)
- * With timing it prints "TIMING loop_s N_STEPS" and "TIMING_FMU INSTANCE SECONDS" lines.
+ * With timing it prints "TIMING loop_s N_STEPS", with timing_fmu also "TIMING_FMU INSTANCE SECONDS" lines.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -69,7 +70,7 @@ static Link links[MAX_ITEMS];
 static int n_links;
 static Print prints[MAX_ITEMS];
 static int n_prints;
-static int timing;
+static int timing, timing_fmu;
 static double rss_times[MAX_ITEMS];
 static int n_rss;
 
@@ -191,6 +192,8 @@ int main(int argc, char **argv)
             h = strtod(line + 4, NULL);
         } else if (!strcmp(word, "stop")) {
             stop = strtod(line + 4, NULL);
+        } else if (!strcmp(word, "timing_fmu")) {
+            timing = timing_fmu = 1;
         } else if (!strcmp(word, "timing")) {
             timing = 1;
         } else if (!strcmp(word, "rss") && n_rss < MAX_ITEMS) {
@@ -225,7 +228,7 @@ int main(int argc, char **argv)
         double t = s * h;
         for (int k = 0; k < n_fmus; k++) {
             if (push(k)) return 3;
-            if (timing) {
+            if (timing_fmu) {
                 double t0 = now_s();
                 fmi2Status st = fmus[k].do_step(fmus[k].c, t, h, fmi2True);
                 fmus[k].step_seconds += now_s() - t0;
@@ -241,7 +244,7 @@ int main(int argc, char **argv)
     }
     if (timing) {
         printf("TIMING %.9f %ld\n", now_s() - loop0, n_steps);
-        for (int k = 0; k < n_fmus; k++)
+        for (int k = 0; k < n_fmus && timing_fmu; k++)
             printf("TIMING_FMU %s %.9f\n", fmus[k].name, fmus[k].step_seconds);
     }
     for (int i = 0; i < n_prints; i++) {
