@@ -3,8 +3,8 @@
 One sample per communication step (step = 1 / sample rate), static imu500 alignment, method best:
 
 1. the native FMUs in the C master (``fogcompass.fmu.native.host``), 100 Hz and 1 kHz: the wall
-   time of the step loop, and in a second run the wall time of each FMU's doStep calls (two clock
-   reads per call, ~40 ns, included);
+   time of the step loop, and in separate runs the wall time of each FMU's doStep calls (two clock
+   reads per call, ~40 ns, included); the median of three runs each;
 2. the native FMUs in the fogcompass fmpy master (``fogcompass cosim``) at a 0.01 s step, with the
    master's own share of the wall time (everything outside the FMUs' doStep calls);
 3. the Python build (pythonfmu slaves behind the fogcompass shim) in the same fmpy master at 0.01 s.
@@ -24,6 +24,11 @@ import os
 import subprocess
 import tempfile
 from pathlib import Path
+
+import numpy as np
+
+#: C-master runs per configuration (the median is reported)
+REPEATS = 3
 
 
 def _c_master(host, fmu_dir, rate, stop, tmp, timing):
@@ -76,10 +81,14 @@ def main(argv=None):
         build_fmus(py, names=names, binary="shim")
         host = compile_host(Path(tmp) / "host")
         out = {}
+        _c_master(host, nat, 100.0, 10.0, tmp, "loop")  # warm-up (page cache, CPU clock)
         for rate in (100.0, 1000.0):
-            loop, steps, _, heading = _c_master(host, nat, rate, c_stop, tmp, "loop")
-            _, steps_f, per, _ = _c_master(host, nat, rate, c_stop, tmp, "fmu")
-            out[rate] = (c_stop / loop, {k: v / steps_f * 1e6 for k, v in per.items()})
+            runs = [_c_master(host, nat, rate, c_stop, tmp, "loop") for _ in range(REPEATS)]
+            loop = float(np.median([r[0] for r in runs]))
+            heading = runs[0][3]
+            timed = [_c_master(host, nat, rate, c_stop, tmp, "fmu") for _ in range(REPEATS)]
+            per = {k: float(np.median([r[2][k] / r[1] for r in timed])) * 1e6 for k in timed[0][2]}
+            out[rate] = (c_stop / loop, per)
             print(f"C master, native, {rate:6.0f} Hz, one sample per step, {c_stop:g} s simulated: loop {loop:.3f} s, "
                   f"RTF {c_stop / loop:,.0f}; doStep per sample: "
                   + ", ".join(f"{k} {v:.3f} us" for k, v in out[rate][1].items())

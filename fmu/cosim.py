@@ -324,28 +324,47 @@ class CoSimulation:
         out = np.empty((n_steps + 1, len(rec_idx)))
         times = spec.start + h * np.arange(n_steps + 1)
 
-        def fetch(alias):
+        # preallocated ctypes arrays per FMU and type, with numpy views: one FMI call per FMU, type and step
+        import ctypes
+
+        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
+
+        ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
+
+        def _calls(tables, alias, direction):
             fmu = self.units[alias].fmu
-            for kind, (vrs, idx) in gets[alias].items():
-                if kind == "Real":
-                    vals = fmu.getReal(vrs)
-                elif kind == "Boolean":
-                    vals = [float(x) for x in fmu.getBoolean(vrs)]
-                else:
-                    vals = [float(x) for x in fmu.getInteger(vrs)]
-                buf[idx] = vals
+            calls = []
+            for kind, (vrs, idx) in tables[alias].items():
+                vr_arr = (fmi2ValueReference * len(vrs))(*vrs)
+                val_arr = (ctype[kind] * len(vrs))()
+                view = np.ctypeslib.as_array(val_arr)
+                func = getattr(fmu, f"fmi2{direction}{kind}")
+                calls.append((func, vr_arr, len(vrs), val_arr, view, np.asarray(idx, dtype=np.intp), kind))
+            return fmu, calls
+
+        get_calls = {a: _calls(gets, a, "Get") for a in self.order}
+        set_calls = {a: _calls(sets, a, "Set") for a in self.order}
+
+        def fetch(alias):
+            fmu, calls = get_calls[alias]
+            comp = fmu.component
+            for func, vr_arr, n, val_arr, view, idx, _kind in calls:
+                func(comp, vr_arr, n, val_arr)
+                buf[idx] = view
 
         def push(alias):
-            fmu = self.units[alias].fmu
-            for kind, (vrs, idx) in sets[alias].items():
-                vals = buf[idx]
+            fmu, calls = set_calls[alias]
+            comp = fmu.component
+            for func, vr_arr, n, val_arr, view, idx, kind in calls:
                 if kind == "Real":
-                    fmu.setReal(vrs, list(vals))
+                    view[:] = buf[idx]
                 elif kind == "Boolean":
-                    fmu.setBoolean(vrs, [bool(x) for x in vals])
+                    view[:] = buf[idx] != 0.0
                 else:
-                    fmu.setInteger(vrs, [int(round(x)) for x in vals])
+                    view[:] = np.rint(buf[idx])
+                func(comp, vr_arr, n, val_arr)
 
+        del ctypes
         t = spec.start
         alias = self.order[0]
         what = "initialisation"

@@ -439,9 +439,10 @@ def _report(stats, paper, hstats, bound, white, fmu, setup, headings, runs) -> s
     lines += [
         f"**Input row.** The raw read-offs recover the profile: N = {_pm(raw['arw_deg_sqrt_h'], 4)} deg/√h against "
         f"{n_true:.5f} set (σ(1 s) = {_pm(raw['adev_1s_deg_h'], 4)} deg/h against the paper's 0.8523 under reading 2), "
-        + f"B = σ_min/0.664 = {_pm(raw['b_from_min_deg_h'], 3)} deg/h against {setup['profile_bias_instability_deg_h']} set "
-        "(the minimum of a noisy curve is biased low, and here the white, flicker and RRW terms overlap near the "
-        "minimum). The stricter flat-region rule of `read_noise_terms` (local slope within ±0.15 over two octaves) "
+        + f"B = σ_min/0.664 = {_pm(raw['b_from_min_deg_h'], 3)} deg/h against the 0.0781 deg/h the profile's Allan curve "
+        f"reads at its minimum (the flicker coefficient set is {setup['profile_bias_instability_deg_h']} deg/h: the curve "
+        "is a bowl, white, flicker and RRW overlap near the minimum, so the read-off exceeds the coefficient; the "
+        "minimum of a noisy curve reads a few per cent low). The stricter flat-region rule of `read_noise_terms` (local slope within ±0.15 over two octaves) "
         f"finds a bias-instability region in {raw['bias_instability_deg_h']['found']} of "
         f"{raw['bias_instability_deg_h']['of']} raw records: with N = 0.0142 deg/√h, B = 0.0576 deg/h and the RRW "
         "chosen for a 20-min minimum, the imu500 curve has a bowl rather than a flat floor. "

@@ -41,7 +41,7 @@ CORE_SOURCES = {"Platform": ("fc_platform.c",), "FogImu": ("fc_rng.c", "fc_earth
                 "Swakf": ("fc_kalman.c",), "Gyrocompass": ("fc_kalman.c", "fc_gyrocompass.c")}
 MODEL_SOURCES = {"Platform": "model_platform.c", "FogImu": "model_fog_imu.c", "Swakf": "model_swakf.c",
                  "Gyrocompass": "model_gyrocompass.c"}
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off", "-fno-math-errno", "-Wall",
+CFLAGS = ("-std=c99", "-O3", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off", "-fno-math-errno", "-Wall",
           "-Wextra", "-Wno-unused-parameter")
 #: the most memory a native FMU allocates for a user-sized buffer (bytes); more is refused at initialisation
 MEMORY_BUDGET_BYTES = 2 * 1024**3

@@ -115,22 +115,63 @@ static void *sym(void *lib, const char *name)
     return p;
 }
 
-static int push(int k)
+/* the connections of each FMU as value-reference arrays: one get/set call per FMU, type and step */
+typedef struct {
+    int n_in_r, n_in_i, n_out_r, n_out_i;
+    fmi2ValueReference in_r[MAX_ITEMS], in_i[MAX_ITEMS], out_r[MAX_ITEMS], out_i[MAX_ITEMS];
+    int in_r_link[MAX_ITEMS], in_i_link[MAX_ITEMS], out_r_link[MAX_ITEMS], out_i_link[MAX_ITEMS];
+    double rbuf[MAX_ITEMS];
+    fmi2Integer ibuf[MAX_ITEMS];
+} Ports;
+
+static Ports ports[MAX_FMUS];
+
+static void index_links(void)
 {
     for (int i = 0; i < n_links; i++) {
-        if (links[i].dst != k) continue;
-        if (links[i].is_int) CHECK(fmus[k].set_integer(fmus[k].c, &links[i].dst_vr, 1, &links[i].ivalue));
-        else CHECK(fmus[k].set_real(fmus[k].c, &links[i].dst_vr, 1, &links[i].value));
+        Ports *d = &ports[links[i].dst], *s = &ports[links[i].src];
+        if (links[i].is_int) {
+            d->in_i[d->n_in_i] = links[i].dst_vr;
+            d->in_i_link[d->n_in_i++] = i;
+            s->out_i[s->n_out_i] = links[i].src_vr;
+            s->out_i_link[s->n_out_i++] = i;
+        } else {
+            d->in_r[d->n_in_r] = links[i].dst_vr;
+            d->in_r_link[d->n_in_r++] = i;
+            s->out_r[s->n_out_r] = links[i].src_vr;
+            s->out_r_link[s->n_out_r++] = i;
+        }
+    }
+}
+
+static int push(int k)
+{
+    Ports *p = &ports[k];
+    if (p->n_in_r) {
+        for (int j = 0; j < p->n_in_r; j++)
+            p->rbuf[j] = links[p->in_r_link[j]].value;
+        CHECK(fmus[k].set_real(fmus[k].c, p->in_r, (size_t)p->n_in_r, p->rbuf));
+    }
+    if (p->n_in_i) {
+        for (int j = 0; j < p->n_in_i; j++)
+            p->ibuf[j] = links[p->in_i_link[j]].ivalue;
+        CHECK(fmus[k].set_integer(fmus[k].c, p->in_i, (size_t)p->n_in_i, p->ibuf));
     }
     return 0;
 }
 
 static int fetch(int k)
 {
-    for (int i = 0; i < n_links; i++) {
-        if (links[i].src != k) continue;
-        if (links[i].is_int) CHECK(fmus[k].get_integer(fmus[k].c, &links[i].src_vr, 1, &links[i].ivalue));
-        else CHECK(fmus[k].get_real(fmus[k].c, &links[i].src_vr, 1, &links[i].value));
+    Ports *p = &ports[k];
+    if (p->n_out_r) {
+        CHECK(fmus[k].get_real(fmus[k].c, p->out_r, (size_t)p->n_out_r, p->rbuf));
+        for (int j = 0; j < p->n_out_r; j++)
+            links[p->out_r_link[j]].value = p->rbuf[j];
+    }
+    if (p->n_out_i) {
+        CHECK(fmus[k].get_integer(fmus[k].c, p->out_i, (size_t)p->n_out_i, p->ibuf));
+        for (int j = 0; j < p->n_out_i; j++)
+            links[p->out_i_link[j]].ivalue = p->ibuf[j];
     }
     return 0;
 }
@@ -204,6 +245,7 @@ int main(int argc, char **argv)
         }
     }
     fclose(f);
+    index_links();
     for (int k = 0; k < n_fmus; k++) {
         CHECK(fmus[k].setup(fmus[k].c, fmi2False, 0.0, 0.0, fmi2True, stop));
         for (int i = 0; i < n_settings; i++) {
