@@ -76,13 +76,12 @@ def continuous_seed(base: int, seed_index: int) -> int:
     return int(np.random.SeedSequence([int(base), 37, int(seed_index)]).generate_state(1)[0] >> 1)
 
 
-def _gyrocompass_config(method: str, formula: str, white_from_data: bool = False):
+def _gyrocompass_config(method: str, formula: str):
     from fogcompass.model.gyrocompass import GyrocompassConfig
     from fogcompass.model.noise import get_profile
 
     return GyrocompassConfig(latitude=_lat(), method=method, formula=formula, settling_s=SETTLING_S,
-                             swakf_window_s=SWAKF_WINDOW_S, noise=get_profile(PROFILE).gyro[0], on_motion="ignore",
-                             white_from_data=white_from_data)
+                             swakf_window_s=SWAKF_WINDOW_S, noise=get_profile(PROFILE).gyro[0], on_motion="ignore")
 
 
 # =============================================================================================

@@ -93,7 +93,7 @@ def test_report_puts_the_papers_numbers_beside_ours(quick):
     out, result = quick
     report = (out / "report.md").read_text()
     for text in ("56.3", "38.6", "18.2", "19.29", "GLS bound", "independent power-ons", "one continuous run",
-                 "eq. 9", "1 s step MEANS", "white_from_data=True"):
+                 "eq. 9", "step MEAN of 100 samples", "sample clock"):
         assert text in report, text
     assert not re.search(r"\bnan\b", report, flags=re.IGNORECASE)
     lines = report.splitlines()
