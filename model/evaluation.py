@@ -34,7 +34,6 @@ from fogcompass.model.earth import EARTH_RATE, ideal_imu, normal_gravity
 from fogcompass.model.gyrocompass import (
     Formula,
     GyrocompassConfig,
-    Method,
     _gls,
     _heading_sigma,
     _wrap,

@@ -398,8 +398,8 @@ def _report(summary, t_list, headings, runs, fmu, fmu_t) -> str:
         "(`fogcompass.model.indexing.two_position_heading`, general least-squares form for tilted units and any "
         "index angle).",
         "",
-        f"Profiles (bias values illustrative — neither the paper nor the KVH datasheet gives a run-to-run "
-        f"figure): " + "; ".join(f"`{n}` with `turn_on_bias_sigma_deg_h` = {b:g} deg/h (floor "
+        "Profiles (bias values illustrative — neither the paper nor the KVH datasheet gives a run-to-run "
+        "figure): " + "; ".join(f"`{n}` with `turn_on_bias_sigma_deg_h` = {b:g} deg/h (floor "
                                  f"{summary[n]['bounds']['floor'] / units.ARCMIN:.1f}′)" for n, b in PROFILES)
         + f". {RATE_HZ:g} Hz, 21.0278° N, level, atan2.",
         "",
@@ -434,14 +434,14 @@ def _report(summary, t_list, headings, runs, fmu, fmu_t) -> str:
         lines += [f"### {name} + {turn_on:g} deg/h run-to-run bias", "",
                   f"Bias floor {b['floor'] / units.ARCMIN:.2f}′; single-position GLS bound without the bias "
                   + ", ".join(f"{v / units.ARCMIN:.2f}′" for v in b["single_gls_no_bias"])
-                  + f"; white limit " + ", ".join(f"{v / units.ARCMIN:.2f}′" for v in b["white"])
+                  + "; white limit " + ", ".join(f"{v / units.ARCMIN:.2f}′" for v in b["white"])
                   + f" (T = {', '.join(f'{t / 60:g}' for t in t_list)} min). Requirement 0.3° sec φ = {req:.2f}′.", "",
                   markdown_table(["T [min]", "estimate", "mean [arcmin]", "RMS [arcmin]", "p95 [arcmin]",
                                   "max [arcmin]", "bound [arcmin]"], rows), ""]
         j = len(t_list) - 1
         eff = (b["two_sigma"][j] / units.ARCMIN / s["two"][j]["rms_arcmin"]) ** 2
         lines += [
-            f"Estimated bias (x, y) against the true run-to-run bias: error RMS "
+            "Estimated bias (x, y) against the true run-to-run bias: error RMS "
             + ", ".join(f"{v:.3g}" for v in s["bias_error_rms_deg_h"])
             + f" deg/h at T = {', '.join(f'{t / 60:g}' for t in t_list)} min, predicted "
             + ", ".join(f"{v / units.DEG_PER_H:.3g}" for v in b["bias_error_sd"])

@@ -7,14 +7,10 @@ status, prints the heading and unloads; it must exit 0 and agree with the same s
 in fmpy by fogcompass.fmu.cosim.
 """
 
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
-import fmpy
 import pytest
-from fmpy import extract, read_model_description
 
 from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.cosim import chain_spec, run_system

@@ -11,11 +11,11 @@ import time
 import numpy as np
 import pytest
 
-from fogcompass.hw.decoder import Decoder, decode_all
+from fogcompass.hw.decoder import decode_all
 from fogcompass.hw.emulator import Emulator, Fault, FaultConfig
 from fogcompass.hw.profiles import encode_frame, load_profile
 from fogcompass.hw.reader import PortStatus, SerialReader
-from fogcompass.model import earth, units
+from fogcompass.model import earth
 from fogcompass.model.noise import ImuModel, get_profile
 
 KVH = load_profile("kvh1750-a")

@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+from fmpy.fmi2 import FMU2Slave
 from fmpy.util import read_csv, validate_result
 from fmpy.validation import validate_fmu
 
-from fogcompass.fmu.build import FMU_NAMES, build_fmus
+from fogcompass.fmu.build import FMU_NAMES
 from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system
+from fmi_logging import logging_callbacks
 
 DATA = Path(__file__).parent / "data"
 
@@ -81,17 +82,6 @@ def test_noise_free_chain_matches_reference_csv(fmu_dir):
     assert np.max(np.abs(res["compass.heading_deg"] - 123.4)) < 1e-9
 
 
-def _logger_callbacks(messages):
-    def log(env, instance, status, category, message):
-        messages.append((int(status), message.decode()))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(log)
-    cb.allocateMemory = defaultCallbacks.allocateMemory
-    cb.freeMemory = defaultCallbacks.freeMemory
-    return cb, log
-
-
 def _slave(fmu_dir, name, tmp, instance="a"):
     from fmpy import extract
 
@@ -113,7 +103,7 @@ def _slave(fmu_dir, name, tmp, instance="a"):
 def test_bad_parameters_fail_initialisation_with_fmi2error_and_a_log(fmu_dir, tmp_path, name, setting, pattern):
     fmu, vr = _slave(fmu_dir, name, tmp_path)
     messages = []
-    cb, _keep = _logger_callbacks(messages)
+    cb = logging_callbacks(messages)
     fmu.instantiate(callbacks=cb)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
@@ -131,7 +121,7 @@ def test_bad_parameters_fail_initialisation_with_fmi2error_and_a_log(fmu_dir, tm
 def test_nan_input_sets_error_status_and_flags(fmu_dir, tmp_path):
     imu, vr = _slave(fmu_dir, "FogImu", tmp_path)
     messages = []
-    cb, _keep = _logger_callbacks(messages)
+    cb = logging_callbacks(messages)
     imu.instantiate(callbacks=cb)
     imu.setupExperiment(startTime=0.0)
     imu.enterInitializationMode()

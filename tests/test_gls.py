@@ -1,11 +1,10 @@
 """The GLS ('best') estimator against the closed-form GLS solution."""
 
-import math
 
 import numpy as np
 import pytest
 
-from fogcompass.model import noise, units
+from fogcompass.model import noise
 from fogcompass.model.covariance import NoiseCovariance, quadratic_form
 from fogcompass.model.gls import GlsEstimator
 

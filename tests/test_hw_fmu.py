@@ -8,7 +8,6 @@ import math
 import threading
 import time
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest

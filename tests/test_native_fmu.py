@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from fogcompass.fmu.build import FMU_NAMES
@@ -31,6 +31,7 @@ from fogcompass.model.gyrocompass import GyrocompassConfig
 from fogcompass.model.kalman import FilterConfig, KalmanStream
 from fogcompass.model.noise import ImuModel, get_profile, profile_names
 from fogcompass.model.platform import PlatformConfig, platform_motion
+from fmi_logging import logging_callbacks
 
 HERE = Path(__file__).parent
 LAT = 21.0278
@@ -230,17 +231,6 @@ def test_native_outputs_equal_the_model_at_every_communication_point(nat, mode, 
 
 
 # --- FogImu: the same samples whatever the steps ----------------------------------------------------------
-def _logger(messages):
-    def log(env, instance, status, category, message):
-        messages.append((int(status), message.decode()))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(log)
-    cb.allocateMemory = defaultCallbacks.allocateMemory
-    cb.freeMemory = defaultCallbacks.freeMemory
-    return cb
-
-
 class Slave:
     """One FMU instance through fmpy (logs collected)."""
 
@@ -252,7 +242,7 @@ class Slave:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
         self.messages = []
-        self._cb = _logger(self.messages)
+        self._cb = logging_callbacks(self.messages)
         self.fmu.instantiate(callbacks=self._cb)
 
     def start(self, **values):

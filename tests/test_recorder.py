@@ -1,8 +1,6 @@
 """Recorder: lossless capture, the file format, crash safety (SIGKILL), replay and the record/replay CLI."""
 
-import io
 import json
-import os
 import signal
 import struct
 import subprocess

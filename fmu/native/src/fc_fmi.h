@@ -74,6 +74,8 @@ struct fc_inst {
 /* memory through the host's callbacks */
 void *fc_alloc(fc_inst *in, size_t bytes);
 void fc_free(fc_inst *in, void *p);
+/* free the old model state, allocate a zeroed one of this size as in->model; NULL (logged) if out of memory */
+void *fc_model_new(fc_inst *in, size_t bytes);
 /* log with the instance name; status fmi2Error/Warning/OK; printf-style */
 void fc_log(fc_inst *in, fmi2Status status, const char *fmt, ...)
 #if defined(__GNUC__)

@@ -33,6 +33,18 @@ void *fc_alloc(fc_inst *in, size_t bytes)
     return in->cb.allocateMemory ? in->cb.allocateMemory(1, bytes) : calloc(1, bytes);
 }
 
+void *fc_model_new(fc_inst *in, size_t bytes)
+{
+    fc_model_free(in);
+    in->model = fc_alloc(in, bytes);
+    if (!in->model) {
+        fc_log(in, fmi2Error, "out of memory for the model state (%lu bytes)", (unsigned long)bytes);
+        return NULL;
+    }
+    memset(in->model, 0, bytes); /* allocateMemory is calloc-like; a host that is not gets zeroes too */
+    return in->model;
+}
+
 void fc_free(fc_inst *in, void *p)
 {
     if (!p)

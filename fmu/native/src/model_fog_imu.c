@@ -97,14 +97,9 @@ fmi2Status fc_model_exit_init(fc_inst *in)
             fc_log(in, fmi2Error, "source = '%s' is not 'simulated', 'serial:<url>?...' or 'replay:<path>?...'", src);
         return fmi2Error;
     }
-    fc_model_free(in);
-    m = (imu_model *)fc_alloc(in, sizeof(imu_model));
-    if (!m) {
-        fc_log(in, fmi2Error, "out of memory");
+    m = (imu_model *)fc_model_new(in, sizeof(imu_model));
+    if (!m)
         return fmi2Error;
-    }
-    memset(m, 0, sizeof(*m));
-    in->model = m;
     if (configure(in, m) != 0)
         return fmi2Error;
     fc_imu_state_init(&m->st, &m->p, m->key);
@@ -227,14 +222,12 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
 
 int fc_model_read_state(fc_inst *in, fc_reader *r)
 {
-    imu_model *m = (imu_model *)fc_alloc(in, sizeof(imu_model));
+    imu_model *m = (imu_model *)fc_model_new(in, sizeof(imu_model));
     int64_t gm;
     if (!m) {
         fc_r_fail(r, "out of memory");
         return -1;
     }
-    memset(m, 0, sizeof(*m));
-    in->model = m;
     if (strcmp(in->s[VR_source], "simulated") != 0 || configure(in, m) != 0) {
         fc_r_fail(r, "the state's parameters do not make a simulated FogImu");
         return -1;

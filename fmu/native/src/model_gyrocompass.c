@@ -89,14 +89,9 @@ static int configure(fc_inst *in, gc_model *m)
 fmi2Status fc_model_exit_init(fc_inst *in)
 {
     gc_model *m;
-    fc_model_free(in);
-    m = (gc_model *)fc_alloc(in, sizeof(gc_model));
-    if (!m) {
-        fc_log(in, fmi2Error, "out of memory");
+    m = (gc_model *)fc_model_new(in, sizeof(gc_model));
+    if (!m)
         return fmi2Error;
-    }
-    memset(m, 0, sizeof(*m));
-    in->model = m;
     if (configure(in, m) != 0)
         return fmi2Error;
     m->have_update = 0;
@@ -230,7 +225,7 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
 
 int fc_model_read_state(fc_inst *in, fc_reader *r)
 {
-    gc_model *m = (gc_model *)fc_alloc(in, sizeof(gc_model));
+    gc_model *m = (gc_model *)fc_model_new(in, sizeof(gc_model));
     fc_gc_stream *s;
     const fc_gc_config *c;
     int64_t cap;
@@ -238,8 +233,6 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
         fc_r_fail(r, "out of memory");
         return -1;
     }
-    memset(m, 0, sizeof(*m));
-    in->model = m;
     if (configure(in, m) != 0) {
         fc_r_fail(r, "the state's parameters do not make a gyrocompass");
         return -1;

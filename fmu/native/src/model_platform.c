@@ -69,13 +69,9 @@ fmi2Status fc_model_exit_init(fc_inst *in)
         fc_log(in, fmi2Error, "pitch_deg = %g must satisfy |pitch| < 90", in->r[VR_pitch_deg]);
         return fmi2Error;
     }
-    fc_model_free(in);
-    m = (platform_model *)fc_alloc(in, sizeof(platform_model));
-    if (!m) {
-        fc_log(in, fmi2Error, "out of memory");
+    m = (platform_model *)fc_model_new(in, sizeof(platform_model));
+    if (!m)
         return fmi2Error;
-    }
-    in->model = m;
     configure(in, m, in->r[VR_roll_deg] * FC_DEG_TO_RAD, in->r[VR_pitch_deg] * FC_DEG_TO_RAD,
               in->r[VR_heading_deg] * FC_DEG_TO_RAD);
     publish(in, in->t0);
@@ -112,12 +108,11 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
         fc_r_fail(r, "the platform attitude of the state is not finite or |pitch| >= 90 deg");
         return -1;
     }
-    m = (platform_model *)fc_alloc(in, sizeof(platform_model));
+    m = (platform_model *)fc_model_new(in, sizeof(platform_model));
     if (!m) {
         fc_r_fail(r, "out of memory");
         return -1;
     }
-    in->model = m;
     configure(in, m, roll, pitch, heading);
     return 0;
 }

@@ -48,14 +48,9 @@ static int configure(fc_inst *in, swakf_model *m)
 fmi2Status fc_model_exit_init(fc_inst *in)
 {
     swakf_model *m;
-    fc_model_free(in);
-    m = (swakf_model *)fc_alloc(in, sizeof(swakf_model));
-    if (!m) {
-        fc_log(in, fmi2Error, "out of memory");
+    m = (swakf_model *)fc_model_new(in, sizeof(swakf_model));
+    if (!m)
         return fmi2Error;
-    }
-    memset(m, 0, sizeof(*m));
-    in->model = m;
     return configure(in, m) == 0 ? fmi2OK : fmi2Error;
 }
 
@@ -121,13 +116,11 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
 
 int fc_model_read_state(fc_inst *in, fc_reader *r)
 {
-    swakf_model *m = (swakf_model *)fc_alloc(in, sizeof(swakf_model));
+    swakf_model *m = (swakf_model *)fc_model_new(in, sizeof(swakf_model));
     if (!m) {
         fc_r_fail(r, "out of memory");
         return -1;
     }
-    memset(m, 0, sizeof(*m));
-    in->model = m;
     if (configure(in, m) != 0) {
         fc_r_fail(r, "the state's parameters do not make a filter");
         return -1;
