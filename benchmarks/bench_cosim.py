@@ -77,7 +77,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         nat = Path(tmp) / "native"
         py = Path(tmp) / "shim"
-        build_fmus(nat, names=names, binary="native")
+        build_fmus(nat, names=names, binary="native", platforms="host")
         build_fmus(py, names=names, binary="shim")
         host = compile_host(Path(tmp) / "host")
         out = {}

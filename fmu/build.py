@@ -2,8 +2,10 @@
 
 ``build_fmus(output_dir, binary="native")`` builds Platform, FogImu, Swakf and Gyrocompass.
 
-``binary="native"`` (default): the C FMUs of :mod:`fogcompass.fmu.native`, compiled with the
-system C compiler; they need nothing but libc/libm to run.
+``binary="native"`` (default): the C FMUs of :mod:`fogcompass.fmu.native`, compiled for linux64
+with the system C compiler and for win64/darwin64 with the cross compilers found
+(:mod:`fogcompass.fmu.native.platforms`); they need nothing but the C library to run, and carry
+their sources.
 
 The Python build (``binary="shim"`` or ``"pythonfmu"``), the executable reference:
 
@@ -94,22 +96,26 @@ def _rewrite_zip(fmu: Path, replace: dict) -> None:
 BINARIES = ("native", "shim", "pythonfmu")
 
 
-def build_fmu(name: str, output_dir, binary: str = "native") -> Path:
+def build_fmu(name: str, output_dir, binary: str = "native", platforms=None, report: list | None = None) -> Path:
     """Build one FMU (``name`` in :data:`FMU_NAMES`) into ``output_dir``; returns its path.
 
     ``binary``: ``native`` (default: the C FMU of :mod:`fogcompass.fmu.native`, no Python needed),
     ``shim`` (the pythonfmu slave behind the fogcompass FMI shim) or ``pythonfmu`` (the stock
-    pythonfmu binary).
+    pythonfmu binary).  ``platforms`` (native only): None/``"auto"`` every platform with a
+    compiler here, ``"host"`` this machine's, or a list such as ``"linux64,win64,darwin64"``
+    (:func:`fogcompass.fmu.native.plan_platforms`); ``report`` receives what was built or skipped.
     """
     if name not in SLAVES:
         raise BuildError(f"unknown FMU {name!r}; expected one of {', '.join(FMU_NAMES)}")
     if binary not in BINARIES:
         raise BuildError(f"binary must be one of {', '.join(BINARIES)}, got {binary!r}")
+    if binary != "native" and platforms not in (None, "auto", "host", "linux64", ("linux64",), ["linux64"]):
+        raise BuildError(f"the {binary} build has a linux64 binary only; platforms {platforms!r} need --binary native")
     if binary == "native":
         from fogcompass.fmu.native import NativeBuildError, build_native_fmu
 
         try:
-            return build_native_fmu(name, output_dir)
+            return build_native_fmu(name, output_dir, platforms=platforms, report=report)
         except NativeBuildError as exc:
             raise BuildError(str(exc)) from None
     from pythonfmu import FmuBuilder
@@ -141,6 +147,17 @@ def build_fmu(name: str, output_dir, binary: str = "native") -> Path:
     return fmu
 
 
-def build_fmus(output_dir="build/fmu", names=FMU_NAMES, binary: str = "native") -> list:
-    """Build the FMUs into ``output_dir`` (default ``build/fmu``); returns their paths."""
-    return [build_fmu(n, output_dir, binary=binary) for n in names]
+def build_fmus(output_dir="build/fmu", names=FMU_NAMES, binary: str = "native", platforms=None,
+               report: dict | None = None) -> list:
+    """Build the FMUs into ``output_dir`` (default ``build/fmu``); returns their paths.
+
+    ``platforms``: see :func:`build_fmu`; ``report``, if given, maps each FMU name to its list of
+    :class:`fogcompass.fmu.native.PlatformResult` (native build).
+    """
+    paths = []
+    for n in names:
+        items = [] if report is not None else None
+        paths.append(build_fmu(n, output_dir, binary=binary, platforms=platforms, report=items))
+        if report is not None:
+            report[n] = items
+    return paths

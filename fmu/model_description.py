@@ -105,8 +105,8 @@ def _bytes(root: ET.Element) -> bytes:
     return buf.getvalue()
 
 
-def model_description(name: str, guid: str, binary: str = "native") -> bytes:
-    """The native build's modelDescription.xml of FMU ``name``."""
+def model_description(name: str, guid: str, binary: str = "native", source_files=()) -> bytes:
+    """The native build's modelDescription.xml of FMU ``name`` (``source_files``: its ``sources/`` C files)."""
     table = CONTRACTS[name]
     version = getattr(fogcompass, "__version__", "0.1.0")
     root = ET.Element("fmiModelDescription", {
@@ -114,11 +114,15 @@ def model_description(name: str, guid: str, binary: str = "native") -> bytes:
         "author": "fogcompass", "version": version, "license": "MIT",
         "generationTool": f"fogcompass {version} ({binary} build)",
         "variableNamingConvention": "flat", "numberOfEventIndicators": "0"})
-    ET.SubElement(root, "CoSimulation", {
+    cs = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": name, "needsExecutionTool": "false", "canHandleVariableCommunicationStepSize": "true",
         "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
         "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "false",
         "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+    if source_files:
+        files = ET.SubElement(cs, "SourceFiles")
+        for f in source_files:
+            ET.SubElement(files, "File", {"name": f})
     root.extend(_unit_elements(table))
     root.append(_log_categories())
     ET.SubElement(root, "DefaultExperiment", DEFAULT_EXPERIMENT)

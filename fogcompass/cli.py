@@ -426,8 +426,12 @@ def _cmd_build_fmus(args) -> int:
     from fogcompass.fmu.build import FMU_NAMES, BuildError, build_fmus
 
     names = args.fmu or list(FMU_NAMES)
+    if args.binary != "native" and args.platforms not in (None, "host", "linux64"):
+        raise CliError(f"--platforms {args.platforms} needs --binary native (the {args.binary} build is linux64 only)")
+    report = {}
     try:
-        paths = build_fmus(args.output_dir, names=names, binary=args.binary)
+        paths = build_fmus(args.output_dir, names=names, binary=args.binary,
+                           platforms=args.platforms if args.binary == "native" else None, report=report)
     except BuildError as exc:
         raise CliError(str(exc)) from None
     problems = {}
@@ -436,11 +440,21 @@ def _cmd_build_fmus(args) -> int:
 
         for p in paths:
             problems[p] = validate_fmu(str(p))
-    for p in paths:
+    skipped_notes = {}
+    for name, p in zip(names, paths):
         extra = "" if args.no_validate else (f", validate_fmu: {len(problems[p])} problem(s)")
-        print(f"built {p} ({args.binary} binary{extra})")
+        built = [r.platform for r in report.get(name) or [] if r.built]
+        where = f"; {', '.join(built)}" if built else ""
+        print(f"built {p} ({args.binary} binary{where}{extra}; {p.stat().st_size / 1024:.0f} KiB)")
+        for r in report.get(name) or []:
+            if r.built:
+                print(f"  {r.platform}: {r.detail}")
+            else:
+                skipped_notes[r.platform] = r.detail
         for msg in problems.get(p, []):
             print(f"  {msg}")
+    for platform, detail in skipped_notes.items():
+        print(f"{platform} {detail}")
     return 1 if any(problems.values()) else 0
 
 
@@ -843,15 +857,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("build-fmus", help="build the four FMI 2.0 co-simulation FMUs",
                        description="Build Platform, FogImu, Swakf and Gyrocompass FMUs and validate them with fmpy. "
-                                   "native (default): C99 FMUs compiled with the system C compiler, no Python needed "
-                                   "to run them; shim / pythonfmu: the pythonfmu slaves with the fogcompass model code "
-                                   "bundled in their resources (the Python build; the FogImu serial/replay sources).")
+                                   "native (default): C99 FMUs with their sources and binaries for linux64 (system C "
+                                   "compiler; glibc 2.17 or later), win64 (MinGW-w64 or zig) and darwin64 (zig; "
+                                   "universal x86_64 + arm64), no Python needed to run them; shim / pythonfmu: the "
+                                   "pythonfmu slaves with the fogcompass model code bundled in their resources (the "
+                                   "Python build, linux64; the FogImu serial/replay sources).")
     p.add_argument("-o", "--output-dir", default="build/fmu", metavar="DIR", help="output folder (default build/fmu)")
     p.add_argument("--binary", default="native", choices=["native", "shim", "pythonfmu"],
                    help="native C FMUs (default), the pythonfmu slaves behind the fogcompass C shim, or behind "
                         "pythonfmu's stock binary")
     p.add_argument("--fmu", action="append", choices=["Platform", "FogImu", "Swakf", "Gyrocompass"],
                    help="build only this FMU (repeatable)")
+    p.add_argument("--platforms", metavar="LIST", default=None,
+                   help="native binaries to put in each FMU: a comma-separated list of linux64, win64, darwin64 "
+                        "(an error if a compiler is missing), 'host' (this machine's only) or 'auto' (default: "
+                        "every platform with a compiler here; the others are listed as skipped, with how to get "
+                        "their compiler)")
     p.add_argument("--no-validate", action="store_true", help="skip fmpy.validation.validate_fmu")
     p.set_defaults(func=_cmd_build_fmus)
 

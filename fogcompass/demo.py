@@ -45,7 +45,7 @@ def ensure_fmus(fmu_dir: Path, names=("Platform", "FogImu", "Gyrocompass"), bina
         build_fmus(fmu_dir, names=names, binary=binary)
         return fmu_dir, binary, ""
     try:
-        build_fmus(fmu_dir, names=names, binary="native")
+        build_fmus(fmu_dir, names=names, binary="native", platforms="host")
         return fmu_dir, "native", ""
     except Exception as exc:  # noqa: BLE001 - no C compiler: the Python build still runs here
         build_fmus(fmu_dir, names=names, binary="pythonfmu")

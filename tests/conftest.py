@@ -16,8 +16,9 @@ def fmu_builds(tmp_path_factory):
     def get(binary: str):
         if binary not in built:
             d = tmp_path_factory.mktemp(f"fmus_{binary}")
-            build_fmus(d, binary=binary)
+            build_fmus(d, binary=binary, platforms="host")
             built[binary] = d
         return built[binary]
 
     return get
+

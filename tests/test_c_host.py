@@ -22,7 +22,7 @@ HERE = Path(__file__).parent
 @pytest.fixture(scope="module", params=["native", "shim"])
 def built(request, tmp_path_factory):
     d = tmp_path_factory.mktemp(f"chost_{request.param}")
-    build_fmus(d / "fmu", binary=request.param)
+    build_fmus(d / "fmu", binary=request.param, platforms="host")
     return d, compile_host(d)
 
 

@@ -28,7 +28,7 @@ RECORDS = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("compa
 def built(request, tmp_path_factory):
     d = tmp_path_factory.mktemp(f"container_{request.param}")
     fmus = d / "fmus"
-    build_fmus(fmus, names=("Platform", "FogImu", "Gyrocompass"), binary=request.param)
+    build_fmus(fmus, names=("Platform", "FogImu", "Gyrocompass"), binary=request.param, platforms="host")
     container = build_chain_container(fmus, d / "out" / "FogcompassChain.fmu", **CHAIN)
     return fmus, container
 

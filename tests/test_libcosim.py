@@ -33,7 +33,7 @@ def fmu_dir(request, tmp_path_factory):
     if LIBCOSIM_SKIP_REASON:
         pytest.skip(LIBCOSIM_SKIP_REASON)
     d = tmp_path_factory.mktemp(f"fmus_{request.param}")
-    build_fmus(d, names=("Platform", "FogImu", "Gyrocompass"), binary=request.param)
+    build_fmus(d, names=("Platform", "FogImu", "Gyrocompass"), binary=request.param, platforms="host")
     return d
 
 

@@ -6,7 +6,6 @@ for angles) at every communication point.
 """
 
 import math
-import os
 import shutil
 import subprocess
 import zipfile
@@ -32,6 +31,7 @@ from fogcompass.model.kalman import FilterConfig, KalmanStream
 from fogcompass.model.noise import ImuModel, get_profile, profile_names
 from fogcompass.model.platform import PlatformConfig, platform_motion
 from fmi_logging import logging_callbacks
+from needs import assert_compliant, compliance_checker, require_tool
 
 HERE = Path(__file__).parent
 LAT = 21.0278
@@ -569,24 +569,12 @@ def test_instances_in_different_threads_are_independent(nat, harness, tmp_path):
 
 
 def test_compliance_checker_reports_no_warning_and_no_error(nat, tmp_path):
-    """modelica-tools' FMI Compliance Checker (fmuCheck.linux64), when one is available on this machine.
-
-    It is built from its public sources (see shared/tools/fmi-checkers.md), which no package registry
-    carries, so CI machines do not have it; set FMUCHECK to its path, or build it under
-    ~/.cache/fmi-tools/install/."""
-    checker = os.environ.get("FMUCHECK") or str(Path.home() / ".cache" / "fmi-tools" / "install" / "fmuCheck.linux64")
-    if not Path(checker).is_file():
-        pytest.skip(f"FMI Compliance Checker not found at {checker} (not in any package registry; build it from "
-                    "modelica-tools/FMUComplianceChecker and set FMUCHECK)")
+    """modelica-tools' FMI Compliance Checker (fmuCheck.linux64), when one is available on this machine."""
+    checker = compliance_checker()
+    require_tool("fmuCheck", checker is not None, "FMI Compliance Checker not found (not in any package registry; "
+                 "build it from modelica-tools/FMUComplianceChecker and set FMUCHECK)")
     for name in FMU_NAMES:
-        log = tmp_path / f"{name}.log"
-        proc = subprocess.run([checker, "-h", "0.01", "-s", "10", "-o", str(tmp_path / f"{name}.csv"), "-e", str(log),
-                               str(nat / f"{name}.fmu")], capture_output=True, text=True, timeout=300)
-        text = log.read_text(errors="replace")
-        assert proc.returncode == 0, text[-2000:]
-        bad = [ln for ln in text.splitlines() if "[WARNING]" in ln or "[ERROR]" in ln or "[FATAL]" in ln]
-        assert bad == [], bad
-        assert "0 Warning(s)" in text and "0 Error(s)" in text
+        assert_compliant(checker, nat / f"{name}.fmu", tmp_path)
 
 
 def test_24_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):

@@ -1,4 +1,4 @@
-"""The native FMU build: C99 FMUs (libc and libm only) from ``fmu/native/src`` and the contract.
+"""The native FMU build: C99 FMUs (the C library only) from ``fmu/native/src`` and the contract.
 
 :func:`build_native_fmu` writes a complete FMI 2.0 co-simulation FMU:
 
@@ -9,13 +9,16 @@
   floating-point literals, so the C core computes with the same bits;
 * ``fc_vars.h`` (value references, types, start values, ranges, allowed strings, GUID) and
   ``modelDescription.xml`` are generated from :mod:`fogcompass.fmu.contract`;
-* the FMI glue (``fmi2_fogcompass.c``), the model file (``model_<fmu>.c``) and the numerical
-  core (``fc_*.c``) are compiled with the system C compiler into
-  ``binaries/linux64/<Model>.so``; the FMI 2.0 headers come from fmpy's ``c-code``.
+* all of it, the FMI glue (``fmi2_fogcompass.c``), the model file (``model_<fmu>.c``), the
+  numerical core (``fc_*.c``), the FMI 2.0 headers (from fmpy's ``c-code``) and a
+  ``CMakeLists.txt`` go into the FMU's ``sources/`` (listed in ``CoSimulation/SourceFiles``);
+* from those sources one binary per platform, ``binaries/{linux64,win64,darwin64}/<Model>.*``,
+  compiled by the compilers :mod:`fogcompass.fmu.native.platforms` finds and checked by
+  reading the binary back (:mod:`fogcompass.fmu.native.binfmt`).
 
-Compiler flags: ``-std=c99 -O2 -fPIC -fvisibility=hidden -ffp-contract=off`` (no fused
-multiply-add, so the arithmetic is the Python model's operation by operation) and
-``-fno-math-errno``.
+Compiler flags: ``-std=c99 -O3 -ffp-contract=off -fno-math-errno`` (no fused multiply-add, so the
+arithmetic is the Python model's operation by operation), plus ``-fPIC -fvisibility=hidden`` for
+ELF and Mach-O.
 """
 
 from __future__ import annotations
@@ -24,25 +27,29 @@ import hashlib
 import math
 import os
 import shutil
-import subprocess
 import tempfile
 import uuid
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 from fogcompass.fmu.contract import CONTRACTS
 from fogcompass.fmu.model_description import DESCRIPTIONS, model_description
 
 __all__ = ["NativeBuildError", "SRC", "build_native_fmu", "model_description", "generate_sources",
-           "find_c_compiler", "MEMORY_BUDGET_BYTES"]
+           "stage_sources", "source_files", "plan_platforms", "PlatformResult", "compile_library",
+           "find_c_compiler", "MEMORY_BUDGET_BYTES", "CFLAGS", "COMMON_CFLAGS"]
 
 SRC = Path(__file__).resolve().parent / "src"
 CORE_SOURCES = {"Platform": ("fc_platform.c",), "FogImu": ("fc_rng.c", "fc_earth.c", "fc_noise.c"),
                 "Swakf": ("fc_kalman.c",), "Gyrocompass": ("fc_kalman.c", "fc_gyrocompass.c")}
 MODEL_SOURCES = {"Platform": "model_platform.c", "FogImu": "model_fog_imu.c", "Swakf": "model_swakf.c",
                  "Gyrocompass": "model_gyrocompass.c"}
-CFLAGS = ("-std=c99", "-O3", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off", "-fno-math-errno", "-Wall",
-          "-Wextra", "-Wno-unused-parameter")
+#: compiler flags of every platform (the platform adds -fPIC -fvisibility=hidden where it has them)
+COMMON_CFLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fno-math-errno", "-Wall", "-Wextra",
+                 "-Wno-unused-parameter")
+#: the flags of the linux64 and darwin64 builds
+CFLAGS = (*COMMON_CFLAGS, "-fPIC", "-fvisibility=hidden")
 #: the most memory a native FMU allocates for a user-sized buffer (bytes); more is refused at initialisation
 MEMORY_BUDGET_BYTES = 2 * 1024**3
 class NativeBuildError(RuntimeError):
@@ -219,48 +226,194 @@ def _guid(name: str) -> str:
 
 
 # --- build ------------------------------------------------------------------------------------------
-def compile_library(name: str, workdir, cc: str | None = None, extra_flags=()) -> Path:
-    """Compile FMU ``name``'s shared library in ``workdir`` (generated sources included); returns its path."""
-    workdir = Path(workdir)
-    cc = cc or find_c_compiler()
-    guid = _guid(name)
-    gen = workdir / "gen"
-    gen.mkdir(parents=True, exist_ok=True)
-    generate_sources(name, gen, guid)
-    out = workdir / f"{name}.so"
-    sources = [SRC / "fmi2_fogcompass.c", SRC / MODEL_SOURCES[name]] + [SRC / s for s in CORE_SOURCES[name]]
-    sources.append(gen / "fc_tables.c")
-    cmd = [cc, *CFLAGS, *extra_flags, "-shared", "-I", str(gen), "-I", str(SRC), "-I", str(_fmi_headers()),
-           *map(str, sources), "-o", str(out), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise NativeBuildError(f"compiling the native {name} FMU failed ({' '.join(cmd[:1])}):\n"
-                               f"{proc.stderr.strip()[-4000:]}")
-    return out
+def source_files(name: str) -> list[str]:
+    """The C files compiled into FMU ``name`` (all in its ``sources/`` folder), in compile order."""
+    return ["fmi2_fogcompass.c", MODEL_SOURCES[name], *CORE_SOURCES[name], "fc_tables.c"]
 
 
-def build_native_fmu(name: str, output_dir) -> Path:
-    """Build the native FMU ``name`` into ``output_dir/<name>.fmu`` (written to a temporary name, then renamed)."""
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+
+def stage_sources(name: str, dest, guid: str | None = None) -> list[str]:
+    """Write everything that compiles FMU ``name`` into the folder ``dest`` (its ``sources/``).
+
+    The C files of :func:`source_files`, every header of the core, the generated tables and
+    variable header, the FMI 2.0 headers (from fmpy, as the standard publishes them), a
+    ``CMakeLists.txt`` and a ``README.txt``; returns the names written.
+    """
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    generate_sources(name, dest, guid or _guid(name))
+    names = ["fc_tables.c", "fc_tables.h", "fc_vars.h"]
+    for f in [*source_files(name)[:-1], *sorted(p.name for p in SRC.glob("*.h"))]:
+        shutil.copy2(SRC / f, dest / f)
+        names.append(f)
+    for h in FMI_HEADERS:
+        shutil.copy2(_fmi_headers() / h, dest / h)
+        names.append(h)
+    (dest / "CMakeLists.txt").write_text(_cmakelists(name), encoding="utf-8")
+    (dest / "README.txt").write_text(_sources_readme(name), encoding="utf-8")
+    return sorted(set(names) | {"CMakeLists.txt", "README.txt"})
+
+
+def _cmakelists(name: str) -> str:
+    files = " ".join(source_files(name))
+    return f"""# The {name} FMU's shared library from the sources of the FMU (FMI 2.0 co-simulation, C99,
+# libc and libm only), generated by fogcompass.  From the unpacked FMU:
+#   cmake -S sources -B build -DCMAKE_BUILD_TYPE=Release
+#   cmake --build build --config Release
+# then copy build/{name}.so|.dll|.dylib to binaries/<platform>/ (linux64, win64, darwin64, ...).
+cmake_minimum_required(VERSION 3.10)
+project({name} C)
+add_library({name} SHARED {files})
+set_target_properties({name} PROPERTIES PREFIX "" C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF
+                      C_VISIBILITY_PRESET hidden POSITION_INDEPENDENT_CODE ON)
+target_include_directories({name} PRIVATE ${{CMAKE_CURRENT_SOURCE_DIR}})
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+if(MSVC)
+  # no contraction into fused multiply-adds: the arithmetic of the Python model, operation by operation
+  target_compile_options({name} PRIVATE /fp:precise)
+  target_compile_definitions({name} PRIVATE _CRT_SECURE_NO_WARNINGS)
+else()
+  target_compile_options({name} PRIVATE -ffp-contract=off -fno-math-errno)
+  if(MINGW)
+    target_compile_definitions({name} PRIVATE __USE_MINGW_ANSI_STDIO=1)
+    target_link_options({name} PRIVATE -static-libgcc)
+  endif()
+  find_library(FC_LIBM m)
+  if(FC_LIBM)
+    target_link_libraries({name} PRIVATE ${{FC_LIBM}})
+  endif()
+endif()
+"""
+
+
+def _sources_readme(name: str) -> str:
+    return f"""Sources of the fogcompass {name} FMU (FMI 2.0 co-simulation), to compile it for a platform
+whose binary the FMU does not carry.  C99, libc and libm only.
+
+Compile: cmake (see CMakeLists.txt), or by hand, e.g.
+  cc -std=c99 -O3 -ffp-contract=off -fno-math-errno -fPIC -fvisibility=hidden -shared \\
+     -I. {" ".join(source_files(name))} -o {name}.so -lm
+and put the library in binaries/<platform>/{name}.<so|dll|dylib>.  The files are listed in
+modelDescription.xml (CoSimulation/SourceFiles) too, which FMI importers that compile source FMUs read.
+
+fc_tables.c/.h and fc_vars.h are generated by fogcompass from its Python model and the FMU's
+variable table (do not edit them; rebuild the FMU with 'fogcompass build-fmus' instead).
+fmi2Functions.h, fmi2FunctionTypes.h and fmi2TypesPlatform.h are the FMI 2.0 standard's headers
+(Modelica Association, 2-clause BSD licence; see their header comments).
+-ffp-contract=off keeps the compiler from fusing multiplies and adds, so a build for any platform
+computes the numbers of the shipped binaries to the last few bits.
+"""
+
+
+@dataclass
+class PlatformResult:
+    """What :func:`build_native_fmu` did for one platform."""
+
+    platform: str
+    built: bool
+    #: the toolchain and the binary check's summary, or why the platform was skipped and how to get it
+    detail: str
+
+
+def plan_platforms(platforms=None) -> tuple[dict, list[PlatformResult]]:
+    """The toolchain of each platform to build, and the platforms skipped (with the hint how to get them).
+
+    ``platforms``: None or ``"auto"`` -- every platform with a toolchain here (an error if none);
+    ``"host"`` -- this machine's platform only; a list or comma-separated string -- exactly these
+    (an error naming how to get a missing toolchain).
+    """
+    from fogcompass.fmu.native import platforms as plat
+
+    try:
+        wanted = plat.parse_platforms(platforms)
+    except plat.PlatformError as exc:
+        raise NativeBuildError(str(exc)) from None
+    explicit = wanted is not None
+    wanted = wanted or plat.PLATFORMS
+    chains, skipped = {}, []
+    for p in wanted:
+        tc = plat.find_toolchain(p)
+        if tc is None:
+            if explicit:
+                raise NativeBuildError(f"no compiler for {p} here: {plat.HINTS[p]}")
+            skipped.append(PlatformResult(p, False, f"skipped: no compiler for {p} ({plat.HINTS[p]})"))
+        else:
+            chains[p] = tc
+    if not chains:
+        raise NativeBuildError("no C compiler found for any platform: install gcc (Debian/Ubuntu: apt-get install "
+                               "gcc) or set CC, or build the Python FMUs with 'fogcompass build-fmus --binary "
+                               "pythonfmu'")
+    return chains, skipped
+
+
+def build_native_fmu(name: str, output_dir, platforms=None, report: list | None = None) -> Path:
+    """Build the native FMU ``name`` into ``output_dir/<name>.fmu`` (written to a temporary name, then renamed).
+
+    ``platforms``: see :func:`plan_platforms`.  The FMU carries ``binaries/<platform>/`` for each
+    platform built and ``sources/`` (with a CMakeLists.txt).  ``report``, if given, receives a
+    :class:`PlatformResult` per platform (built or skipped).
+    """
+    from fogcompass.fmu.native import platforms as plat
+
     if name not in MODEL_SOURCES:
         raise NativeBuildError(f"unknown FMU {name!r}; expected one of {', '.join(MODEL_SOURCES)}")
+    chains, skipped = plan_platforms(platforms)
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     target = output_dir / f"{name}.fmu"
+    guid = _guid(name)
+    results = []
     with tempfile.TemporaryDirectory(prefix=f"fogcompass_native_{name}_") as tmp:
-        lib = compile_library(name, tmp)
-        guid = _guid(name)
+        src = Path(tmp) / "sources"
+        staged = stage_sources(name, src, guid)
+        libs = {}
+        for p, tc in chains.items():
+            try:
+                libs[p] = plat.compile_platform(tc, name, [src / f for f in source_files(name)], [src],
+                                                COMMON_CFLAGS, Path(tmp) / p)
+                summary = plat.check_binary(libs[p], p, name)
+            except plat.PlatformError as exc:
+                raise NativeBuildError(str(exc)) from None
+            results.append(PlatformResult(p, True, f"{tc.describe()}; {summary}"))
         fd, partial = tempfile.mkstemp(prefix=f".{name}.", suffix=".fmu.part", dir=output_dir)
         os.close(fd)
         try:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
-                z.writestr("modelDescription.xml", model_description(name, guid))
-                z.write(lib, f"binaries/linux64/{name}.so")
+                z.writestr("modelDescription.xml", model_description(name, guid, source_files=source_files(name)))
+                for p, lib in libs.items():
+                    z.write(lib, plat.library_name(name, p))
+                for f in staged:
+                    z.write(src / f, f"sources/{f}")
                 z.writestr("documentation/index.html", _documentation(name))
             os.replace(partial, target)
         except BaseException:
             Path(partial).unlink(missing_ok=True)
             raise
+    if report is not None:
+        report.extend(results + skipped)
     return target
+
+
+def compile_library(name: str, workdir, cc: str | None = None, extra_flags=()) -> Path:
+    """Compile FMU ``name``'s linux64 library with the system compiler in ``workdir``; returns its path.
+
+    The sources are staged as in the FMU (``workdir/sources``); for the tests of the C core.
+    """
+    from fogcompass.fmu.native import platforms as plat
+
+    workdir = Path(workdir)
+    src = workdir / "sources"
+    stage_sources(name, src)
+    tc = plat.Toolchain("linux64", "cc", [[cc or find_c_compiler()]], [["-include", "fc_glibc_compat.h",
+                                                                        *extra_flags]])
+    try:
+        return plat.compile_platform(tc, name, [src / f for f in source_files(name)], [src], COMMON_CFLAGS, workdir)
+    except plat.PlatformError as exc:
+        raise NativeBuildError(str(exc)) from None
 
 
 def _documentation(name: str) -> str:

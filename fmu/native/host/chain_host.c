@@ -1,7 +1,8 @@
 /*
  * chain_host: a minimal FMI 2.0 co-simulation master in C, for the fogcompass tests and benchmarks.
  *
- * Loads every FMU binary with dlopen/dlsym (the host links only libdl: no libpython),
+ * Loads every FMU binary with dlopen/dlsym (the host links only libdl: no libpython; on Windows
+ * LoadLibrary/GetProcAddress, linked with KERNEL32, msvcrt and psapi only),
  * runs them Gauss-Seidel along the order given (the same order and semantics as
  * fogcompass.fmu.cosim), checks every status, prints the requested outputs at the end,
  * frees every instance, dlcloses every library and exits 0.
@@ -22,23 +23,32 @@
  *                                              clock reads per call, ~40 ns, counted in the loop)
  *   rss T                                      print "RSS T KB" (resident set size) once the
  *                                              simulated time reaches T (repeatable)
+ *   trace                                      print "TRACE t v..." (the print variables, Real
+ *                                              ones only) after initialisation and every step
  * With timing it prints "TIMING loop_s N_STEPS", with timing_fmu also "TIMING_FMU INSTANCE SECONDS" lines.
  */
+#ifdef _WIN32
+#include <windows.h>
+#include <psapi.h>
+typedef HMODULE lib_handle;
+#else
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
+#include <time.h>
+#include <unistd.h>
+typedef void *lib_handle;
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
-#include <unistd.h>
 #include "fmi2FunctionTypes.h"
 
 #define MAX_FMUS 8
 #define MAX_ITEMS 256
 
 typedef struct {
-    void *lib;
+    lib_handle lib;
     fmi2Component c;
     char name[128];
     double step_seconds;
@@ -70,10 +80,37 @@ static Link links[MAX_ITEMS];
 static int n_links;
 static Print prints[MAX_ITEMS];
 static int n_prints;
-static int timing, timing_fmu;
+static int timing, timing_fmu, trace;
 static double rss_times[MAX_ITEMS];
 static int n_rss;
 
+#ifdef _WIN32
+static long rss_kb(void)
+{
+    PROCESS_MEMORY_COUNTERS pmc;
+    if (!GetProcessMemoryInfo(GetCurrentProcess(), &pmc, sizeof pmc))
+        return -1;
+    return (long)(pmc.WorkingSetSize / 1024);
+}
+
+static double now_s(void)
+{
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+}
+
+static lib_handle lib_open(const char *path) { return LoadLibraryA(path); }
+static void *lib_sym(lib_handle lib, const char *name) { return (void *)(size_t)GetProcAddress(lib, name); }
+static int lib_close(lib_handle lib) { return FreeLibrary(lib) ? 0 : -1; }
+static const char *lib_error(void)
+{
+    static char buf[64];
+    snprintf(buf, sizeof buf, "Windows error %lu", (unsigned long)GetLastError());
+    return buf;
+}
+#else
 static long rss_kb(void)
 {
     long pages = 0, resident = -1;
@@ -93,6 +130,12 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+static lib_handle lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *lib_sym(lib_handle lib, const char *name) { return dlsym(lib, name); }
+static int lib_close(lib_handle lib) { return dlclose(lib); }
+static const char *lib_error(void) { const char *e = dlerror(); return e ? e : "unknown error"; }
+#endif
+
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                    fmi2String category, fmi2String message, ...)
 {
@@ -108,9 +151,9 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 #define CHECK(call) do { fmi2Status st_ = (call); if (st_ != fmi2OK) { \
     fprintf(stderr, "%s returned status %d\n", #call, (int)st_); return 3; } } while (0)
 
-static void *sym(void *lib, const char *name)
+static void *sym(lib_handle lib, const char *name)
 {
-    void *p = dlsym(lib, name);
+    void *p = lib_sym(lib, name);
     if (!p) { fprintf(stderr, "missing symbol %s\n", name); exit(2); }
     return p;
 }
@@ -176,6 +219,21 @@ static int fetch(int k)
     return 0;
 }
 
+/* one TRACE line: the time and every Real print variable */
+static int print_trace(double t)
+{
+    printf("TRACE %.17g", t);
+    for (int i = 0; i < n_prints; i++) {
+        Print *p = &prints[i];
+        double v;
+        if (p->is_bool) continue;
+        CHECK(fmus[p->fmu].get_real(fmus[p->fmu].c, &p->vr, 1, &v));
+        printf(" %.17g", v);
+    }
+    printf("\n");
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     char line[1024];
@@ -192,8 +250,8 @@ int main(int argc, char **argv)
         if (sscanf(line, "%31s", word) != 1 || word[0] == '#') continue;
         if (!strcmp(word, "fmu") && sscanf(line, "fmu %511s %511s %127s %127s", a, b, c, g) == 4) {
             Fmu *m = &fmus[n_fmus];
-            m->lib = dlopen(a, RTLD_NOW | RTLD_LOCAL);
-            if (!m->lib) { fprintf(stderr, "dlopen %s: %s\n", a, dlerror()); return 2; }
+            m->lib = lib_open(a);
+            if (!m->lib) { fprintf(stderr, "cannot load %s: %s\n", a, lib_error()); return 2; }
             m->instantiate = sym(m->lib, "fmi2Instantiate");
             m->free_instance = sym(m->lib, "fmi2FreeInstance");
             m->setup = sym(m->lib, "fmi2SetupExperiment");
@@ -237,6 +295,8 @@ int main(int argc, char **argv)
             timing = timing_fmu = 1;
         } else if (!strcmp(word, "timing")) {
             timing = 1;
+        } else if (!strcmp(word, "trace")) {
+            trace = 1;
         } else if (!strcmp(word, "rss") && n_rss < MAX_ITEMS) {
             rss_times[n_rss++] = strtod(line + 3, NULL);
         } else {
@@ -265,6 +325,7 @@ int main(int argc, char **argv)
         if (fetch(k)) return 3;
     }
     long n_steps = (long)(stop / h + 0.5);
+    if (trace && print_trace(0.0)) return 3;
     double loop0 = now_s();
     for (long s = 0; s < n_steps; s++) {
         double t = s * h;
@@ -280,6 +341,7 @@ int main(int argc, char **argv)
             }
             if (fetch(k)) return 3;
         }
+        if (trace && print_trace((s + 1) * h)) return 3;
         for (int r = 0; r < n_rss; r++)
             if (rss_times[r] > t && rss_times[r] <= t + h + 1e-9)
                 printf("RSS %.17g %ld\n", rss_times[r], rss_kb());
@@ -306,7 +368,7 @@ int main(int argc, char **argv)
         fmus[k].free_instance(fmus[k].c);
     }
     for (int k = 0; k < n_fmus; k++)
-        if (dlclose(fmus[k].lib) != 0) { fprintf(stderr, "dlclose: %s\n", dlerror()); return 6; }
+        if (lib_close(fmus[k].lib) != 0) { fprintf(stderr, "unloading library %d: %s\n", k, lib_error()); return 6; }
     fflush(stdout);
     return 0;
 }
