@@ -28,7 +28,7 @@ from fmpy.validation import validate_fmu
 
 from fogcompass.fmu.build import FMU_NAMES, build_fmus
 from fogcompass.fmu.cosim import chain_spec, run_system
-from fogcompass.fmu.native import NativeBuildError, binfmt, plan_platforms, stage_sources, source_files
+from fogcompass.fmu.native import COMMON_CFLAGS, NativeBuildError, binfmt, plan_platforms, source_files, stage_sources
 from fogcompass.fmu.native import platforms as plat
 from fogcompass.fmu.native.host import compile_host, find_wine, host_script, parse_output, run_host
 from needs import assert_compliant, compliance_checker, require_tool
@@ -239,32 +239,60 @@ def _cmake():
     return shutil.which("cmake")
 
 
+def _with_linux64_binaries(fmu_dir, libs: dict, dest) -> Path:
+    """Copies of the FMUs in ``dest`` whose linux64 binary is ``libs[name]`` (other binaries dropped)."""
+    dest.mkdir(parents=True)
+    for name, lib in libs.items():
+        with zipfile.ZipFile(Path(fmu_dir) / f"{name}.fmu") as zin, \
+                zipfile.ZipFile(dest / f"{name}.fmu", "w", zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                if not item.filename.startswith("binaries/"):
+                    zout.writestr(item, zin.read(item.filename))
+            zout.write(lib, plat.library_name(name, "linux64"))
+    return dest
+
+
 def test_sources_rebuilt_with_their_cmakelists_compute_the_same_numbers(portable, tmp_path):
-    """Unpack each FMU, drop its binaries, build the library from sources/ with CMake: the chain is unchanged."""
+    """Unpack each FMU, build its library from sources/ alone with CMake: the chain is unchanged."""
     fmu_dir, _ = portable
     require_tool("cmake", _cmake() is not None, "cmake is not installed (pip install cmake)")
-    rebuilt = tmp_path / "rebuilt"
-    rebuilt.mkdir()
+    libs = {}
     for name in FMU_NAMES:
         unzip = tmp_path / name
         with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as z:
-            z.extractall(unzip)
-        shutil.rmtree(unzip / "binaries")
+            z.extractall(unzip, members=[n for n in z.namelist() if n.startswith("sources/")])
         build = tmp_path / f"build_{name}"
         for argv in ([_cmake(), "-S", str(unzip / "sources"), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release"],
                      [_cmake(), "--build", str(build)]):
             proc = subprocess.run(argv, capture_output=True, text=True)
             assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-        (unzip / "binaries" / "linux64").mkdir(parents=True)
-        shutil.copy2(build / f"{name}.so", unzip / "binaries" / "linux64" / f"{name}.so")
-        with zipfile.ZipFile(rebuilt / f"{name}.fmu", "w", zipfile.ZIP_DEFLATED) as z:
-            for f in sorted(unzip.rglob("*")):
-                if f.is_file():
-                    z.write(f, f.relative_to(unzip).as_posix())
+        libs[name] = build / f"{name}.so"
+    rebuilt = _with_linux64_binaries(fmu_dir, libs, tmp_path / "rebuilt")
     exe = compile_host(tmp_path / "host")
     shipped = _run(fmu_dir, tmp_path / "run_shipped", "linux64", exe)
     again = _run(rebuilt, tmp_path / "run_rebuilt", "linux64", exe)
     np.testing.assert_allclose(again[1], shipped[1], rtol=1e-12, atol=1e-12)
+
+
+def test_zig_linux64_route_makes_glibc_2_17_binaries_with_the_same_numbers(portable, tmp_path):
+    """Where the system compiler cannot serve (another host, musl), zig targets x86_64-linux-gnu.2.17."""
+    fmu_dir, _ = portable
+    require_tool("zig", plat.find_zig() is not None, "zig is not installed (pip install ziglang)")
+    tc = plat.find_toolchain("linux64", host="darwin64")  # as on a machine that is not linux64
+    assert tc.kind == "zig" and tc.flags == [["-target", "x86_64-linux-gnu.2.17"]]
+    libs = {}
+    for name in FMU_NAMES:
+        src = tmp_path / name / "sources"
+        stage_sources(name, src)
+        libs[name] = plat.compile_platform(tc, name, [src / f for f in source_files(name)], [src],
+                                           COMMON_CFLAGS, tmp_path / name / "out")
+        info = binfmt.read_elf(libs[name])
+        assert info.max_glibc <= plat.GLIBC_MAX and set(info.needed) <= {"libc.so.6", "libm.so.6"}
+    zigs = _with_linux64_binaries(fmu_dir, libs, tmp_path / "zig")
+    exe = compile_host(tmp_path / "host")
+    shipped = _run(fmu_dir, tmp_path / "run_shipped", "linux64", exe)
+    ours = _run(zigs, tmp_path / "run_zig", "linux64", exe)
+    np.testing.assert_allclose(ours[1], shipped[1], rtol=1e-12, atol=1e-12)
 
 
 def test_fmpy_compiles_the_source_fmu_from_its_source_file_list(portable, tmp_path):
