@@ -80,14 +80,37 @@ def _latitude(text: str) -> float:
 
 
 # --- simulate -------------------------------------------------------------------------------
+#: bytes per row of a simulated IMU CSV at %.17g (7 columns of up to 24 characters), for the disk check
+_CSV_ROW_BYTES = 7 * 24
+
+
+def _check_disk(path, rows: int, row_bytes: int, what: str) -> None:
+    """Refuse a run whose output would not fit on the target's filesystem (estimated before any work)."""
+    import shutil
+
+    folder = Path(path).resolve().parent
+    probe = folder
+    while not probe.exists():
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    need = rows * row_bytes
+    if need > free:
+        raise CliError(f"{what} is {rows:.3g} rows, about {need / 1e9:.3g} GB of CSV; {probe} has "
+                       f"{free / 1e9:.3g} GB free")
+
+
 def _cmd_simulate(args) -> int:
-    from fogcompass.model.noise import get_profile, simulate_static
+    from fogcompass.datafile import check_sidecar, write_imu_csv_chunks
+    from fogcompass.model.noise import get_profile, simulate_static_chunks, static_samples
 
     try:
         profile = get_profile(args.profile)
-    except ValueError as exc:
+        n = static_samples(args.duration, args.rate)
+        check_sidecar(args.output)
+    except (ValueError, DataFileError) as exc:
         raise CliError(str(exc)) from None
-    record = simulate_static(
+    _check_disk(args.output, n, _CSV_ROW_BYTES, f"--duration {args.duration:g} s at --rate {args.rate:g} Hz")
+    chunks = simulate_static_chunks(
         profile,
         duration_s=args.duration,
         sample_rate_hz=args.rate,
@@ -97,25 +120,31 @@ def _cmd_simulate(args) -> int:
         roll=args.roll * units.DEG,
         rng=int(args.seed),
     )
-    metadata = {
-        "generator": f"fogcompass {__version__} simulate",
-        "profile": profile.name,
-        "profile_description": profile.description,
-        "profile_parameters": profile.to_dict(),
-        "seed": args.seed,
-        "sample_rate_hz": args.rate,
-        "duration_s": args.duration,
-        "samples": int(record.time_s.size),
-        "latitude_deg": args.latitude,
-        "true_attitude_deg": {"heading": args.heading, "pitch": args.pitch, "roll": args.roll},
-        "columns": {
-            "time_s": "time since power-on [s]",
-            "gyro_*_deg_h": "angular rate, body FRD axes [deg/h]",
-            "accel_*_m_s2": "specific force, body FRD axes [m/s^2]",
-        },
-    }
-    out = write_imu_csv(args.output, record, metadata)
-    print(f"wrote {out} ({record.time_s.size} samples at {args.rate:g} Hz, profile {profile.name}, seed {args.seed}) "
+
+    def metadata(rows):
+        return {
+            "generator": f"fogcompass {__version__} simulate",
+            "profile": profile.name,
+            "profile_description": profile.description,
+            "profile_parameters": profile.to_dict(),
+            "seed": args.seed,
+            "sample_rate_hz": args.rate,
+            "duration_s": args.duration,
+            "samples": int(rows),
+            "latitude_deg": args.latitude,
+            "true_attitude_deg": {"heading": args.heading, "pitch": args.pitch, "roll": args.roll},
+            "columns": {
+                "time_s": "time since power-on [s]",
+                "gyro_*_deg_h": "angular rate, body FRD axes [deg/h]",
+                "accel_*_m_s2": "specific force, body FRD axes [m/s^2]",
+            },
+        }
+
+    try:
+        out = write_imu_csv_chunks(args.output, ((c.time_s, c.gyro, c.accel) for c in chunks), metadata)
+    except OSError as exc:
+        raise CliError(f"{args.output}: cannot write ({exc.strerror or exc}); nothing was replaced") from None
+    print(f"wrote {out} ({n} samples at {args.rate:g} Hz, profile {profile.name}, seed {args.seed}) "
           f"and {out.with_suffix('.json')}")
     return 0
 
@@ -592,19 +621,29 @@ def _cmd_record(args) -> int:
 
     profile = _load_frame_profile(args.profile)
     out = Path(args.output)
+    if args.overwrite and args.append:
+        raise CliError("--overwrite and --append exclude each other")
+    mode = "w" if args.overwrite else "a" if args.append else "x"
+    if mode == "x" and out.exists():
+        raise CliError(f"{out}: exists; choose another file, or --overwrite it (the old file stays until the new "
+                       f"recording is complete) or --append to it")
+    if mode == "a" and not out.exists():
+        raise CliError(f"{out}: --append needs an existing recording; there is none")
+    sink = []  # the recorder, created once the port is open (a port that fails touches no file)
     try:
-        rec = Recorder(out, profile.name, metadata={
+        reader = SerialReader(args.port, profile, baud=args.baud, timeout=args.timeout,
+                              raw_sink=lambda t, data: sink[0].write(t, data))
+    except (HardwareError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+    try:
+        rec = Recorder(out, profile.name, mode=mode, metadata={
             "generator": f"fogcompass {__version__} record", "port": args.port, "profile": profile.name,
             "profile_source": str(args.profile), "baud": args.baud or profile.baud,
             "data_rate_hz": profile.data_rate_hz})
     except RecordingError as exc:
+        reader.close()
         raise CliError(str(exc)) from None
-    try:
-        reader = SerialReader(args.port, profile, baud=args.baud, timeout=args.timeout, raw_sink=rec.write)
-    except (HardwareError, ValueError) as exc:
-        rec.close()
-        out.unlink(missing_ok=True)
-        raise CliError(str(exc)) from None
+    sink.append(rec)
     progress = _Progress()
     frames = 0
     with _StopFlag() as stop:
@@ -613,9 +652,8 @@ def _cmd_record(args) -> int:
                 reader.status is PortStatus.DISCONNECTED:
             why = reader.stats.last_error or f"{args.port}: no answer within 10 s"
             reader.close()
-            rec.close()
-            out.unlink(missing_ok=True)
-            raise CliError(why)
+            rec.discard()
+            raise CliError(why + (f"; {out} left as it was" if mode != "x" else ""))
         t0 = _time.monotonic()
         last_t, last_frames = t0, 0
         end = None if args.duration is None else t0 + args.duration
@@ -636,11 +674,18 @@ def _cmd_record(args) -> int:
                 progress.update(f"recording {out.name}: {now - t0:7.1f} s  {frames} frames  {rate:8.1f} frames/s  "
                                 f"{st.bytes_read} bytes  errors: {st.checksum_failures} checksum, "
                                 f"{st.frames_dropped} dropped, {st.ascii_errors} ascii  port {st.status.value}")
-        finally:
+        except BaseException as exc:
             reader.close()
-            frames += len(reader.frames())
-            rec.close()
             progress.done()
+            kept = rec.abandon()
+            note = f"; what was recorded is in {kept}" if kept else ""
+            if isinstance(exc, CliError):
+                raise CliError(f"{exc}{note}" + (f"; {out} left as it was" if mode == "w" else "")) from None
+            raise
+        reader.close()
+        frames += len(reader.frames())
+        rec.close()
+        progress.done()
     st = reader.stats
     elapsed = _time.monotonic() - t0
     r = read_recording(out)
@@ -662,6 +707,10 @@ def _cmd_replay(args) -> int:
         replay = FrameReplay(args.file, profile=args.profile)
     except (RecordingError, ValueError) as exc:
         raise CliError(str(exc)) from None
+    rec = replay.recording
+    if rec.partial and not args.allow_partial:
+        raise CliError(f"{args.file}: partial recording: {rec.describe_loss()}; its {rec.records} valid records "
+                       f"({rec.data_bytes} bytes) replay with --allow-partial")
     profile = replay.profile
     rate = float(args.rate or profile.data_rate_hz)
     dt = 1.0 / rate
@@ -686,7 +735,6 @@ def _cmd_replay(args) -> int:
     except RecordingError as exc:
         raise CliError(str(exc)) from None
     st = replay.stats
-    rec = replay.recording
     if not rows:
         raise CliError(f"{args.file}: no frame decoded with profile {profile.name} ({rec.data_bytes} bytes, "
                        f"{st.checksum_failures} checksum failures, {st.ascii_errors} ascii errors)")
@@ -695,7 +743,8 @@ def _cmd_replay(args) -> int:
              "accel_z_m_s2", "receive_time_s")
     write_columns_csv(args.output, {n: data[:, i] for i, n in enumerate(names)})
     print(f"wrote {args.output}: {len(rows)} frames of {profile.name} at a nominal {rate:g} Hz from {args.file} "
-          f"({rec.records} records, {rec.data_bytes} bytes, {rec.truncated_bytes} truncated bytes ignored)")
+          f"({rec.records} records, {rec.data_bytes} bytes" + (f"; left out: {rec.describe_loss()}" if rec.partial
+                                                               else "") + ")")
     print(f"  time_s = frame index / {rate:g} Hz (lost frames keep their slot); receive_time_s from the recording "
           "start")
     print(f"  checksum failures {st.checksum_failures}, bytes skipped {st.bytes_skipped}, sequence gaps "
@@ -911,7 +960,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baud", type=_positive_int, metavar="B", help="baud rate (default: the profile's)")
     p.add_argument("--timeout", type=_positive_float, metavar="S",
                    help="silence after which the port counts as silent [s] (default: the profile's)")
-    p.add_argument("-o", "--output", required=True, metavar="FILE", help="recording file to write")
+    p.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="recording file to write (a new file; see --overwrite, --append)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing FILE: the new recording goes to a temporary file beside it and replaces "
+                        "FILE when recording ends (the old one survives a failure or a kill)")
+    p.add_argument("--append", action="store_true",
+                   help="append to an existing recording of the same profile (a new segment: its receive times "
+                        "continue the file)")
     p.set_defaults(func=_cmd_record)
 
     p = sub.add_parser("replay", help="decode a recording into an IMU data file (CSV)",
@@ -923,6 +979,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", metavar="P", help="frame profile (default: the one named in the recording)")
     p.add_argument("--rate", type=_positive_float, metavar="HZ", help="nominal data rate [Hz] (default: the profile's)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="output CSV file")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="replay a recording with corrupt or cut-off bytes (skipped, and reported) instead of "
+                        "refusing it")
     p.set_defaults(func=_cmd_replay)
 
     p = sub.add_parser("emulate", help="emulate a static IMU streaming frames in real time on a pseudo-terminal",

@@ -10,9 +10,11 @@ metadata of a simulated record (profile, seed, true attitude).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +29,9 @@ __all__ = [
     "read_csv",
     "write_columns_csv",
     "write_imu_csv",
+    "write_imu_csv_chunks",
+    "CsvWriter",
+    "check_sidecar",
     "sidecar_path",
     "column_scale_to_si",
 ]
@@ -105,6 +110,15 @@ def column_scale_to_si(name: str) -> float:
     )
 
 
+def _ends_with_newline(path: Path) -> bool:
+    with open(path, "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        if fh.tell() == 0:
+            return True
+        fh.seek(-1, os.SEEK_END)
+        return fh.read(1) in (b"\n", b"\r")
+
+
 def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
     """Read and check a data file.
 
@@ -126,7 +140,7 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
     DataFileError
         Missing file or column, non-numeric or non-finite cell (row and column
         named; rows count from 1 at the first line of the file), ragged row,
-        non-increasing time, too few rows.
+        a last row without a line end (a cut file), non-increasing time, too few rows.
     """
     path = Path(path)
     if not path.is_file():
@@ -153,6 +167,9 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
             raise DataFileError(f"{path}: not a readable CSV file ({exc})") from None
     if header is None:
         raise DataFileError(f"{path}: empty file, expected a header row with time_s")
+    if rows and not _ends_with_newline(path):
+        raise DataFileError(f"{path}: row {line_numbers[-1]} has no line end, so the file may be cut short (an "
+                            f"interrupted copy or write); if it is complete, end it with a newline")
     if len(set(header)) != len(header):
         dup = sorted({c for c in header if header.count(c) > 1})
         raise DataFileError(f"{path}: duplicate column name(s) {', '.join(dup)}")
@@ -190,7 +207,7 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
 
 
 def write_columns_csv(path, columns: dict, fmt: str = "%.17g") -> Path:
-    """Write named equal-length columns as CSV (header + rows).
+    """Write named equal-length columns as CSV (header + rows), atomically (:mod:`fogcompass.atomic`).
 
     Parameters
     ----------
@@ -200,20 +217,81 @@ def write_columns_csv(path, columns: dict, fmt: str = "%.17g") -> Path:
     fmt : str
         printf format for every cell (default: round-trip exact).
     """
-    path = Path(path)
     names = list(columns)
     arrays = [np.asarray(columns[c], dtype=float) for c in names]
     n = len(arrays[0])
     for name, arr in zip(names, arrays):
         if arr.shape != (n,):
             raise ValueError(f"column {name!r} has shape {arr.shape}, expected ({n},)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, np.column_stack(arrays), delimiter=",", header=",".join(names), comments="", fmt=fmt)
-    return path
+    with CsvWriter(path, names, fmt=fmt) as w:
+        w.write(np.column_stack(arrays) if n else np.empty((0, len(names))))
+    return Path(path)
+
+
+class CsvWriter:
+    """A data file written in chunks of rows, appearing whole (renamed into place) when closed without error.
+
+    >>> with CsvWriter("out.csv", ["time_s", "x"]) as w:   # doctest: +SKIP
+    ...     w.write(block)                                  # (n, 2) array, as many times as needed
+    """
+
+    def __init__(self, path, names, fmt: str = "%.17g"):
+        from fogcompass.atomic import atomic_output
+
+        self.path = Path(path)
+        self.names = list(names)
+        self.fmt = fmt
+        self.rows = 0
+        self._ctx = atomic_output(self.path, "w", newline="\n")
+        self._fh = self._ctx.__enter__()
+        self._fh.write(",".join(self.names) + "\n")
+
+    def write(self, block) -> None:
+        """Append rows: an array of shape (n, number of columns)."""
+        block = np.asarray(block, dtype=float)
+        if block.ndim != 2 or block.shape[1] != len(self.names):
+            raise ValueError(f"{self.path}: a block of shape {block.shape}, expected (n, {len(self.names)})")
+        if block.shape[0]:
+            np.savetxt(self._fh, block, delimiter=",", fmt=self.fmt)
+            self.rows += block.shape[0]
+
+    def close(self, exc=None) -> None:
+        """Publish the file (or, with ``exc``, discard it)."""
+        if self._ctx is None:
+            return
+        ctx, self._ctx = self._ctx, None
+        if exc is None:
+            ctx.__exit__(None, None, None)
+        else:
+            ctx.__exit__(type(exc), exc, exc.__traceback__)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, typ, exc, tb):
+        if exc is None:
+            self.close()
+        else:
+            self.close(exc)
+        return False
+
+
+def _imu_block(time_s, gyro, accel) -> np.ndarray:
+    return np.column_stack([np.asarray(time_s, dtype=float), np.asarray(gyro) / units.DEG_PER_H,
+                            np.asarray(accel, dtype=float)])
+
+
+def check_sidecar(csv_path) -> Path:
+    """The sidecar of ``csv_path``; an error if it would be the CSV itself (``-o x.json``)."""
+    side = sidecar_path(csv_path)
+    if Path(csv_path).resolve() == side.resolve():
+        raise DataFileError(f"{csv_path}: the output would be overwritten by its own JSON sidecar; name the data "
+                            f"file *.csv")
+    return side
 
 
 def write_imu_csv(path, record, metadata: dict | None = None) -> Path:
-    """Write an IMU record (rad/s, m/s^2 inside) as a data file in edge units.
+    """Write an IMU record (rad/s, m/s^2 inside) as a data file in edge units (atomically, with its sidecar).
 
     Parameters
     ----------
@@ -224,14 +302,26 @@ def write_imu_csv(path, record, metadata: dict | None = None) -> Path:
     metadata : dict, optional
         Written to the JSON sidecar ``FILE.json``.
     """
-    gyro = np.asarray(record.gyro) / units.DEG_PER_H
-    accel = np.asarray(record.accel)
-    cols = {"time_s": record.time_s}
-    for i, ax in enumerate("xyz"):
-        cols[f"gyro_{ax}_deg_h"] = gyro[:, i]
-    for i, ax in enumerate("xyz"):
-        cols[f"accel_{ax}_m_s2"] = accel[:, i]
-    out = write_columns_csv(path, cols)
-    if metadata is not None:
-        sidecar_path(out).write_text(json.dumps(metadata, indent=2) + "\n", encoding="utf-8")
-    return out
+    return write_imu_csv_chunks(path, [(record.time_s, record.gyro, record.accel)], metadata)
+
+
+def write_imu_csv_chunks(path, chunks, metadata: dict | None = None) -> Path:
+    """Write an IMU record given as an iterable of ``(time_s, gyro [rad/s], accel)`` chunks, in bounded memory.
+
+    The CSV and its JSON sidecar (if ``metadata``) are renamed into place together once every chunk is written;
+    on an error or Ctrl-C neither an existing CSV nor its sidecar is touched.  ``metadata`` may be a callable
+    of the number of rows written (for counts known only at the end).
+    """
+    from fogcompass.atomic import atomic_path
+
+    path = Path(path)
+    side = check_sidecar(path) if metadata is not None else None
+    with contextlib.ExitStack() as stack:
+        side_tmp = stack.enter_context(atomic_path(side)) if side is not None else None
+        w = stack.enter_context(CsvWriter(path, IMU_COLUMNS))
+        for time_s, gyro, accel in chunks:
+            w.write(_imu_block(time_s, gyro, accel))
+        if side_tmp is not None:
+            meta = metadata(w.rows) if callable(metadata) else metadata
+            side_tmp.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    return path

@@ -16,10 +16,14 @@ __all__ = ["plot_acf_pacf", "plot_allan", "plot_allan_readoffs"]
 
 
 def _save(fig, path) -> Path:
+    from fogcompass.atomic import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        with atomic_path(path, suffix=path.suffix) as tmp:
+            fig.savefig(tmp, dpi=120)
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -29,7 +29,18 @@ The file is only ever appended to, and the writer flushes it to the operating
 system every ``flush_interval_s`` (and on close), so after the writing
 process is killed the file is readable up to the last complete record: a
 final record cut short (fewer than 12 + L bytes) is ignored by the reader and
-its size reported as ``truncated_bytes``.
+its size reported as ``truncated_bytes``.  The writer splits chunks into
+records of at most ``MAX_RECORD_BYTES`` (1 MiB).
+
+A record whose header is impossible (length 0 or over ``MAX_RECORD_BYTES``,
+a non-finite time, a time more than an hour after or a minute before the
+previous record's, or a
+length that runs past the end of the file while more records follow) is
+corrupt: the reader skips forward to the next position where a chain of
+valid records starts (or the file ends exactly), and counts the skipped bytes
+(``corrupt_bytes``) and the skips (``resyncs``).  A recording with corrupt or
+truncated bytes is *partial*; ``fogcompass replay`` refuses it unless told
+``--allow-partial``.
 
 Examples
 --------
@@ -58,6 +69,7 @@ from fogcompass.hw.reader import HardwareError, as_profile
 __all__ = [
     "MAGIC",
     "FORMAT_VERSION",
+    "MAX_RECORD_BYTES",
     "RecordingError",
     "Recorder",
     "Recording",
@@ -73,6 +85,14 @@ _FIXED = struct.Struct("<8sHHdH")
 _U32 = struct.Struct("<I")
 _RECORD = struct.Struct("<Id")
 _MAX_NAME = 0xFFFF
+#: the longest record the writer makes (longer chunks are split) and the reader accepts
+MAX_RECORD_BYTES = 1 << 20
+#: largest plausible jumps of the receive time between consecutive records [s]: forward (a pause),
+#: backward (the system clock stepped back)
+_MAX_TIME_JUMP_S = 3600.0
+_MAX_TIME_STEP_BACK_S = 60.0
+#: consecutive valid records that confirm a resynchronisation point
+_RESYNC_CHAIN = 3
 
 
 class RecordingError(HardwareError):
@@ -92,7 +112,7 @@ class Recorder:
     Parameters
     ----------
     path : str or Path
-        Output file (created or truncated).
+        Output file.
     profile_name : str
         Name of the frame profile the stream follows (stored in the header).
     start_time : float, optional
@@ -104,10 +124,20 @@ class Recorder:
     fsync : bool
         Also ``os.fsync`` at every flush (survives a power cut, not only a
         killed process; slower).
+    mode : {"x", "w", "a"}
+        ``"x"`` (default): a new file, an error if ``path`` exists -- written in
+        place, so a killed recorder leaves a readable file; ``"w"``: replace
+        an existing file -- the recording goes to a temporary file beside it,
+        renamed over ``path`` by :meth:`close` (a killed recorder leaves the old
+        file whole and the new one as ``.NAME.*.part``); ``"a"``: append to an
+        existing recording of the same profile (the header is kept; refused
+        if the file ends in a cut record).
     """
 
     def __init__(self, path, profile_name: str, *, start_time=None, metadata=None, flush_interval_s: float = 0.2,
-                 fsync: bool = False):
+                 fsync: bool = False, mode: str = "x"):
+        if mode not in ("x", "w", "a"):
+            raise ValueError(f"mode must be 'x', 'w' or 'a', got {mode!r}")
         self.path = Path(path)
         name = str(profile_name).encode("utf-8")
         if len(name) > _MAX_NAME:
@@ -116,17 +146,44 @@ class Recorder:
         self.start_time = float(time.time() if start_time is None else start_time)
         self.profile_name = str(profile_name)
         self.flush_interval_s = float(flush_interval_s)
+        self.mode = mode
         self._fsync = bool(fsync)
         self._lock = threading.Lock()
+        self._partial = None  # the temporary file of mode "w"
         self.records = 0
         self.data_bytes = 0
+        header = _FIXED.pack(MAGIC, FORMAT_VERSION, 0, self.start_time, len(name)) + name + _U32.pack(len(meta)) + meta
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-            self._fh.write(_FIXED.pack(MAGIC, FORMAT_VERSION, 0, self.start_time, len(name)) + name
-                           + _U32.pack(len(meta)) + meta)
+            if mode == "x":
+                try:
+                    self._fh = open(self.path, "xb")  # noqa: SIM115 - closed in close()
+                except FileExistsError:
+                    raise RecordingError(f"{self.path}: exists; choose another file, or overwrite or append to it "
+                                         f"explicitly (fogcompass record --overwrite / --append)") from None
+                self._fh.write(header)
+            elif mode == "w":
+                import tempfile
+
+                fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part", dir=self.path.parent)
+                self._partial = Path(tmp)
+                self._fh = os.fdopen(fd, "wb")
+                self._fh.write(header)
+            else:
+                old = read_recording(self.path)
+                if old.profile_name != self.profile_name:
+                    raise RecordingError(f"{self.path}: is a recording of profile {old.profile_name!r}; cannot append "
+                                         f"{self.profile_name!r} frames to it")
+                if old.truncated_bytes or old.corrupt_bytes:
+                    raise RecordingError(f"{self.path}: ends in a cut record ({old.truncated_bytes} bytes) or has "
+                                         f"corrupt bytes ({old.corrupt_bytes}); appending would bury them -- record "
+                                         f"into a new file")
+                self._fh = open(self.path, "ab")  # noqa: SIM115
+                self.start_time = old.start_time
             self._fh.flush()
         except OSError as exc:
+            if self._partial is not None:
+                self._partial.unlink(missing_ok=True)
             raise RecordingError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
         self._last_flush = time.monotonic()
 
@@ -138,9 +195,13 @@ class Recorder:
         with self._lock:
             if self._fh is None:
                 raise RecordingError(f"{self.path}: write after close")
+            if not math.isfinite(t):
+                raise RecordingError(f"{self.path}: receive time {t!r} is not finite")
             try:
-                self._fh.write(_RECORD.pack(len(data), float(t)) + data)
-                self.records += 1
+                for lo in range(0, len(data), MAX_RECORD_BYTES):
+                    piece = data[lo:lo + MAX_RECORD_BYTES]
+                    self._fh.write(_RECORD.pack(len(piece), float(t)) + piece)
+                    self.records += 1
                 self.data_bytes += len(data)
                 now = time.monotonic()
                 if now - self._last_flush >= self.flush_interval_s:
@@ -161,15 +222,46 @@ class Recorder:
                 self._flush()
 
     def close(self) -> None:
-        """Flush and close (idempotent)."""
+        """Flush and close (idempotent); in mode ``"w"`` the recording then replaces the old file."""
         with self._lock:
             if self._fh is None:
                 return
             try:
-                self._flush()
+                self._fh.flush()
+                os.fsync(self._fh.fileno())
             finally:
                 self._fh.close()
                 self._fh = None
+            if self._partial is not None:
+                os.replace(self._partial, self.path)
+                self._partial = None
+
+    def abandon(self):
+        """Close after a failure, keeping what was recorded: mode ``"w"`` leaves the old file as it was and the
+        new recording in its temporary file (returned); the other modes keep the file itself (None returned)."""
+        with self._lock:
+            if self._fh is not None:
+                try:
+                    self._fh.flush()
+                except OSError:
+                    pass
+                self._fh.close()
+                self._fh = None
+            kept, self._partial = self._partial, None
+            return kept
+
+    def discard(self) -> None:
+        """Close without publishing: in mode ``"w"`` the old file stays and the new one is deleted; in mode
+        ``"x"`` the new file is deleted (only if nothing was recorded); in mode ``"a"`` nothing is removed."""
+        with self._lock:
+            if self._fh is not None:
+                self._fh.close()
+                self._fh = None
+            if self._partial is not None:
+                self._partial.unlink(missing_ok=True)
+                self._partial = None
+            elif self.mode == "x" and self.records == 0:
+                self.path.unlink(missing_ok=True)
 
     def __enter__(self):
         return self
@@ -190,11 +282,16 @@ class Recording:
         [s since the Unix epoch]
     metadata : dict
     records : int
-        Complete records.
+        Complete, valid records.
     data_bytes : int
-        Bytes in the complete records.
+        Bytes in those records.
     truncated_bytes : int
         Bytes of an incomplete final record (ignored), 0 for a cleanly closed file.
+    corrupt_bytes : int
+        Bytes skipped as corrupt (a record header that cannot be right, and what follows it up to the
+        next valid chain of records).
+    resyncs : int
+        Places where the reader skipped corrupt bytes.
     version : int
     """
 
@@ -205,35 +302,84 @@ class Recording:
     records: int = 0
     data_bytes: int = 0
     truncated_bytes: int = 0
+    corrupt_bytes: int = 0
+    resyncs: int = 0
     version: int = FORMAT_VERSION
     _data_offset: int = field(default=0, repr=False)
     _end_offset: int = field(default=0, repr=False)
+    #: (start, end) byte ranges of the runs of valid records
+    _segments: tuple = field(default=(), repr=False)
+
+    @property
+    def partial(self) -> bool:
+        """True if bytes were skipped (corrupt) or cut off (truncated)."""
+        return bool(self.truncated_bytes or self.corrupt_bytes)
+
+    def describe_loss(self) -> str:
+        """One phrase naming what a replay of this file leaves out."""
+        parts = []
+        if self.corrupt_bytes:
+            parts.append(f"{self.corrupt_bytes} corrupt bytes skipped at {self.resyncs} place(s)")
+        if self.truncated_bytes:
+            parts.append(f"a cut final record of {self.truncated_bytes} bytes")
+        return "; ".join(parts) or "nothing"
 
     def chunks(self):
-        """Iterator of :class:`Chunk` over the complete records, in file order (a new one each call)."""
+        """Iterator of :class:`Chunk` over the valid records, in file order (a new one each call)."""
+        segments = self._segments or ((self._data_offset, self._end_offset),)
         with open(self.path, "rb") as fh:
-            fh.seek(self._data_offset)
-            pos = self._data_offset
-            while pos < self._end_offset:
-                head = fh.read(_RECORD.size)
-                length, t = _RECORD.unpack(head)
-                data = fh.read(length)
-                pos += _RECORD.size + length
-                yield Chunk(t, data)
+            for start, end in segments:
+                fh.seek(start)
+                pos = start
+                while pos < end:
+                    length, t = _RECORD.unpack(fh.read(_RECORD.size))
+                    data = fh.read(length)
+                    pos += _RECORD.size + length
+                    yield Chunk(t, data)
 
     def data(self) -> bytes:
         """All recorded bytes, concatenated."""
         return b"".join(c.data for c in self.chunks())
 
 
+class _Scanner:
+    """Record headers of a recording's bytes, checked for plausibility."""
+
+    def __init__(self, buf, size):
+        self.buf, self.size = buf, size
+
+    def header(self, pos, prev_t):
+        """(length, time, 'ok' | 'cut' | 'bad') of the record at ``pos``."""
+        if pos + _RECORD.size > self.size:
+            return 0, 0.0, "cut"
+        length, t = _RECORD.unpack_from(self.buf, pos)
+        if not (1 <= length <= MAX_RECORD_BYTES) or not math.isfinite(t) or \
+                (prev_t is not None and not -_MAX_TIME_STEP_BACK_S <= t - prev_t <= _MAX_TIME_JUMP_S):
+            return length, t, "bad"
+        if pos + _RECORD.size + length > self.size:
+            return length, t, "cut"
+        return length, t, "ok"
+
+    def chain_at(self, pos, prev_t) -> bool:
+        """A valid record at ``pos`` followed by valid ones (_RESYNC_CHAIN in all, or up to the exact end)."""
+        for _ in range(_RESYNC_CHAIN):
+            length, t, state = self.header(pos, prev_t)
+            if state != "ok":
+                return False
+            pos += _RECORD.size + length
+            prev_t = t
+            if pos == self.size:
+                return True
+        return True
+
+
 def read_recording(path) -> Recording:
-    """Open and scan a recording.
+    """Open and scan a recording (resynchronising past corrupt records, see the module docstring).
 
     Raises
     ------
     RecordingError
-        No such file, not a recording (bad magic), an unknown version, a cut
-        header, or a record with a zero length or a non-finite time.
+        No such file, not a recording (bad magic), an unknown version, a cut header.
     """
     path = Path(path)
     try:
@@ -263,24 +409,49 @@ def read_recording(path) -> Recording:
             meta = json.loads(meta_bytes.decode("utf-8")) if n_meta else {}
         except ValueError as exc:
             raise RecordingError(f"{path}: header metadata is not JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise RecordingError(f"{path}: header metadata is a JSON {type(meta).__name__}, not an object")
         data_offset = _FIXED.size + n_name + _U32.size + n_meta
-        pos = data_offset
-        records = data_bytes = 0
-        while True:
-            left = size - pos
-            if left < _RECORD.size:
-                break
-            fh.seek(pos)
-            length, t = _RECORD.unpack(fh.read(_RECORD.size))
-            if left < _RECORD.size + length:
-                break
-            if length == 0 or not math.isfinite(t):
-                raise RecordingError(f"{path}: corrupt record at offset {pos} (length {length}, time {t!r})")
-            pos += _RECORD.size + length
-            records += 1
-            data_bytes += length
+        import mmap
+
+        buf = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) if size else b""
+        try:
+            scan = _Scanner(buf, size)
+            pos = seg_start = data_offset
+            records = data_bytes = truncated = corrupt = resyncs = 0
+            segments = []
+            prev_t = None
+            while pos < size:
+                length, t, state = scan.header(pos, prev_t)
+                if state == "ok":
+                    pos += _RECORD.size + length
+                    records += 1
+                    data_bytes += length
+                    prev_t = t
+                    continue
+                # a record that cannot be right: look for the next chain of valid records
+                q = next((q for q in range(pos + 1, size - _RECORD.size + 1) if scan.chain_at(q, prev_t)), None)
+                if pos > seg_start:
+                    segments.append((seg_start, pos))
+                if q is None:
+                    if state == "cut":
+                        truncated = size - pos
+                    else:
+                        corrupt += size - pos
+                        resyncs += 1
+                    break
+                corrupt += q - pos
+                resyncs += 1
+                pos = seg_start = q
+            else:
+                if pos > seg_start:
+                    segments.append((seg_start, pos))
+        finally:
+            if size:
+                buf.close()
+        end = segments[-1][1] if segments else data_offset
         return Recording(path, name.decode("utf-8", errors="replace"), float(start), meta, records, data_bytes,
-                         size - pos, version, data_offset, pos)
+                         truncated, corrupt, resyncs, version, data_offset, end, tuple(segments))
 
 
 class FrameReplay:

@@ -93,6 +93,8 @@ __all__ = [
     "ImuProfile",
     "ImuModel",
     "ImuRecord",
+    "simulate_static_chunks",
+    "static_samples",
     "ImuParameters",
     "imu_parameters",
     "seed_from",
@@ -866,13 +868,37 @@ def simulate_static(profile: ImuProfile, duration_s: float, sample_rate_hz: floa
     -------
     ImuRecord
     """
+    n = static_samples(duration_s, sample_rate_hz)
+    truth = ideal_imu(latitude, roll, pitch, heading, height=height)
+    model = ImuModel(profile, sample_rate_hz, rng)
+    return model.generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
+
+
+def static_samples(duration_s: float, sample_rate_hz: float) -> int:
+    """``round(duration_s * sample_rate_hz)``, checked (finite, > 0, at least one sample)."""
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be a finite number > 0, got {duration_s!r}")
     if not (isinstance(sample_rate_hz, (int, float)) and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
         raise ValueError(f"sample_rate_hz must be a finite number > 0, got {sample_rate_hz!r}")
     n = int(round(duration_s * sample_rate_hz))
     if n < 1:
-        raise ValueError(f"duration_s * sample_rate_hz must give at least one sample, got {duration_s!r} s at {sample_rate_hz!r} Hz")
-    truth = ideal_imu(latitude, roll, pitch, heading)
+        raise ValueError(f"duration_s * sample_rate_hz must give at least one sample, got {duration_s!r} s at "
+                         f"{sample_rate_hz!r} Hz")
+    return n
+
+
+def simulate_static_chunks(profile: ImuProfile, duration_s: float, sample_rate_hz: float, latitude: float,
+                           heading: float, pitch: float = 0.0, roll: float = 0.0, rng=0, height: float = 0.0,
+                           chunk: int = 65536):
+    """:func:`simulate_static` as an iterator of :class:`ImuRecord` chunks of ``chunk`` samples (the last one
+    shorter): the same samples, in memory bounded by the chunk whatever the duration."""
+    n = static_samples(duration_s, sample_rate_hz)
+    if chunk < 1:
+        raise ValueError(f"chunk must be >= 1, got {chunk!r}")
+    truth = ideal_imu(latitude, roll, pitch, heading, height=height)
     model = ImuModel(profile, sample_rate_hz, rng)
-    return model.generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
+    done = 0
+    while done < n:
+        m = min(chunk, n - done)
+        yield model.generate(np.tile(truth.gyro, (m, 1)), np.tile(truth.accel, (m, 1)))
+        done += m

@@ -46,12 +46,16 @@ def new_figure(nrows: int = 1, ncols: int = 1, figsize=(8.5, 5.5), **kwargs):
 
 def save(fig, path, dpi: int = 120, tight: bool = True) -> Path:
     """Write ``fig`` as PNG to ``path`` (``tight``: apply tight_layout first), close it, return the Path."""
+    from fogcompass.atomic import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if tight:
-        fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    try:
+        if tight:
+            fig.tight_layout()
+        with atomic_path(path, suffix=path.suffix) as tmp:
+            fig.savefig(tmp, dpi=dpi)
+    finally:
+        plt.close(fig)
     return path
 
 

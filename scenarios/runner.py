@@ -22,7 +22,10 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import os
+import shutil
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,6 +78,8 @@ class Context:
 
     out_dir: Path
     quick: bool = False
+    #: where the FMUs are built and kept between runs (default: ``out_dir``)
+    fmu_root: Path | None = None
     seeds: int | None = None
     workers: int = 1
     seed: int = 0
@@ -133,12 +138,13 @@ class Context:
         from fogcompass.demo import ensure_fmus
 
         names = ("Platform", "FogImu", "Swakf", "Gyrocompass")
+        root = Path(self.fmu_root or self.out_dir)
         if python:
             if self._python_fmu_dir is None:
-                self._python_fmu_dir, _, _ = ensure_fmus(self.out_dir / "fmu-python", names=names, binary="shim")
+                self._python_fmu_dir, _, _ = ensure_fmus(root / "fmu-python", names=names, binary="shim")
             return self._python_fmu_dir
         if self._fmu_dir is None:
-            self._fmu_dir, _, _ = ensure_fmus(self.out_dir / "fmu", names=names)
+            self._fmu_dir, _, _ = ensure_fmus(root / "fmu", names=names)
         return self._fmu_dir
 
 
@@ -198,23 +204,52 @@ def run_scenario(name: str, out_dir, quick: bool = False, seeds: int | None = No
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     mod = importlib.import_module(f"fogcompass.scenarios.{name}")
-    ctx = Context(out_dir=out_dir, quick=quick, seeds=seeds, workers=workers, seed=seed, dask_address=dask_address)
-    t0 = time.monotonic()
-    result = mod.run(ctx)
-    wall = time.monotonic() - t0
-    meta = {"scenario": name, "title": mod.TITLE, "quick": quick, "seeds": seeds, "workers": workers, "seed": seed,
-            "dask": dask_address is not None, "wall_time_s": round(wall, 2),
-            "paper": ctx.paper.get("source"), "figures": [Path(f).name for f in result.figures],
-            "tables": [f"{t}.csv" for t in result.tables]}
-    (out_dir / "results.json").write_text(json.dumps(_jsonable({"meta": meta, "results": result.results}), indent=2) + "\n",
-                                          encoding="utf-8")
-    for tname, cols in result.tables.items():
-        write_columns_csv(out_dir / f"{tname}.csv", {k: np.asarray(v, dtype=float) for k, v in cols.items()}, fmt="%.10g")
-    header = (f"# {mod.TITLE}\n\n{mod.DESCRIPTION}\n\n"
-              f"Run: `fogcompass scenario run {name}{' --quick' if quick else ''}"
-              f"{'' if seeds is None else f' --seeds {seeds}'}` (seed {seed}, {workers} worker(s), "
-              f"{wall:.1f} s). Paper: {ctx.paper.get('source')}.\n\n")
-    files = "\n\nFiles: " + ", ".join([f"`{Path(f).name}`" for f in result.figures] +
-                                      [f"`{t}.csv`" for t in result.tables] + ["`results.json`"]) + "\n"
-    (out_dir / "report.md").write_text(header + result.report.strip() + files, encoding="utf-8")
+    # everything is written into a staging folder first and moved into out_dir only when the whole run
+    # succeeded: a failed or interrupted run leaves the previous results as they were
+    staging = Path(tempfile.mkdtemp(prefix=f".{name}-", suffix=".part", dir=out_dir))
+    try:
+        ctx = Context(out_dir=staging, fmu_root=out_dir, quick=quick, seeds=seeds, workers=workers, seed=seed,
+                      dask_address=dask_address)
+        t0 = time.monotonic()
+        result = mod.run(ctx)
+        wall = time.monotonic() - t0
+        meta = {"scenario": name, "title": mod.TITLE, "quick": quick, "seeds": seeds, "workers": workers,
+                "seed": seed, "dask": dask_address is not None, "wall_time_s": round(wall, 2),
+                "paper": ctx.paper.get("source"), "figures": [Path(f).name for f in result.figures],
+                "tables": [f"{t}.csv" for t in result.tables]}
+        (staging / "results.json").write_text(
+            json.dumps(_jsonable({"meta": meta, "results": result.results}), indent=2, allow_nan=False) + "\n",
+            encoding="utf-8")
+        for tname, cols in result.tables.items():
+            write_columns_csv(staging / f"{tname}.csv", {k: np.asarray(v, dtype=float) for k, v in cols.items()},
+                              fmt="%.10g")
+        header = (f"# {mod.TITLE}\n\n{mod.DESCRIPTION}\n\n"
+                  f"Run: `fogcompass scenario run {name}{' --quick' if quick else ''}"
+                  f"{'' if seeds is None else f' --seeds {seeds}'}` (seed {seed}, {workers} worker(s), "
+                  f"{wall:.1f} s). Paper: {ctx.paper.get('source')}.\n\n")
+        files = "\n\nFiles: " + ", ".join([f"`{Path(f).name}`" for f in result.figures] +
+                                          [f"`{t}.csv`" for t in result.tables] + ["`results.json`"]) + "\n"
+        (staging / "report.md").write_text(header + result.report.strip() + files, encoding="utf-8")
+        _publish_tree(staging, out_dir)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    result.figures = [out_dir / Path(f).resolve().relative_to(staging.resolve()) if _inside(f, staging) else Path(f)
+                      for f in result.figures]
     return result
+
+
+def _inside(path, folder) -> bool:
+    try:
+        Path(path).resolve().relative_to(Path(folder).resolve())
+        return True
+    except ValueError:
+        return False
+
+
+def _publish_tree(staging: Path, out_dir: Path) -> None:
+    """Move every file of ``staging`` to the same place under ``out_dir`` (each an atomic rename)."""
+    for src in sorted(staging.rglob("*")):
+        if src.is_file():
+            dest = out_dir / src.relative_to(staging)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(src, dest)

@@ -1,0 +1,101 @@
+"""Files that appear whole or not at all.
+
+Every file fogcompass writes goes through :func:`atomic_output` (or one of its shorthands): the
+content is written to a temporary file in the target's folder (``.NAME.XXXXXXXX.part``), flushed
+and fsynced, and renamed over the target only when the writer finished without an exception.  A
+failed, interrupted (Ctrl-C) or killed run leaves the previous file as it was (a killed one may
+leave a ``.part`` file beside it, never a cut target).  ``os.replace`` is atomic within one
+filesystem, so two runs writing the same target at once both succeed and one of the two complete
+files remains.
+
+Examples
+--------
+>>> with atomic_output("out.csv") as fh:            # doctest: +SKIP
+...     fh.write("time_s,x\\n")
+>>> with atomic_path("figure.png") as tmp:          # doctest: +SKIP
+...     fig.savefig(tmp)                             # any writer that takes a path
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["atomic_output", "atomic_path", "write_text", "write_bytes", "PART_SUFFIX"]
+
+PART_SUFFIX = ".part"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+#: the permissions a plain ``open(path, "w")`` would give (mkstemp makes 0600 files)
+_FILE_MODE = 0o666 & ~_umask()
+
+
+def _temp_in(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=PART_SUFFIX, dir=path.parent)
+    os.close(fd)
+    os.chmod(tmp, _FILE_MODE)
+    return Path(tmp)
+
+
+def _publish(tmp: Path, path: Path) -> None:
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def atomic_path(path, suffix: str | None = None):
+    """A temporary path in ``path``'s folder, renamed to ``path`` if the block completes.
+
+    ``suffix`` (e.g. ``".png"``) is appended to the temporary name for writers that pick the
+    format from the extension.
+    """
+    path = Path(path)
+    tmp = _temp_in(path)
+    if suffix:
+        named = tmp.with_name(tmp.name + suffix)
+        os.replace(tmp, named)
+        tmp = named
+    try:
+        yield tmp
+        _publish(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_output(path, mode: str = "w", encoding: str | None = "utf-8", newline: str | None = None):
+    """An open file whose content replaces ``path`` when the block completes (see the module docstring)."""
+    if mode not in ("w", "wb"):
+        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+    with atomic_path(path) as tmp:
+        kwargs = {} if "b" in mode else {"encoding": encoding, "newline": newline}
+        with open(tmp, mode, **kwargs) as fh:
+            yield fh
+
+
+def write_text(path, text: str, encoding: str = "utf-8") -> Path:
+    """``Path.write_text``, atomically."""
+    with atomic_output(path, "w", encoding=encoding) as fh:
+        fh.write(text)
+    return Path(path)
+
+
+def write_bytes(path, data: bytes) -> Path:
+    """``Path.write_bytes``, atomically."""
+    with atomic_output(path, "wb") as fh:
+        fh.write(data)
+    return Path(path)
