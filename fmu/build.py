@@ -67,6 +67,7 @@ def _stage_package(dest: Path) -> Path:
     (root / "fmu" / "__init__.py").write_text('"""fogcompass FMU support code (bundled)."""\n', encoding="utf-8")
     shutil.copy2(_HERE / "slavebase.py", root / "fmu" / "slavebase.py")
     shutil.copy2(_HERE / "contract.py", root / "fmu" / "contract.py")
+    shutil.copy2(_HERE / "state_format.py", root / "fmu" / "state_format.py")
     # the hardware adapter (FogImu's serial:/replay: sources) with its built-in frame profiles
     hw_dir = Path(importlib.import_module("fogcompass.hw").__file__).resolve().parent
     (root / "hw" / "profiles").mkdir(parents=True)

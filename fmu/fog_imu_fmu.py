@@ -45,7 +45,7 @@ import math
 import numpy as np
 
 from fogcompass.fmu import contract
-from fogcompass.fmu.slavebase import FogcompassSlave, require
+from fogcompass.fmu.slavebase import FogcompassSlave, accumulate_rows, require, state_array, state_number
 from fogcompass.model import units
 from fogcompass.model.earth import ideal_imu_sequential
 from fogcompass.model.noise import ImuModel, get_profile
@@ -80,23 +80,12 @@ class FogImu(FogcompassSlave):
             self._open_live()
             return
         self.check_declared()
-        profile = get_profile(self.profile)
-        overrides = {}
-        for name in ("arw_deg_sqrt_h", "bias_instability_deg_h", "rrw_deg_h_sqrt_h", "turn_on_bias_sigma_deg_h"):
-            v = getattr(self, name)
-            require(v >= 0 or v == -1.0, f"{name} = {v:g} must be >= 0 (or -1 for the profile value)")
-            if v >= 0:
-                overrides[name] = float(v)
-        if self.override_theta:
-            overrides["ma1_theta"] = float(self.ma1_theta)
-        if overrides:
-            profile = profile.with_gyro(**overrides)
-        self._model = ImuModel(profile, float(self.sample_rate_hz), int(self.seed))
-        self._generated = 0
-        self._prev = self._inputs()
-        if not np.all(np.isfinite(self._prev)):
-            bad = _INPUTS[int(np.flatnonzero(~np.isfinite(self._prev))[0])]
+        model = _model(self)
+        prev = self._inputs()
+        if not np.all(np.isfinite(prev)):
+            bad = _INPUTS[int(np.flatnonzero(~np.isfinite(prev))[0])]
             raise ValueError(f"input {bad} = {getattr(self, bad):g} at initialisation is not finite")
+        self._model, self._generated, self._prev = model, 0, prev
         self.initialized = True
 
     # --- live and replayed sources (fogcompass.hw) ------------------------------------------
@@ -165,7 +154,6 @@ class FogImu(FogcompassSlave):
             bad = _INPUTS[int(np.flatnonzero(~np.isfinite(now))[0])]
             raise ValueError(f"input {bad} = {getattr(self, bad):g} at t = {current_time:g} s is not finite; "
                              "outputs held, sensor_ok = false")
-        require(step_size >= 0, f"communication step = {step_size:g} s must be >= 0")
         prev = self._prev
         fs = self._model.sample_rate_hz
         t_end = current_time + step_size - self._t0
@@ -175,24 +163,24 @@ class FogImu(FogcompassSlave):
         if n <= 0:
             self.samples_in_step = 0
             return True
-        # sample k covers [k/fs, (k+1)/fs): the inputs are interpolated at its mid-time
+        # sample k covers [k/fs, (k+1)/fs): the inputs are interpolated at its mid-time; generated and summed
+        # in chunks, so a step of any length runs in bounded memory
         t_step0 = current_time - self._t0
-        k = np.arange(self._generated, total)
-        mid = (k + 0.5) / fs
-        frac = np.clip((mid - t_step0) / step_size, 0.0, 1.0) if step_size > 0 else np.ones(n)
         d_heading = (now[2] - prev[2] + 180.0) % 360.0 - 180.0
-        att = prev[None, :] + frac[:, None] * (now - prev)[None, :]
-        att[:, 2] = prev[2] + frac * d_heading
-        truth = ideal_imu_sequential(math.radians(self.latitude_deg), att, self.height_m)
-        rec = self._model.generate(truth.gyro, truth.accel)
-        self._generated = total
-        gyro = np.zeros(3)
-        accel = np.zeros(3)
-        for i in range(n):  # sequential sums: the native FogImu adds in the same order
-            gyro += rec.gyro[i]
-            accel += rec.accel[i]
-        gyro = gyro / n / units.DEG_PER_H
-        accel = accel / n
+        lat = math.radians(self.latitude_deg)
+        acc = np.zeros(6)
+        for lo in range(self._generated, total, _CHUNK):
+            k = np.arange(lo, min(lo + _CHUNK, total))
+            mid = (k + 0.5) / fs
+            frac = np.clip((mid - t_step0) / step_size, 0.0, 1.0) if step_size > 0 else np.ones(k.size)
+            att = prev[None, :] + frac[:, None] * (now - prev)[None, :]
+            att[:, 2] = prev[2] + frac * d_heading
+            truth = ideal_imu_sequential(lat, att, self.height_m)
+            rec = self._model.generate(truth.gyro, truth.accel)
+            accumulate_rows(acc, rec.gyro, rec.accel)  # in sample order: the native FogImu adds the same way
+            self._generated = int(k[-1]) + 1
+        gyro = acc[:3] / n / units.DEG_PER_H
+        accel = acc[3:] / n
         self.gyro_x_deg_h, self.gyro_y_deg_h, self.gyro_z_deg_h = (float(v) for v in gyro)
         self.accel_x_m_s2, self.accel_y_m_s2, self.accel_z_m_s2 = (float(v) for v in accel)
         self.samples_in_step = int(n)
@@ -201,15 +189,60 @@ class FogImu(FogcompassSlave):
         return True
 
     def internal_state(self):
-        return {"model": None if self._model is None else self._model.get_state(),
-                "profile_model": self._model, "t0": self._t0, "prev": self._prev, "generated": self._generated,
-                "live": self._live}
+        if self._live is not None:
+            return {"source": "live"}
+        if self._model is None:
+            return {"source": "none"}
+        m = self._model.get_state()
+        return {"source": "simulated", "t0": self._t0, "prev": np.asarray(self._prev, dtype=float),
+                "generated": int(self._generated),
+                "model": {k: (np.asarray(v) if isinstance(v, np.ndarray) else v) for k, v in m.items()}}
 
-    def restore_internal_state(self, state):
-        self._model = state["profile_model"]
-        if self._model is not None:
-            self._model.set_state(state["model"])
-        self._t0 = state["t0"]
-        self._prev = state["prev"]
-        self._generated = state["generated"]
-        self._live = state.get("live")
+    def build_from_state(self, p, internal):
+        source = internal.get("source")
+        if source == "live":
+            if self._live is None or p.source != self.source:
+                raise ValueError("the FMU state of a serial or replay source can only be restored in the instance "
+                                 "that is reading that source (hardware cannot be rewound)")
+            return {}
+        if source != "simulated" or p.source != "simulated":
+            raise ValueError(f"the FMU state's source {source!r} does not fit source = {p.source!r}")
+        model = _model(p)
+        ms = internal.get("model")
+        if not isinstance(ms, dict):
+            raise ValueError("the FMU state lacks the noise model's state")
+        ref = model.get_state()
+        clean = {}
+        for key, value in ref.items():
+            if key in ("k", "seed"):
+                clean[key] = state_number(ms, key, int, 0)
+            else:
+                clean[key] = state_array(ms, key, np.shape(value))
+        if clean["seed"] != int(p.seed):
+            raise ValueError(f"the FMU state's noise seed {clean['seed']} is not seed = {p.seed}")
+        model.set_state(clean)
+        generated = state_number(internal, "generated", int, 0)
+        if generated != clean["k"]:
+            raise ValueError(f"the FMU state has {generated} samples generated but a model at sample {clean['k']}")
+        return {"_model": model, "_generated": generated, "_t0": state_number(internal, "t0"),
+                "_prev": state_array(internal, "prev", (len(_INPUTS),)), "_live": None}
+
+
+#: samples generated per chunk of a long step
+_CHUNK = 65536
+
+
+def _model(p) -> ImuModel:
+    """The noise model of parameters ``p`` (the profile with the overrides)."""
+    profile = get_profile(p.profile)
+    overrides = {}
+    for name in ("arw_deg_sqrt_h", "bias_instability_deg_h", "rrw_deg_h_sqrt_h", "turn_on_bias_sigma_deg_h"):
+        v = getattr(p, name)
+        require(v >= 0 or v == -1.0, f"{name} = {v:g} must be >= 0 (or -1 for the profile value)")
+        if v >= 0:
+            overrides[name] = float(v)
+    if p.override_theta:
+        overrides["ma1_theta"] = float(p.ma1_theta)
+    if overrides:
+        profile = profile.with_gyro(**overrides)
+    return ImuModel(profile, float(p.sample_rate_hz), int(p.seed))

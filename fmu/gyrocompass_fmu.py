@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from fogcompass.fmu import contract
-from fogcompass.fmu.slavebase import FogcompassSlave, require
+from fogcompass.fmu.slavebase import FogcompassSlave, require, state_number
 from fogcompass.model import units
 from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.gyrocompass import GyrocompassConfig, check_latitude
@@ -59,16 +59,7 @@ class Gyrocompass(FogcompassSlave):
 
     def exit_initialization_mode(self):
         self.check_declared()
-        check_latitude(math.radians(self.latitude_deg))
-        prior = None if self.profile == "none" else get_profile(self.profile).gyro[0]
-        require(not (prior is None and self.method in ("okf", "swakf")),
-                f"method = {self.method!r} needs a noise prior to set up its filter: profile = 'none'")
-        self._config = GyrocompassConfig(
-            latitude=math.radians(self.latitude_deg), method=self.method, formula=self.formula,
-            required_accuracy=None if self.required_accuracy_deg == 0 else math.radians(self.required_accuracy_deg),
-            settling_s=self.settling_s, swakf_window_s=self.swakf_window_s, noise=prior, on_motion="ignore",
-        )
-        self._stream = GyrocompassStream(self._config, float(self.sample_rate_hz), float(self.max_duration_s))
+        self._config, self._stream = _stream(self)
         self._last_update = None
         self.alignment_time_s = -1.0
         self.aligned = False
@@ -82,7 +73,6 @@ class Gyrocompass(FogcompassSlave):
             bad = _IN[int(np.flatnonzero(~np.isfinite(x))[0])]
             raise ValueError(f"input {bad} = {getattr(self, bad):g} at t = {current_time:g} s is not finite; "
                              "aligned = false")
-        require(step_size >= 0, f"communication step = {step_size:g} s must be >= 0")
         m = int(self.samples_in_step)
         if m <= 0:
             # no new IMU data behind the inputs (e.g. a Jacobi master passes FogImu's initial outputs at
@@ -115,15 +105,26 @@ class Gyrocompass(FogcompassSlave):
         return True
 
     def internal_state(self):
-        return {"config": self._config, "stream": None if self._stream is None else self._stream.get_state(),
-                "last_update": self._last_update, "t0": self._t0}
+        return {"stream": self._stream.get_state(), "last_update": self._last_update, "t0": self._t0}
 
-    def restore_internal_state(self, state):
-        self._config = state["config"]
-        if state["stream"] is not None:
-            self._stream = GyrocompassStream(self._config, float(self.sample_rate_hz), float(self.max_duration_s))
-            self._stream.set_state(state["stream"])
-        else:
-            self._stream = None
-        self._last_update = state["last_update"]
-        self._t0 = state["t0"]
+    def build_from_state(self, p, internal):
+        config, stream = _stream(p)
+        stream.set_state(internal.get("stream"))
+        last = internal.get("last_update")
+        if last is not None:
+            last = state_number(internal, "last_update")
+        return {"_config": config, "_stream": stream, "_last_update": last, "_t0": state_number(internal, "t0")}
+
+
+def _stream(p):
+    """(GyrocompassConfig, GyrocompassStream) of parameters ``p``."""
+    check_latitude(math.radians(p.latitude_deg))
+    prior = None if p.profile == "none" else get_profile(p.profile).gyro[0]
+    require(not (prior is None and p.method in ("okf", "swakf")),
+            f"method = {p.method!r} needs a noise prior to set up its filter: profile = 'none'")
+    config = GyrocompassConfig(
+        latitude=math.radians(p.latitude_deg), method=p.method, formula=p.formula,
+        required_accuracy=None if p.required_accuracy_deg == 0 else math.radians(p.required_accuracy_deg),
+        settling_s=p.settling_s, swakf_window_s=p.swakf_window_s, noise=prior, on_motion="ignore",
+    )
+    return config, GyrocompassStream(config, float(p.sample_rate_hz), float(p.max_duration_s))

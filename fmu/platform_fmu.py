@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from fogcompass.fmu import contract
-from fogcompass.fmu.slavebase import FogcompassSlave, require
+from fogcompass.fmu.slavebase import FogcompassSlave, require, state_array, state_number
 from fogcompass.model.platform import PlatformConfig, PlatformMode, platform_motion
 
 _D = math.radians
@@ -29,6 +29,7 @@ class Platform(FogcompassSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._config = None
+        self._attitude0 = (0.0, 0.0, 0.0)
         self._t0 = 0.0
 
     def setup_experiment(self, start_time, stop_time, tolerance):
@@ -36,17 +37,8 @@ class Platform(FogcompassSlave):
 
     def exit_initialization_mode(self):
         self.check_declared()
-        for name in ("roll_deg", "pitch_deg", "heading_deg"):
-            require(math.isfinite(getattr(self, name)), f"{name} = {getattr(self, name):g} is not finite")
-        require(abs(self.pitch_deg) < 90.0, f"pitch_deg = {self.pitch_deg:g} must satisfy |pitch| < 90")
-        self._config = PlatformConfig(
-            mode=PlatformMode(self.mode), heading=_D(self.heading_deg), pitch=_D(self.pitch_deg),
-            roll=_D(self.roll_deg), step=_D(self.step_deg), dwell_s=self.dwell_s, slew_rate=_D(self.slew_rate_deg_s),
-            positions=int(self.positions),
-            sway_amplitude=(_D(self.sway_roll_amplitude_deg), _D(self.sway_pitch_amplitude_deg),
-                            _D(self.sway_yaw_amplitude_deg)),
-            sway_period_s=(self.sway_roll_period_s, self.sway_pitch_period_s, self.sway_yaw_period_s),
-        )
+        self._config = _config(self, (self.roll_deg, self.pitch_deg, self.heading_deg))
+        self._attitude0 = (float(self.roll_deg), float(self.pitch_deg), float(self.heading_deg))
         self._publish(self._t0)
         self.initialized = True
 
@@ -62,8 +54,23 @@ class Platform(FogcompassSlave):
         return True
 
     def internal_state(self):
-        return {"config": self._config, "t0": self._t0}
+        return {"t0": self._t0, "attitude0_deg": np.array(self._attitude0, dtype=float)}
 
-    def restore_internal_state(self, state):
-        self._config = state["config"]
-        self._t0 = state["t0"]
+    def build_from_state(self, p, internal):
+        att = state_array(internal, "attitude0_deg", (3,))
+        return {"_config": _config(p, tuple(float(a) for a in att)), "_attitude0": tuple(float(a) for a in att),
+                "_t0": state_number(internal, "t0")}
+
+
+def _config(p, attitude_deg) -> PlatformConfig:
+    """The motion of parameters ``p`` from the first attitude (roll, pitch, heading) [deg]."""
+    roll, pitch, heading = attitude_deg
+    for name, value in zip(("roll_deg", "pitch_deg", "heading_deg"), attitude_deg):
+        require(math.isfinite(value), f"{name} = {value:g} is not finite")
+    require(abs(pitch) < 90.0, f"pitch_deg = {pitch:g} must satisfy |pitch| < 90")
+    return PlatformConfig(
+        mode=PlatformMode(p.mode), heading=_D(heading), pitch=_D(pitch), roll=_D(roll), step=_D(p.step_deg),
+        dwell_s=p.dwell_s, slew_rate=_D(p.slew_rate_deg_s), positions=int(p.positions),
+        sway_amplitude=(_D(p.sway_roll_amplitude_deg), _D(p.sway_pitch_amplitude_deg), _D(p.sway_yaw_amplitude_deg)),
+        sway_period_s=(p.sway_roll_period_s, p.sway_pitch_period_s, p.sway_yaw_period_s),
+    )

@@ -6,11 +6,20 @@ registers them with pythonfmu, :meth:`FogcompassSlave.check_declared` enforces t
 declared ranges and allowed strings, and the build (:mod:`fogcompass.fmu.build`)
 completes the model description from the same table.
 
-The full internal state (models, filters, windows, random generators) is part
-of the FMU state: ``_get_fmu_state`` returns the variable values plus a deep
-copy of what :meth:`FogcompassSlave.internal_state` returns, so a restore
-repeats the outputs bit for bit; serialisation uses pickle (the bytes are only
-ever read back by the same FMU).
+Call order: the base class keeps the FMI 2.0 co-simulation state machine of the
+native build (instantiated -> initialization mode -> step mode -> terminated, and
+error after a failed initialisation) and refuses, with the native build's messages,
+doStep outside step mode, setup/enter/exit/terminate out of turn, and setting a fixed
+parameter or a computed output after initialisation (a subclass's
+``setup_experiment``, ``enter_initialization_mode``, ``exit_initialization_mode``,
+``do_step`` and ``terminate`` run only when the call is allowed).
+
+FMU state: the variable values, the phase and the slave's dynamic state
+(:meth:`FogcompassSlave.internal_state`: plain numbers and arrays, no objects); a
+restore rebuilds the models from the restored parameters
+(:meth:`FogcompassSlave.build_from_state`) and only then changes the slave, so a
+refused state leaves it as it was.  Serialised with :mod:`fogcompass.fmu.state_format`
+(versioned, length-checked, CRC-32; no pickle): a damaged or crafted blob is refused.
 
 Errors: a bad parameter raises ``ValueError`` naming the variable and the value
 in ``exit_initialization_mode``; the fogcompass FMI shim turns that into
@@ -22,28 +31,51 @@ from __future__ import annotations
 
 import copy
 import math
-import pickle
+
+import numpy as np
 
 from fogcompass.fmu.contract import UNITS, Var, check_parameters
+from fogcompass.fmu.state_format import decode, encode
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial
 
-__all__ = ["Var", "FogcompassSlave", "UNITS", "require"]
+__all__ = ["Var", "FogcompassSlave", "UNITS", "require", "CallOrderError", "state_array", "state_number", "PHASES",
+           "accumulate_rows"]
 
 _KIND = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
 
 
+PHASES = ("instantiated", "initialization mode", "step mode", "terminated", "error")
+INSTANTIATED, INIT_MODE, STEP_MODE, TERMINATED, ERROR = range(5)
+#: the subclass methods the base class guards (the subclass's own versions are kept as ``_impl_<name>``)
+_GUARDED = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step", "terminate")
+
+
+class CallOrderError(ValueError):
+    """An FMI function called out of turn (the message names the function and the phase)."""
+
+
 class FogcompassSlave(Fmi2Slave):
-    """Base slave: registers ``VARIABLES`` and carries the internal state in the FMU state."""
+    """Base slave: registers ``VARIABLES``, keeps the call order and carries the internal state in the FMU state."""
 
     VARIABLES: tuple = ()
     author = "fogcompass"
     license = "MIT"
     version = "0.1.0"
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        for name in _GUARDED:
+            impl = cls.__dict__.get(name)
+            if impl is not None:
+                setattr(cls, f"_impl_{name}", impl)
+                setattr(cls, name, getattr(FogcompassSlave, name))
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.initialized = False
+        self._phase = INSTANTIATED
+        self._var_by_vr = {}
         for v in self.VARIABLES:
             setattr(self, v.name, v.start)
             cls = _KIND[v.kind]
@@ -57,12 +89,97 @@ class FogcompassSlave(Fmi2Slave):
                 kw.update(causality=Fmi2Causality.output,
                           variability=Fmi2Variability.continuous if v.kind == "real" else Fmi2Variability.discrete,
                           initial=Fmi2Initial.exact if v.initial_exact else Fmi2Initial.calculated)
-            self.register_variable(cls(v.name, **kw))
+            var = cls(v.name, **kw)
+            self.register_variable(var)
+            self._var_by_vr[var.value_reference] = v
+
+    # --- call order ---------------------------------------------------------------------
+    def _require_phase(self, fn: str, allowed) -> None:
+        if self._phase not in allowed:
+            raise CallOrderError(f"{fn} is not allowed in {PHASES[self._phase]}")
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._require_phase("fmi2SetupExperiment", (INSTANTIATED,))
+        if not math.isfinite(start_time) or (stop_time is not None and not stop_time >= start_time):
+            raise ValueError(f"fmi2SetupExperiment: start time {start_time:g} / stop time {stop_time} are not a "
+                             "valid interval")
+        impl = getattr(self, "_impl_setup_experiment", None)
+        if impl is not None:
+            impl(start_time, stop_time, tolerance)
+
+    def enter_initialization_mode(self):
+        self._require_phase("fmi2EnterInitializationMode", (INSTANTIATED,))
+        impl = getattr(self, "_impl_enter_initialization_mode", None)
+        if impl is not None:
+            impl()
+        self._phase = INIT_MODE
+
+    def exit_initialization_mode(self):
+        self._require_phase("fmi2ExitInitializationMode", (INIT_MODE,))
+        try:
+            self.check_declared()
+            impl = getattr(self, "_impl_exit_initialization_mode", None)
+            if impl is not None:
+                impl()
+        except BaseException:
+            self._phase = ERROR
+            raise
+        self._phase = STEP_MODE
+
+    def do_step(self, current_time, step_size):
+        if self._phase != STEP_MODE:
+            hint = (": call fmi2EnterInitializationMode and fmi2ExitInitializationMode first"
+                    if self._phase < STEP_MODE else "")
+            raise CallOrderError(f"fmi2DoStep is not allowed in {PHASES[self._phase]}{hint}")
+        if not (math.isfinite(step_size) and step_size >= 0 and math.isfinite(current_time)):
+            raise ValueError(f"fmi2DoStep: communication step {step_size:g} s at t = {current_time:g} s must be "
+                             "finite and >= 0")
+        return self._impl_do_step(current_time, step_size)
+
+    def terminate(self):
+        self._require_phase("fmi2Terminate", (STEP_MODE, INIT_MODE))
+        impl = getattr(self, "_impl_terminate", None)
+        if impl is not None:
+            impl()
+        self._phase = TERMINATED
+
+    def _check_settable(self, fn: str, vrs) -> None:
+        self._require_phase(fn, (INSTANTIATED, INIT_MODE, STEP_MODE))
+        for vr in vrs:
+            v = self._var_by_vr.get(vr)
+            if v is None:
+                raise ValueError(f"{fn}: value reference {vr} is not a variable of this FMU")
+            if v.causality == "input":
+                continue
+            if self._phase in (INSTANTIATED, INIT_MODE):
+                if v.causality == "parameter" or v.initial_exact:
+                    continue
+                raise ValueError(f"{fn}: {v.name} is an output computed by the FMU and cannot be set")
+            kind = "parameter" if v.causality == "parameter" else "start value"
+            raise ValueError(f"{fn}: {v.name} is a fixed {kind} and cannot be set after initialisation (in "
+                             f"{PHASES[self._phase]})")
+
+    def set_real(self, vrs, values):
+        self._check_settable("fmi2SetReal", vrs)
+        super().set_real(vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._check_settable("fmi2SetInteger", vrs)
+        super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._check_settable("fmi2SetBoolean", vrs)
+        super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        self._check_settable("fmi2SetString", vrs)
+        super().set_string(vrs, values)
 
     # --- helpers for subclasses ---------------------------------------------------------
-    def check_declared(self) -> None:
+    def check_declared(self, values=None) -> None:
         """Raise ValueError for the first parameter outside its declared range or allowed strings."""
-        check_parameters(self.VARIABLES, {v.name: getattr(self, v.name) for v in self.VARIABLES
+        source = values if values is not None else {v.name: getattr(self, v.name) for v in self.VARIABLES}
+        check_parameters(self.VARIABLES, {v.name: source[v.name] for v in self.VARIABLES
                                           if v.causality == "parameter"})
 
     def check_finite_inputs(self, names) -> None:
@@ -73,32 +190,138 @@ class FogcompassSlave(Fmi2Slave):
                 raise ValueError(f"input {name} = {value} is not finite")
 
     def internal_state(self) -> dict:
-        """State beyond the FMI variables (override)."""
+        """The dynamic state beyond the FMI variables, as plain values and arrays (override)."""
         return {}
 
-    def restore_internal_state(self, state: dict) -> None:
-        """Restore :meth:`internal_state` (override)."""
+    def build_from_state(self, p, internal: dict) -> dict:
+        """The attributes to set for a restored state (override): ``p`` holds the restored variable values
+        (``p.name``), ``internal`` what :meth:`internal_state` returned.  Must not change ``self``; raise
+        ValueError if the state does not fit."""
+        return {}
 
     # --- FMU state ----------------------------------------------------------------------
     def _get_fmu_state(self):
+        if self._phase == ERROR:
+            raise CallOrderError(f"fmi2GetFMUstate is not allowed in {PHASES[ERROR]}")
         values = {v.name: getattr(self, v.name) for v in self.VARIABLES}
-        return copy.deepcopy({"values": values, "initialized": self.initialized,
-                              "internal": self.internal_state()})
+        internal = self.internal_state() if self._phase in (STEP_MODE, TERMINATED) else {}
+        return {"slave": type(self).__name__, "phase": self._phase, "values": values,
+                "internal": copy.deepcopy(internal)}
 
     def _set_fmu_state(self, state):
-        state = copy.deepcopy(state)
-        for name, value in state["values"].items():
+        if not isinstance(state, dict) or set(state) != {"slave", "phase", "values", "internal"}:
+            raise ValueError("the FMU state is not a fogcompass slave state")
+        if state["slave"] != type(self).__name__:
+            raise ValueError(f"the FMU state is of a {state['slave']!r} FMU, not {type(self).__name__!r}")
+        phase = state["phase"]
+        if not isinstance(phase, int) or isinstance(phase, bool) or not INSTANTIATED <= phase <= TERMINATED:
+            raise ValueError(f"the FMU state has an impossible phase {phase!r}")
+        values = state["values"]
+        if not isinstance(values, dict) or set(values) != {v.name for v in self.VARIABLES}:
+            raise ValueError("the FMU state's variables are not this FMU's")
+        clean = {}
+        for v in self.VARIABLES:
+            clean[v.name] = _typed(v, values[v.name])
+        internal = state["internal"]
+        if not isinstance(internal, dict):
+            raise ValueError("the FMU state's internal part is not a dict")
+        attrs = {}
+        if phase in (STEP_MODE, TERMINATED):
+            self.check_declared(clean)
+            attrs = self.build_from_state(_Params(clean), copy.deepcopy(internal))
+        # everything checked and built: now change the slave
+        for name, value in clean.items():
             setattr(self, name, value)
-        self.initialized = state["initialized"]
-        self.restore_internal_state(state["internal"])
+        for name, value in attrs.items():
+            setattr(self, name, value)
+        self._phase = phase
+        self.initialized = phase in (STEP_MODE, TERMINATED)
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        return encode(state)
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(data)  # noqa: S301 - bytes produced by this FMU's own serialiser
+        return decode(data)
+
+
+class _Params:
+    """Read-only view of restored variable values as attributes."""
+
+    def __init__(self, values: dict):
+        self.__dict__.update(values)
+
+
+def _typed(v: Var, value):
+    """A restored variable value of the right type (bool/int/float/str), or ValueError."""
+    if v.kind == "real":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"the FMU state's {v.name} is not a number")
+        return float(value)
+    if v.kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int) or not -(2**31) <= value < 2**31:
+            raise ValueError(f"the FMU state's {v.name} is not a 32-bit integer")
+        return int(value)
+    if v.kind == "boolean":
+        if not isinstance(value, bool):
+            raise ValueError(f"the FMU state's {v.name} is not a boolean")
+        return value
+    if not isinstance(value, str):
+        raise ValueError(f"the FMU state's {v.name} is not a string")
+    return value
+
+
+def state_array(internal: dict, key: str, shape=None, dtype=float) -> np.ndarray:
+    """``internal[key]`` as a finite array of ``shape`` (ValueError naming the key otherwise)."""
+    if key not in internal:
+        raise ValueError(f"the FMU state lacks {key!r}")
+    arr = internal[key]
+    if not isinstance(arr, np.ndarray):
+        raise ValueError(f"the FMU state's {key!r} is not an array")
+    if shape is not None and arr.shape != tuple(shape):
+        raise ValueError(f"the FMU state's {key!r} has shape {arr.shape}, expected {tuple(shape)}")
+    arr = arr.astype(dtype)
+    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+        raise ValueError(f"the FMU state's {key!r} holds non-finite values")
+    return arr
+
+
+def state_number(internal: dict, key: str, kind=float, low=None, high=None):
+    """``internal[key]`` as a finite ``kind`` number within [low, high] (ValueError naming the key otherwise)."""
+    if key not in internal:
+        raise ValueError(f"the FMU state lacks {key!r}")
+    x = internal[key]
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or (kind is int and not isinstance(x, int)):
+        raise ValueError(f"the FMU state's {key!r} is not a {kind.__name__}")
+    x = kind(x)
+    if kind is float and not math.isfinite(x):
+        raise ValueError(f"the FMU state's {key!r} is not finite")
+    if (low is not None and x < low) or (high is not None and x > high):
+        raise ValueError(f"the FMU state's {key!r} = {x} is out of range")
+    return x
+
+
+def _accumulate(acc, a, b):  # pragma: no cover - compiled
+    for i in range(a.shape[0]):
+        for j in range(3):
+            acc[j] += a[i, j]
+        for j in range(3):
+            acc[3 + j] += b[i, j]
+
+
+try:  # numba is a dependency of the model code this FMU carries; plain Python gives the same sums
+    import numba
+
+    _accumulate_kernel = numba.njit(cache=False)(_accumulate)
+except ImportError:  # pragma: no cover
+    _accumulate_kernel = _accumulate
+
+
+def accumulate_rows(acc: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+    """``acc[:3] += a[i]`` and ``acc[3:] += b[i]`` for i = 0, 1, ... in order (each sum sequential, the
+    native build's summation order), for (n, 3) arrays ``a`` and ``b``."""
+    _accumulate_kernel(acc, np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float))
 
 
 def require(condition: bool, message: str) -> None:

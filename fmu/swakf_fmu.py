@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from fogcompass.fmu import contract
-from fogcompass.fmu.slavebase import FogcompassSlave, require
+from fogcompass.fmu.slavebase import FogcompassSlave, accumulate_rows, require, state_array, state_number
 from fogcompass.model import units
 from fogcompass.model.kalman import FilterConfig, KalmanStream
 
@@ -37,13 +37,7 @@ class Swakf(FogcompassSlave):
 
     def exit_initialization_mode(self):
         self.check_declared()
-        fs = float(self.sample_rate_hz)
-        require(self.window_s * fs >= 1.5, f"window_s = {self.window_s:g} s is less than 2 samples at "
-                                           f"sample_rate_hz = {fs:g}")
-        cfg = FilterConfig.from_noise(self.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, fs, self.ma1_theta, self.method,
-                                      start_s=self.start_s, window_s=self.window_s, q_scaling=self.q_scaling,
-                                      residual=self.residual)
-        self._stream = KalmanStream(cfg, channels=3)
+        self._stream = _stream(self)
         self.initialized = True
 
     def do_step(self, current_time, step_size):
@@ -52,18 +46,15 @@ class Swakf(FogcompassSlave):
             self.filter_ok = False
             bad = _IN[int(np.flatnonzero(~np.isfinite(z))[0])]
             raise ValueError(f"input {bad} = {getattr(self, bad):g} at t = {current_time:g} s is not finite")
-        require(step_size >= 0, f"communication step = {step_size:g} s must be >= 0")
         m = int(self.samples_in_step)
         if m <= 0:
             return True  # no new data behind the inputs: outputs hold
-        res = self._stream.process(np.tile(z * units.DEG_PER_H, (m, 1)))
-        filtered = np.zeros(3)
-        r_hat = np.zeros(3)
-        for i in range(m):  # sequential sums: the native Swakf adds in the same order
-            filtered += res.filtered[i]
-            r_hat += res.r_hat[i]
-        filtered = filtered / m / units.DEG_PER_H
-        r_hat = r_hat / m / units.DEG_PER_H
+        acc = np.zeros(6)
+        for lo in range(0, m, _CHUNK):  # bounded memory whatever the step
+            res = self._stream.process(np.tile(z * units.DEG_PER_H, (min(_CHUNK, m - lo), 1)))
+            accumulate_rows(acc, res.filtered, res.r_hat)  # in sample order, as the native Swakf
+        filtered = acc[:3] / m / units.DEG_PER_H
+        r_hat = acc[3:] / m / units.DEG_PER_H
         self.filtered_x_deg_h, self.filtered_y_deg_h, self.filtered_z_deg_h = (float(v) for v in filtered)
         self.r_hat_x_deg_h, self.r_hat_y_deg_h, self.r_hat_z_deg_h = (float(v) for v in r_hat)
         self.samples_out = m
@@ -71,7 +62,31 @@ class Swakf(FogcompassSlave):
         return True
 
     def internal_state(self):
-        return {"stream": self._stream}
+        st = self._stream.get_state()
+        return {k: st[k] for k in _STATE_KEYS}
 
-    def restore_internal_state(self, state):
-        self._stream = state["stream"]
+    def build_from_state(self, p, internal):
+        stream = _stream(p)
+        ref = stream.get_state()
+        state = {"config": ref["config"], "channels": ref["channels"],
+                 "step": state_number(internal, "step", int, 0),
+                 "forgetting_power": state_number(internal, "forgetting_power", float, 0.0, 1.0)}
+        for key in ("x", "P", "window", "window_sums", "sage_husa"):
+            state[key] = state_array(internal, key, ref[key].shape)
+        stream.set_state(state)
+        return {"_stream": stream}
+
+
+_STATE_KEYS = ("step", "x", "P", "window", "window_sums", "sage_husa", "forgetting_power")
+#: samples filtered per chunk of a long step
+_CHUNK = 65536
+
+
+def _stream(p) -> KalmanStream:
+    fs = float(p.sample_rate_hz)
+    require(p.window_s * fs >= 1.5, f"window_s = {p.window_s:g} s is less than 2 samples at "
+                                    f"sample_rate_hz = {fs:g}")
+    cfg = FilterConfig.from_noise(p.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, fs, p.ma1_theta, p.method,
+                                  start_s=p.start_s, window_s=p.window_s, q_scaling=p.q_scaling,
+                                  residual=p.residual)
+    return KalmanStream(cfg, channels=3)

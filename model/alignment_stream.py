@@ -542,26 +542,72 @@ class GyrocompassStream:
 
     # --- state -------------------------------------------------------------------------
     def get_state(self) -> dict:
-        """Everything needed to continue exactly (copies)."""
+        """Everything needed to continue exactly: plain numbers and arrays (copies), no objects."""
         state = {k: v.copy() for k, v in self._s.items()}
         if self._filter is not None:
-            state["filter"] = self._filter.get_state()
+            fs = self._filter.get_state()
+            state["filter"] = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in fs.items()
+                               if k not in ("config", "channels")}
             state["gains"] = [g.get_state() for g in self._gains]
             state["prefix"] = self._prefix.copy()
             state["ftotal"] = self._ftotal.copy()
         return state
 
     def set_state(self, state: dict) -> None:
-        """Restore a state from :meth:`get_state` of a stream with the same configuration."""
-        self._cached = None
+        """Restore a state from :meth:`get_state` of a stream with the same configuration.
+
+        Everything is checked (keys, shapes, finiteness, counters) before anything changes; a state that does
+        not fit raises ValueError and leaves the stream as it was.
+        """
+        if not isinstance(state, dict):
+            raise ValueError("state must be a dict from get_state()")
+        arrays = {}
         for k, v in self._s.items():
-            arr = np.asarray(state[k], dtype=v.dtype)
+            if k not in state or not isinstance(state[k], np.ndarray):
+                raise ValueError(f"state lacks the array {k!r}")
+            arr = np.asarray(state[k]).astype(v.dtype)
             if arr.shape != v.shape:
                 raise ValueError(f"state[{k!r}] has shape {arr.shape}, this stream {v.shape}")
-            v[...] = arr
+            if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+                raise ValueError(f"state[{k!r}] holds non-finite values")
+            arrays[k] = arr
+        ic = arrays["ic"]
+        if ic[0] < 0 or ic[1] < ic[0] or ic[2] < 0 or (self.capacity is not None and ic[0] > self.capacity):
+            raise ValueError(f"state counters {ic.tolist()} are impossible")
         if self._filter is not None:
-            self._filter.set_state(state["filter"])
-            for g, gs in zip(self._gains, state["gains"]):
-                g.set_state(gs)
-            self._prefix[...] = state["prefix"]
-            self._ftotal = np.array(state["ftotal"], dtype=float)
+            for key in ("filter", "gains", "prefix", "ftotal"):
+                if key not in state:
+                    raise ValueError(f"state lacks {key!r}")
+            probe = KalmanStream(self._filter.config, channels=3)
+            fstate = dict(state["filter"]) if isinstance(state["filter"], dict) else None
+            if fstate is None:
+                raise ValueError("state['filter'] is not a dict")
+            fstate.update(config=self._filter.config, channels=3)
+            probe.set_state(fstate)  # checks the filter state
+            gains = state["gains"]
+            if not isinstance(gains, list) or len(gains) != len(self._gains):
+                raise ValueError(f"state has {len(gains) if isinstance(gains, list) else 'no'} gain histories, "
+                                 f"this stream {len(self._gains)}")
+            probes = []
+            for g, gs in zip(self._gains, gains):
+                gp = GainHistory(g.config, g._gains.shape[0])
+                if not isinstance(gs, dict) or not isinstance(gs.get("gains"), np.ndarray) or \
+                        not isinstance(gs.get("p"), np.ndarray) or not isinstance(gs.get("k"), int):
+                    raise ValueError("a gain history of the state is malformed")
+                if gs["gains"].shape != (gs["k"], g._gains.shape[1]) or gs["p"].shape != g._p.shape:
+                    raise ValueError("a gain history of the state has the wrong shape")
+                gp.set_state(gs)
+                probes.append(gp)
+            prefix = np.asarray(state["prefix"], dtype=float)
+            ftotal = np.asarray(state["ftotal"], dtype=float)
+            if prefix.shape != self._prefix.shape or ftotal.shape != (3,):
+                raise ValueError("state['prefix'] or state['ftotal'] has the wrong shape")
+        # everything fits: change the stream
+        self._cached = None
+        for k, v in self._s.items():
+            v[...] = arrays[k]
+        if self._filter is not None:
+            self._filter = probe
+            self._gains = probes
+            self._prefix[...] = prefix
+            self._ftotal = ftotal.copy()

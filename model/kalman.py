@@ -778,7 +778,7 @@ class KalmanStream:
         self._P = np.zeros((self._channels, n, n))
         self._buf = np.zeros((config.n_window, self._channels))
         self._sums = np.zeros((self._channels, 2))
-        self._sh = np.empty((self._channels, 2))
+        self._sh = np.zeros((self._channels, 2))
         self._sh[:, 0] = 0.0
         self._sh[:, 1] = config.r
         self._aux = np.ones(1)
