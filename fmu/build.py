@@ -29,6 +29,7 @@ The Python build (``binary="shim"`` or ``"pythonfmu"``), the executable referenc
 from __future__ import annotations
 
 import importlib
+import os
 import shutil
 import tempfile
 import zipfile
@@ -79,7 +80,9 @@ def _stage_package(dest: Path) -> Path:
 
 
 def _rewrite_zip(fmu: Path, replace: dict) -> None:
-    tmp = fmu.with_suffix(".tmp")
+    fd, name = tempfile.mkstemp(prefix=f".{fmu.name}.", suffix=".part", dir=fmu.parent)
+    os.close(fd)
+    tmp = Path(name)
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         names = set()
         for item in zin.infolist():
@@ -121,31 +124,38 @@ def build_fmu(name: str, output_dir, binary: str = "native", platforms=None, rep
             raise BuildError(str(exc)) from None
     from pythonfmu import FmuBuilder
 
+    from fogcompass.atomic import atomic_path
+
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     module_name = SLAVES[name]
     module = importlib.import_module(f"fogcompass.fmu.{module_name}")
     slave_cls = getattr(module, name)
     script = _HERE / f"{module_name}.py"
+    target = output_dir / f"{name}.fmu"
+    # built and completed in a private folder, then renamed into place: concurrent builds into one
+    # folder both succeed, and a failed build leaves the previous FMU
     with tempfile.TemporaryDirectory(prefix="fogcompass_fmu_") as tmp:
-        staged = _stage_package(Path(tmp))
+        staged = _stage_package(Path(tmp) / "src")
         fmu = FmuBuilder.build_FMU(
-            script, dest=output_dir / f"{name}.fmu", project_files=[staged],
+            script, dest=Path(tmp) / f"{name}.fmu", project_files=[staged],
             needsExecutionTool="true", canGetAndSetFMUstate="true", canSerializeFMUstate="true",
             canHandleVariableCommunicationStepSize="true", canBeInstantiatedOnlyOncePerProcess="false",
         )
-    fmu = Path(fmu)
-    with zipfile.ZipFile(fmu) as z:
-        md = z.read("modelDescription.xml")
-    _rewrite_zip(fmu, {
-        "modelDescription.xml": complete(md, slave_cls.VARIABLES),
-        "resources/slaveclass.txt": name.encode("utf-8"),
-    })
-    if binary == "shim":
-        from fogcompass.fmu.shim import install_shim
+        fmu = Path(fmu)
+        with zipfile.ZipFile(fmu) as z:
+            md = z.read("modelDescription.xml")
+        _rewrite_zip(fmu, {
+            "modelDescription.xml": complete(md, slave_cls.VARIABLES),
+            "resources/slaveclass.txt": name.encode("utf-8"),
+        })
+        if binary == "shim":
+            from fogcompass.fmu.shim import install_shim
 
-        install_shim(fmu)
-    return fmu
+            install_shim(fmu)
+        with atomic_path(target) as part:
+            shutil.copyfile(fmu, part)
+    return target
 
 
 def build_fmus(output_dir="build/fmu", names=FMU_NAMES, binary: str = "native", platforms=None,

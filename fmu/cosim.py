@@ -127,14 +127,33 @@ class SystemSpec:
         for alias, var, *_ in [(a, v) for a, v, _ in self.parameters] + self.records:
             if alias not in self.fmus:
                 raise CosimError(f"unknown FMU alias {alias!r} (in {alias}.{var})")
+        fed = {}
         for sa, sv, da, dv in self.connections:
             for a in (sa, da):
                 if a not in self.fmus:
                     raise CosimError(f"unknown FMU alias {a!r} in connection {sa}.{sv} -> {da}.{dv}")
+            if (da, dv) in fed:
+                raise CosimError(f"input {da}.{dv} is connected twice: from {fed[(da, dv)]} and from {sa}.{sv} (an "
+                                 "input takes one output)")
+            fed[(da, dv)] = f"{sa}.{sv}"
+        for name in ("start", "step", "stop"):
+            if not math.isfinite(getattr(self, name)):
+                raise CosimError(f"{name} = {getattr(self, name)} is not finite")
         if not self.step > 0:
             raise CosimError(f"step must be > 0, got {self.step}")
         if not self.stop > self.start:
             raise CosimError(f"stop must be > start, got start {self.start}, stop {self.stop}")
+        steps = self.steps()
+        need = (steps + 1) * max(1, len(self.records)) * 8
+        if need > RECORD_BUDGET_BYTES:
+            raise CosimError(f"{self.stop - self.start:g} s at step {self.step:g} s is {steps:.3g} communication "
+                             f"steps; recording {len(self.records)} variable(s) at every step needs "
+                             f"{need / 2**30:.3g} GiB, more than the {RECORD_BUDGET_BYTES / 2**30:g} GiB budget: "
+                             "use a longer step or a shorter run")
+
+    def steps(self) -> int:
+        """Communication steps from start to stop (the last one shorter if step does not divide the run)."""
+        return max(1, int(math.ceil((self.stop - self.start) / self.step - 1e-9)))
 
     def to_text(self) -> str:
         """The system in the file format."""
@@ -144,6 +163,10 @@ class SystemSpec:
         lines += [f"record {a}.{v}" for a, v in self.records]
         lines += [f"step {self.step!r}", f"stop {self.stop!r}", f"start {self.start!r}"]
         return "\n".join(lines) + "\n"
+
+
+#: most memory the recorded values of a run may take (bytes)
+RECORD_BUDGET_BYTES = 2 * 1024**3
 
 
 @dataclass
@@ -183,8 +206,16 @@ class _Unit:
         if not Path(path).is_file():
             raise CosimError(f"FMU {alias!r}: no such file {path}")
         self.alias = alias
-        self.md = read_model_description(str(path))
-        self.dir = extract(str(path), unzipdir=str(Path(tmp_root) / alias))
+        try:
+            self.md = read_model_description(str(path))
+        except Exception as exc:  # noqa: BLE001 - not a ZIP, no or a broken modelDescription.xml, ...
+            raise CosimError(f"FMU {alias!r}: {path} is not a readable FMU ({type(exc).__name__}: {exc})") from None
+        if self.md.coSimulation is None:
+            raise CosimError(f"FMU {alias!r}: {path} has no co-simulation interface")
+        try:
+            self.dir = extract(str(path), unzipdir=str(Path(tmp_root) / alias))
+        except Exception as exc:  # noqa: BLE001
+            raise CosimError(f"FMU {alias!r}: cannot unpack {path} ({exc})") from None
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.log = logs.setdefault(alias, [])
         log = self.log
@@ -292,7 +323,17 @@ class CoSimulation:
 
         spec = self.spec
         h = spec.step
-        n_steps = int(math.ceil((spec.stop - spec.start) / h - 1e-9))
+        n_steps = spec.steps()
+        # the last step ends at stop exactly (shorter if step does not divide the run)
+        last_h = spec.stop - (spec.start + (n_steps - 1) * h)
+        if abs(last_h - h) > 1e-9 * max(1.0, abs(spec.stop)):
+            fixed = [a for a in self.order if not self.units[a].md.coSimulation.canHandleVariableCommunicationStepSize]
+            if fixed:
+                raise CosimError(f"stop - start = {spec.stop - spec.start:g} s is not a multiple of step = {h:g} s "
+                                 f"and {', '.join(fixed)} cannot take a shorter last step "
+                                 "(canHandleVariableCommunicationStepSize = false)")
+        else:
+            last_h = h
         # per-FMU "get" tables by type: connected outputs + recorded variables
         gets = {a: {} for a in self.order}
         slot = {}
@@ -323,6 +364,7 @@ class CoSimulation:
         rec_idx = np.array([slot[(a, v)] for a, v in spec.records], dtype=int)
         out = np.empty((n_steps + 1, len(rec_idx)))
         times = spec.start + h * np.arange(n_steps + 1)
+        times[-1] = spec.start + (n_steps - 1) * h + last_h
 
         # preallocated ctypes arrays per FMU and type, with numpy views: one FMI call per FMU, type and step
         import ctypes
@@ -388,14 +430,15 @@ class CoSimulation:
             loop0 = clock()
             for k in range(n_steps):
                 t = spec.start + k * h
+                hk = h if k < n_steps - 1 else last_h
                 for alias in self.order:
                     push(alias)
                     if timing:
                         c0 = clock()
-                        self.units[alias].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+                        self.units[alias].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=hk)
                         spent[alias] += clock() - c0
                     else:
-                        self.units[alias].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+                        self.units[alias].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=hk)
                     fetch(alias)
                 out[k + 1] = buf[rec_idx]
             loop_seconds = clock() - loop0
