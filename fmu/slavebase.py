@@ -34,8 +34,8 @@ import math
 
 import numpy as np
 
-from fogcompass.fmu.contract import UNITS, Var, check_parameters
-from fogcompass.fmu.state_format import decode, encode
+from fogcompass.fmu.contract import UNITS, Var, check_parameters, format_value
+from fogcompass.fmu.state_format import StateFormatError, decode, encode
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial
 
@@ -50,6 +50,14 @@ INSTANTIATED, INIT_MODE, STEP_MODE, TERMINATED, ERROR = range(5)
 #: the subclass methods the base class guards (the subclass's own versions are kept as ``_impl_<name>``)
 _GUARDED = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step", "terminate")
 
+
+#: more samples than the sample clock allows by this many means the sample rates differ (Gyrocompass, Swakf)
+SAMPLE_CLOCK_SLACK = 1
+
+
+def _g17(x: float) -> str:
+    """C's %.17g."""
+    return f"{x:.17g}"
 
 class CallOrderError(ValueError):
     """An FMI function called out of turn (the message names the function and the phase)."""
@@ -134,7 +142,20 @@ class FogcompassSlave(Fmi2Slave):
         if not (math.isfinite(step_size) and step_size >= 0 and math.isfinite(current_time)):
             raise ValueError(f"fmi2DoStep: communication step {step_size:g} s at t = {current_time:g} s must be "
                              "finite and >= 0")
+        self._check_input_ranges(current_time)
         return self._impl_do_step(current_time, step_size)
+
+    def _check_input_ranges(self, t) -> None:
+        """The declared ranges of the inputs (samples_in_step >= 0), with the native build's message."""
+        for v in self.VARIABLES:
+            if v.causality != "input" or v.kind not in ("real", "integer") or (v.min is None and v.max is None):
+                continue
+            x = getattr(self, v.name)
+            lo = -math.inf if v.min is None else v.min
+            hi = math.inf if v.max is None else v.max
+            if not lo <= x <= hi:
+                raise ValueError(f"input {v.name} = {format_value(x)} at t = {t:g} s is outside "
+                                 f"{_g17(lo)}..{_g17(hi)}")
 
     def terminate(self):
         self._require_phase("fmi2Terminate", (STEP_MODE, INIT_MODE))
@@ -159,19 +180,45 @@ class FogcompassSlave(Fmi2Slave):
             raise ValueError(f"{fn}: {v.name} is a fixed {kind} and cannot be set after initialisation (in "
                              f"{PHASES[self._phase]})")
 
+    def _check_type(self, fn: str, vrs, kind: str) -> None:
+        for vr in vrs:
+            v = self._var_by_vr.get(vr)
+            if v is None or v.kind != kind:
+                raise ValueError(f"{fn}: value reference {vr} is not a variable of this type")
+
+    def get_real(self, vrs):
+        self._check_type("fmi2GetReal", vrs, "real")
+        return super().get_real(vrs)
+
+    def get_integer(self, vrs):
+        self._check_type("fmi2GetInteger", vrs, "integer")
+        return super().get_integer(vrs)
+
+    def get_boolean(self, vrs):
+        self._check_type("fmi2GetBoolean", vrs, "boolean")
+        return super().get_boolean(vrs)
+
+    def get_string(self, vrs):
+        self._check_type("fmi2GetString", vrs, "string")
+        return super().get_string(vrs)
+
     def set_real(self, vrs, values):
+        self._check_type("fmi2SetReal", vrs, "real")
         self._check_settable("fmi2SetReal", vrs)
         super().set_real(vrs, values)
 
     def set_integer(self, vrs, values):
+        self._check_type("fmi2SetInteger", vrs, "integer")
         self._check_settable("fmi2SetInteger", vrs)
         super().set_integer(vrs, values)
 
     def set_boolean(self, vrs, values):
+        self._check_type("fmi2SetBoolean", vrs, "boolean")
         self._check_settable("fmi2SetBoolean", vrs)
         super().set_boolean(vrs, values)
 
     def set_string(self, vrs, values):
+        self._check_type("fmi2SetString", vrs, "string")
         self._check_settable("fmi2SetString", vrs)
         super().set_string(vrs, values)
 
@@ -209,6 +256,12 @@ class FogcompassSlave(Fmi2Slave):
                 "internal": copy.deepcopy(internal)}
 
     def _set_fmu_state(self, state):
+        try:
+            self._restore_fmu_state(state)
+        except ValueError as exc:
+            raise type(exc)(f"fmi2SetFMUstate: {exc}") from None
+
+    def _restore_fmu_state(self, state):
         if not isinstance(state, dict) or set(state) != {"slave", "phase", "values", "internal"}:
             raise ValueError("the FMU state is not a fogcompass slave state")
         if state["slave"] != type(self).__name__:
@@ -243,7 +296,10 @@ class FogcompassSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        return decode(data)
+        try:
+            return decode(data)
+        except StateFormatError as exc:
+            raise StateFormatError(f"fmi2DeSerializeFMUstate: {exc}") from None
 
 
 class _Params:

@@ -14,11 +14,13 @@ model comes from ``ma1_theta`` (eq. 2) and the noise levels from
 
 from __future__ import annotations
 
+import math
 
 import numpy as np
 
 from fogcompass.fmu import contract
-from fogcompass.fmu.slavebase import FogcompassSlave, accumulate_rows, require, state_array, state_number
+from fogcompass.fmu.slavebase import (SAMPLE_CLOCK_SLACK, FogcompassSlave, accumulate_rows, require, state_array,
+                                      state_number)
 from fogcompass.model import units
 from fogcompass.model.kalman import FilterConfig, KalmanStream
 
@@ -34,6 +36,10 @@ class Swakf(FogcompassSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._stream = None
+        self._t0 = 0.0
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._t0 = float(start_time)
 
     def exit_initialization_mode(self):
         self.check_declared()
@@ -49,6 +55,13 @@ class Swakf(FogcompassSlave):
         m = int(self.samples_in_step)
         if m <= 0:
             return True  # no new data behind the inputs: outputs hold
+        t = current_time + step_size
+        due = int(math.floor((t - self._t0) * self.sample_rate_hz + 1e-7))
+        if self._stream.step + m > due + SAMPLE_CLOCK_SLACK:
+            self.filter_ok = False
+            raise ValueError(f"samples_in_step inputs add up to {self._stream.step + m} samples by t = {t:g} s, "
+                             f"more than sample_rate_hz = {self.sample_rate_hz:g} allows ({due}): set sample_rate_hz "
+                             "to the IMU's sample rate")
         acc = np.zeros(6)
         for lo in range(0, m, _CHUNK):  # bounded memory whatever the step
             res = self._stream.process(np.tile(z * units.DEG_PER_H, (min(_CHUNK, m - lo), 1)))
@@ -63,7 +76,7 @@ class Swakf(FogcompassSlave):
 
     def internal_state(self):
         st = self._stream.get_state()
-        return {k: st[k] for k in _STATE_KEYS}
+        return {**{k: st[k] for k in _STATE_KEYS}, "t0": self._t0}
 
     def build_from_state(self, p, internal):
         stream = _stream(p)
@@ -74,7 +87,7 @@ class Swakf(FogcompassSlave):
         for key in ("x", "P", "window", "window_sums", "sage_husa"):
             state[key] = state_array(internal, key, ref[key].shape)
         stream.set_state(state)
-        return {"_stream": stream}
+        return {"_stream": stream, "_t0": state_number(internal, "t0")}
 
 
 _STATE_KEYS = ("step", "x", "P", "window", "window_sums", "sage_husa", "forgetting_power")

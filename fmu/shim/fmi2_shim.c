@@ -443,12 +443,23 @@ static const char LOADER_SOURCE[] =
     "    return found[0]\n";
 
 static PyObject *g_loader = NULL; /* the loader module; guarded by the GIL */
+static const char LOADER_NAME[] = "_fogcompass_fmi2_shim_loader";
 
+/* The loader module is kept in sys.modules, not only in this library's static: a host that unloads
+ * the binary after fmi2FreeInstance (fmpy does) and loads it again finds the one made before, so
+ * a load/instantiate/free/unload cycle leaves nothing behind in the interpreter. */
 static PyObject *get_loader(void)
 {
-    PyObject *module, *dict, *code, *result;
+    PyObject *module, *dict, *code, *result, *modules;
     if (g_loader != NULL) return g_loader;
-    module = PyModule_New("_fogcompass_fmi2_shim_loader");
+    modules = PyImport_GetModuleDict(); /* borrowed */
+    module = PyDict_GetItemString(modules, LOADER_NAME); /* borrowed */
+    if (module != NULL && PyModule_Check(module)) {
+        Py_INCREF(module);
+        g_loader = module;
+        return g_loader;
+    }
+    module = PyModule_New(LOADER_NAME);
     if (module == NULL) return NULL;
     dict = PyModule_GetDict(module); /* borrowed */
     if (PyDict_GetItemString(dict, "__builtins__") == NULL &&
@@ -468,10 +479,15 @@ static PyObject *get_loader(void)
         return NULL;
     }
     Py_DECREF(result);
-    if (g_loader == NULL) /* another thread may have won while the code ran */
+    if (g_loader == NULL) { /* another thread may have won while the code ran */
+        if (PyDict_SetItemString(modules, LOADER_NAME, module) != 0) {
+            Py_DECREF(module);
+            return NULL;
+        }
         g_loader = module;
-    else
+    } else {
         Py_DECREF(module);
+    }
     return g_loader;
 }
 

@@ -1,7 +1,7 @@
 /*
  * fmi_harness: a C host for the native FMU tests that fmpy cannot do well.
  *
- *   fmi_harness LIB GUID cycles N
+ *   fmi_harness LIB GUID cycles N [RESOURCE_URI]
  *       N times: instantiate, setup, enter/exit initialisation, 10 doSteps of 0.01 s, terminate, free;
  *       prints "RSS_KB <after 100 cycles> <after N cycles>" (resident set size from /proc/self/statm)
  *   fmi_harness LIB GUID threads K STEPS SEED_VR OUT_VR
@@ -29,6 +29,7 @@ static fmi2TerminateTYPE *terminate;
 static fmi2SetIntegerTYPE *set_integer;
 static fmi2GetRealTYPE *get_real;
 static const char *guid;
+static const char *resources = ""; /* fmuResourceLocation (an optional last argument) */
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...)
@@ -54,7 +55,7 @@ static long rss_kb(void)
 
 static int run_once(int seed, fmi2ValueReference seed_vr, int steps, fmi2ValueReference out_vr, double *out)
 {
-    fmi2Component c = instantiate("h", fmi2CoSimulation, guid, "", &cb, fmi2False, fmi2False);
+    fmi2Component c = instantiate("h", fmi2CoSimulation, guid, resources, &cb, fmi2False, fmi2False);
     int k;
     if (!c)
         return 1;
@@ -92,7 +93,7 @@ int main(int argc, char **argv)
 {
     void *lib;
     if (argc < 4) {
-        fprintf(stderr, "usage: fmi_harness LIB GUID cycles N | threads K STEPS SEED_VR OUT_VR\n");
+        fprintf(stderr, "usage: fmi_harness LIB GUID cycles N [RESOURCE_URI] | threads K STEPS SEED_VR OUT_VR\n");
         return 1;
     }
     lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
@@ -110,7 +111,9 @@ int main(int argc, char **argv)
     terminate = (fmi2TerminateTYPE *)dlsym(lib, "fmi2Terminate");
     set_integer = (fmi2SetIntegerTYPE *)dlsym(lib, "fmi2SetInteger");
     get_real = (fmi2GetRealTYPE *)dlsym(lib, "fmi2GetReal");
-    if (!strcmp(argv[3], "cycles") && argc == 5) {
+    if (!strcmp(argv[3], "cycles") && (argc == 5 || argc == 6)) {
+        if (argc == 6)
+            resources = argv[5];
         long n = atol(argv[4]), i, after100 = 0;
         for (i = 0; i < n; ++i) {
             int rc = run_once(-1, 0, 10, 0, NULL);

@@ -21,8 +21,9 @@
  *   timing                                     measure the wall time of the step loop
  *   timing_fmu                                 also the wall time of each FMU's doStep calls (two
  *                                              clock reads per call, ~40 ns, counted in the loop)
- *   rss T                                      print "RSS T KB" (resident set size) once the
- *                                              simulated time reaches T (repeatable)
+ *   rss T                                      print "RSS T KB WALL_S" (resident set size, wall
+ *                                              time since the loop began) once the simulated
+ *                                              time reaches T (repeatable)
  *   trace                                      print "TRACE t v..." (the print variables, Real
  *                                              ones only) after initialisation and every step
  * With timing it prints "TIMING loop_s N_STEPS", with timing_fmu also "TIMING_FMU INSTANCE SECONDS" lines.
@@ -344,7 +345,7 @@ int main(int argc, char **argv)
         if (trace && print_trace((s + 1) * h)) return 3;
         for (int r = 0; r < n_rss; r++)
             if (rss_times[r] > t && rss_times[r] <= t + h + 1e-9)
-                printf("RSS %.17g %ld\n", rss_times[r], rss_kb());
+                printf("RSS %.17g %ld %.9f\n", rss_times[r], rss_kb(), now_s() - loop0);
     }
     if (timing) {
         printf("TIMING %.9f %ld\n", now_s() - loop0, n_steps);

@@ -61,7 +61,7 @@ void fc_log(fc_inst *in, fmi2Status status, const char *fmt, ...)
     const char *category = status == fmi2Error ? "logStatusError"
                          : status == fmi2Warning ? "logStatusWarning"
                          : status == fmi2Fatal ? "logStatusFatal" : "logAll";
-    char escaped[2 * sizeof(in->msg)];
+    char escaped[4 * sizeof(in->msg)];
     size_t i, j;
     if (status == fmi2OK && !in->logging)
         return;
@@ -69,10 +69,20 @@ void fc_log(fc_inst *in, fmi2Status status, const char *fmt, ...)
     vsnprintf(in->msg, sizeof(in->msg), fmt, ap);
     va_end(ap);
     /* the message goes out as the format string itself (hosts such as fmpy do not apply printf),
-       with every '%' doubled for the hosts that do */
-    for (i = 0, j = 0; in->msg[i] && j + 2 < sizeof(escaped); ++i) {
-        escaped[j++] = in->msg[i];
-        if (in->msg[i] == '%')
+       with every '%' doubled for the hosts that do, and every byte outside printable ASCII (a string
+       from a damaged state, say) written as \xNN, so the host always gets valid text */
+    for (i = 0, j = 0; in->msg[i] && j + 5 < sizeof(escaped); ++i) {
+        unsigned char ch = (unsigned char)in->msg[i];
+        if (ch < 0x20 || ch > 0x7e) {
+            static const char hex[] = "0123456789abcdef";
+            escaped[j++] = '\\';
+            escaped[j++] = 'x';
+            escaped[j++] = hex[ch >> 4];
+            escaped[j++] = hex[ch & 15];
+            continue;
+        }
+        escaped[j++] = (char)ch;
+        if (ch == '%')
             escaped[j++] = '%';
     }
     escaped[j] = 0;
@@ -494,6 +504,27 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 /* --- stepping -------------------------------------------------------------------------------- */
+/* the declared ranges of the inputs (samples_in_step >= 0), as SlaveBase.do_step checks them */
+static int check_inputs(fc_inst *in, double t)
+{
+    int vr;
+    char buf[FC_MAX_STRING + 8];
+    for (vr = 0; vr < FC_NVARS; ++vr) {
+        const fc_var *v = &fc_vars[vr];
+        double x;
+        if (v->causality != FC_INPUT || !(v->type == FC_REAL || v->type == FC_INTEGER) || !(v->has_min || v->has_max))
+            continue;
+        x = v->type == FC_REAL ? in->r[vr] : (double)in->iv[vr];
+        if ((v->has_min && x < v->min) || (v->has_max && x > v->max)) {
+            fc_log(in, fmi2Error, "input %s = %s at t = %g s is outside %.17g..%.17g", v->name,
+                   fc_fmt_value(in, vr, buf, sizeof(buf)), t, v->has_min ? v->min : -HUGE_VAL,
+                   v->has_max ? v->max : HUGE_VAL);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
@@ -513,6 +544,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                communicationStepSize, currentCommunicationPoint);
         return fmi2Error;
     }
+    if (!check_inputs(in, currentCommunicationPoint))
+        return fmi2Error;
     st = fc_model_do_step(in, currentCommunicationPoint, communicationStepSize);
     if (st <= fmi2Warning)
         in->time = currentCommunicationPoint + communicationStepSize;

@@ -74,6 +74,18 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
     mm = in->iv[VR_samples_in_step];
     if (mm <= 0)
         return fmi2OK;
+    {
+        double tt = t + h;
+        int64_t due = (int64_t)floor((tt - in->t0) * in->r[VR_sample_rate_hz] + 1e-7);
+        if (m->st.step + mm > due + FC_SAMPLE_CLOCK_SLACK) {
+            in->iv[VR_filter_ok] = 0;
+            fc_log(in, fmi2Error,
+                   "samples_in_step inputs add up to %lld samples by t = %g s, more than sample_rate_hz = %g allows "
+                   "(%lld): set sample_rate_hz to the IMU's sample rate",
+                   (long long)(m->st.step + mm), tt, in->r[VR_sample_rate_hz], (long long)due);
+            return fmi2Error;
+        }
+    }
     for (k = 0; k < mm; ++k) {
         double f[3], rh[3];
         fc_kf_step(&m->cfg, &m->st, z, f, rh, NULL);
