@@ -115,10 +115,18 @@ class SystemSpec:
         """Read a system file."""
         path = Path(path)
         try:
+            if path.is_file() and path.stat().st_size > _MAX_SYSTEM_FILE_BYTES:
+                raise CosimError(f"{path}: {path.stat().st_size} bytes, more than {_MAX_SYSTEM_FILE_BYTES} for a system "
+                                 "file (a few lines of statements); is it the right file?")
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise CosimError(f"{path}: cannot read ({exc.strerror})") from None
-        return cls.parse(text, path.parent)
+        except UnicodeDecodeError as exc:
+            raise CosimError(f"{path}: not a text system file ({exc})") from None
+        try:
+            return cls.parse(text, path.parent)
+        except CosimError as exc:
+            raise CosimError(f"{path}: {exc}") from None
 
     def validate(self) -> None:
         """Check references and times (FMU existence is checked when loading)."""
@@ -143,6 +151,10 @@ class SystemSpec:
             raise CosimError(f"step must be > 0, got {self.step}")
         if not self.stop > self.start:
             raise CosimError(f"stop must be > start, got start {self.start}, stop {self.stop}")
+        ratio = (self.stop - self.start) / self.step
+        if not ratio <= 2**62:
+            raise CosimError(f"{self.stop - self.start:g} s at step {self.step:g} s is {ratio:.3g} communication "
+                             "steps, not a countable run: use a longer step or a shorter run")
         steps = self.steps()
         need = (steps + 1) * max(1, len(self.records)) * 8
         if need > RECORD_BUDGET_BYTES:
@@ -167,6 +179,8 @@ class SystemSpec:
 
 #: most memory the recorded values of a run may take (bytes)
 RECORD_BUDGET_BYTES = 2 * 1024**3
+#: largest system file read [bytes]
+_MAX_SYSTEM_FILE_BYTES = 16 * 1024**2
 
 
 @dataclass

@@ -19,6 +19,7 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from pathlib import Path
@@ -38,7 +39,22 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
+def _check_target(path: Path) -> None:
+    """Refuse a target that cannot be a file before anything is written: no name, a directory, or a folder part
+    that is a file."""
+    if not path.name or path.name in (".", ".."):
+        raise IsADirectoryError(errno.EISDIR, "names a folder, not a file to write", str(path))
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory, not a file to write", str(path))
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise NotADirectoryError(errno.ENOTDIR, f"{parent} is a file, not a folder", str(path))
+            break
+
+
 def _temp_in(path: Path) -> Path:
+    _check_target(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=PART_SUFFIX, dir=path.parent)
     os.close(fd)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from fogcompass import __version__
-from fogcompass.datafile import DataFileError, column_scale_to_si, read_csv, write_imu_csv
+from fogcompass.datafile import DataFileError, column_scale_to_si, read_csv
 from fogcompass.model import units
 
 __all__ = ["main", "build_parser", "CliError"]
@@ -33,6 +33,27 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):  # noqa: D401 - argparse API
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _json_safe(value):
+    """``value`` with every non-finite float (an Allan read-off with no slope region, say) as None:
+    strict JSON has no NaN or Infinity."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        return _json_safe(value.item())
+    return value
+
+
+def _print_json(out, flush: bool = False) -> None:
+    """Print ``out`` as one line of strict JSON (non-finite numbers as null)."""
+    print(json.dumps(_json_safe(out), allow_nan=False), flush=flush)
 
 
 def _finite_float(text: str) -> float:
@@ -70,6 +91,51 @@ def _nonneg_int(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
     return value
+
+
+def _seed(text: str) -> int:
+    value = _nonneg_int(text)
+    if value >= 2**64:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a seed in 0 .. 2**64-1")
+    return value
+
+
+def _angle(text: str) -> float:
+    value = _finite_float(text)
+    if not -360.0 <= value <= 360.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is outside [-360, 360] deg")
+    return value
+
+
+def _same_file(a, b) -> bool:
+    """True if the paths name one file (or would: the same resolved path)."""
+    try:
+        if Path(a).resolve() == Path(b).resolve():
+            return True
+        return Path(a).exists() and Path(b).exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _refuse_overwriting_input(output, option: str, *inputs) -> None:
+    """A CliError if ``output`` is one of the input files (writing it would destroy the data it comes from)."""
+    for what, path in inputs:
+        if path is not None and _same_file(output, path):
+            raise CliError(f"{option} {output}: is the {what} {path}; writing it would destroy the input -- name "
+                           "another output file")
+
+
+def _output_dir(path, option: str) -> Path:
+    """An output folder: refused at once if it exists as something else than a folder (before any work)."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"{option} {path}: exists and is not a folder")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise CliError(f"{option} {path}: {parent} is a file, not a folder")
+            break
+    return out
 
 
 def _latitude(text: str) -> float:
@@ -158,6 +224,8 @@ def _load_column(path, column):
 def _cmd_identify(args) -> int:
     from fogcompass.model.identify import identify_series
 
+    if args.plot:
+        _refuse_overwriting_input(args.plot, "--plot", ("input file", args.file))
     data, x = _load_column(args.file, args.column)
     try:
         result = identify_series(x, nlags=args.nlags, order=args.order)
@@ -168,9 +236,13 @@ def _cmd_identify(args) -> int:
     if args.plot:
         from fogcompass.plots import plot_acf_pacf
 
-        out["plot"] = str(plot_acf_pacf(result, args.plot, title=f"{Path(args.file).name}: {args.column} — {result.suggested_model}"))
+        try:
+            out["plot"] = str(plot_acf_pacf(result, args.plot, title=f"{Path(args.file).name}: {args.column} — "
+                                                                      f"{result.suggested_model}"))
+        except ValueError as exc:  # matplotlib: an unknown figure format
+            raise CliError(f"--plot {args.plot}: {exc}") from None
     if args.json:
-        json.dump(out, sys.stdout)
+        _print_json(out)
         sys.stdout.write("\n")
         return 0
     print(f"file            {args.file}  column {args.column}  ({result.n} samples, {data.sample_rate_hz:g} Hz)")
@@ -188,6 +260,8 @@ def _cmd_identify(args) -> int:
 def _cmd_allan(args) -> int:
     from fogcompass.model.allan import overlapping_adev, read_noise_terms
 
+    if args.plot:
+        _refuse_overwriting_input(args.plot, "--plot", ("input file", args.file))
     data, x = _load_column(args.file, args.column)
     scale = column_scale_to_si(args.column)
     try:
@@ -226,9 +300,12 @@ def _cmd_allan(args) -> int:
     if args.plot:
         from fogcompass.plots import plot_allan_readoffs
 
-        out["plot"] = str(plot_allan_readoffs(res, terms, args.plot, f"{Path(args.file).name}: {args.column}"))
+        try:
+            out["plot"] = str(plot_allan_readoffs(res, terms, args.plot, f"{Path(args.file).name}: {args.column}"))
+        except ValueError as exc:  # matplotlib: an unknown figure format
+            raise CliError(f"--plot {args.plot}: {exc}") from None
     if args.json:
-        json.dump(out, sys.stdout)
+        _print_json(out)
         sys.stdout.write("\n")
         return 0
 
@@ -265,24 +342,40 @@ def _identify_white(x, fs):
 
 
 def _cmd_filter(args) -> int:
-    from fogcompass.datafile import write_columns_csv
+    from fogcompass.datafile import sidecar_path, write_columns_csv
     from fogcompass.model.kalman import FilterConfig, kalman_filter
 
+    _refuse_overwriting_input(args.output, "-o", ("input file", args.file),
+                              ("sidecar of the input", sidecar_path(args.file)))
     data = read_csv(args.file, min_rows=10)
     fs = data.sample_rate_hz
     columns = args.column or [c for c in data.columns if c.startswith("gyro_")]
     if not columns:
         raise CliError(f"{args.file}: no gyro_* column to filter; name one with --column")
+    for col in columns:
+        data.column(col)  # a clear error for a column that is not there, before any work
+    record_s = len(data) / fs
+    if args.window < 2:
+        raise CliError(f"--window {args.window}: the Sage window needs at least 2 samples")
+    if args.method == "swakf":  # it adapts from sample max(N_start, N_window) on: that sample must be in the record
+        if args.start * fs >= len(data) - 0.5:
+            raise CliError(f"--start {args.start:g} s is not shorter than the record ({record_s:g} s): the SWAKF would "
+                           "never adapt; give a shorter --start or use --method okf")
+        if args.window >= len(data):
+            raise CliError(f"--window {args.window} samples is not shorter than the record ({len(data)} samples): the "
+                           "Sage window would never fill")
+    start_s = args.start if args.method == "swakf" else min(args.start, record_s)  # the OKF uses it to identify only
+    window = args.window if args.method == "swakf" else min(args.window, max(2, len(data)))
     out = dict(data.columns)
-    ident_n = max(10, min(len(data), int(round(args.start * fs))))
+    ident_n = max(10, min(len(data), int(round(start_s * fs))))
     report = []
     for col in columns:
         scale = column_scale_to_si(col)
         x = data.column(col) * scale
         arw, theta = _identify_white(x[:ident_n], fs)
         try:
-            cfg = FilterConfig.from_noise(max(arw, 1e-30), fs, theta, args.method, start_s=args.start,
-                                          window_s=args.window / fs, q_scaling=args.q_scaling)
+            cfg = FilterConfig.from_noise(max(arw, 1e-30), fs, theta, args.method, start_s=start_s,
+                                          window_s=window / fs, q_scaling=args.q_scaling)
         except ValueError as exc:
             raise CliError(str(exc)) from None
         res = kalman_filter(x, cfg)
@@ -302,18 +395,6 @@ def _cmd_filter(args) -> int:
 
 
 # --- align ----------------------------------------------------------------------------------
-def _read_sidecar(path):
-    from fogcompass.datafile import sidecar_path
-
-    side = sidecar_path(path)
-    if not side.is_file():
-        return {}
-    try:
-        return json.loads(side.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise CliError(f"{side}: unreadable sidecar ({exc})") from None
-
-
 def _imu_arrays(data, path):
     from fogcompass.datafile import IMU_COLUMNS
 
@@ -328,12 +409,13 @@ def _imu_arrays(data, path):
 def _cmd_align(args) -> int:
     import warnings as _warnings
 
+    from fogcompass.datafile import read_sidecar
     from fogcompass.model.gyrocompass import GyrocompassConfig, MotionWarning, align
     from fogcompass.model.noise import get_profile
 
     data = read_csv(args.file, min_rows=10)
     gyro, accel = _imu_arrays(data, args.file)
-    side = _read_sidecar(args.file)
+    side = read_sidecar(args.file)
     profile_name = args.profile or side.get("profile")
     prior = None
     accel_sigma = 0.0
@@ -347,10 +429,13 @@ def _cmd_align(args) -> int:
     duration = args.duration if args.duration is not None else len(data) / data.sample_rate_hz
     if duration * data.sample_rate_hz > len(data) + 0.5:
         raise CliError(f"--duration {duration:g} s is longer than the record ({len(data) / data.sample_rate_hz:g} s)")
+    if args.settling is not None and round(args.settling * data.sample_rate_hz) > round(duration * data.sample_rate_hz):
+        raise CliError(f"--settling {args.settling:g} s is longer than the alignment time ({duration:g} s): the "
+                       f"filters would never settle; give --settling {duration:g} or less")
     try:
         cfg = GyrocompassConfig(
             latitude=args.latitude * units.DEG, method=args.method, formula=args.formula, noise=prior,
-            accel_bias_sigma=accel_sigma, settling_s=args.settling,
+            accel_bias_sigma=accel_sigma, settling_s=120.0 if args.settling is None else args.settling,
             required_accuracy=None if args.required_accuracy is None else args.required_accuracy * units.DEG,
         )
         with _warnings.catch_warnings(record=True) as caught:
@@ -378,12 +463,12 @@ def _cmd_align(args) -> int:
     if res.acos is not None:
         out["acos_candidates_deg"] = [math.degrees(c) for c in res.acos.candidates]
         out["acos_error_gain"] = res.acos.gain
-    truth = side.get("true_attitude_deg", {}).get("heading")
+    truth = side.get("true_attitude_deg", {}).get("heading")  # checked by read_sidecar: a finite number
     if truth is not None:
         out["true_heading_deg"] = truth
         out["heading_error_deg"] = (out["heading_deg"] - truth + 180.0) % 360.0 - 180.0
     if args.json:
-        json.dump(out, sys.stdout)
+        _print_json(out)
         sys.stdout.write("\n")
         return 0
     for key in ("heading_deg", "heading_sigma_deg", "pitch_deg", "roll_deg", "aligned", "method", "formula"):
@@ -403,7 +488,8 @@ def _cmd_align(args) -> int:
 
 # --- evaluate -------------------------------------------------------------------------------
 def _cmd_evaluate(args) -> int:
-    from fogcompass.model.evaluation import MonteCarloSpec, run_monte_carlo
+    from fogcompass.model.evaluation import MEMORY_BUDGET_BYTES, MonteCarloSpec, run_monte_carlo
+    from fogcompass.model.parallel import max_workers
 
     spec = MonteCarloSpec(
         profile=args.profile, latitude=args.latitude * units.DEG,
@@ -411,8 +497,27 @@ def _cmd_evaluate(args) -> int:
         durations_s=tuple(args.durations), sample_rate_hz=args.rate, methods=tuple(args.methods),
         formula=args.formula, seed=args.seed,
     )
+    if args.workers > max_workers():
+        raise CliError(f"--workers {args.workers} is more than {max_workers()} (4 per CPU of this machine, at least 8)")
+    longest = max(args.durations)
+    if longest * args.rate > 2**62:
+        raise CliError(f"--rate {args.rate:g} Hz x --durations up to {longest:g} s is {longest * args.rate:.3g} samples "
+                       "per run, not a countable record")
+    for d in args.durations:
+        if round(d * args.rate) < 4:
+            raise CliError(f"--durations {d:g} s at --rate {args.rate:g} Hz is {round(d * args.rate)} sample(s); an "
+                           f"alignment needs at least 4 ({4 / args.rate:g} s)")
+    need = spec.memory_bytes(args.workers)
+    if need > MEMORY_BUDGET_BYTES:
+        n = spec.samples_per_run()
+        total = len(spec.headings) * spec.runs
+        raise CliError(f"{total} run(s) ({len(spec.headings)} --headings x --runs {spec.runs}) of {n:.3g} samples "
+                       f"(--rate {args.rate:g} Hz x the longest --durations {longest:g} s) on "
+                       f"{min(args.workers, total)} worker(s) need about {need / 2**30:.3g} GiB, more than the "
+                       f"{MEMORY_BUDGET_BYTES / 2**30:g} GiB budget; lower --rate, the longest --durations, --runs "
+                       "or --workers")
     try:
-        spec.resolved_profile()
+        spec.validate(args.workers)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     total = len(spec.headings) * spec.runs
@@ -436,7 +541,7 @@ def _cmd_evaluate(args) -> int:
             "requirement_deg": res.requirement / units.DEG,
             "methods": [s.to_dict(units.DEG) for s in res.stats],
         }
-        json.dump(out, sys.stdout)
+        _print_json(out)
         sys.stdout.write("\n")
         return 0
     print(f"profile {args.profile}, latitude {args.latitude:g} deg, {len(args.headings)} headings x {args.runs} runs, "
@@ -455,6 +560,7 @@ def _cmd_build_fmus(args) -> int:
     from fogcompass.fmu.build import FMU_NAMES, BuildError, build_fmus
 
     names = args.fmu or list(FMU_NAMES)
+    _output_dir(args.output_dir, "-o")
     if args.binary != "native" and args.platforms not in (None, "host", "linux64"):
         raise CliError(f"--platforms {args.platforms} needs --binary native (the {args.binary} build is linux64 only)")
     report = {}
@@ -491,6 +597,8 @@ def _cmd_cosim(args) -> int:
     from fogcompass.datafile import write_columns_csv
     from fogcompass.fmu.cosim import CosimError, SystemSpec, run_system
 
+    if args.output:
+        _refuse_overwriting_input(args.output, "-o", ("system file", args.system))
     try:
         spec = SystemSpec.load(args.system)
         if args.stop is not None:
@@ -524,7 +632,7 @@ def _cmd_scenario(args) -> int:
         return 0
     if not args.name:
         raise CliError("scenario run needs a NAME (see 'fogcompass scenario list')")
-    out = Path(args.output_dir or f"out/scenarios/{args.name}")
+    out = _output_dir(args.output_dir or f"out/scenarios/{args.name}", "-o")
     try:
         run_scenario(args.name, out, quick=args.quick, seeds=args.seeds, workers=args.workers, seed=args.seed,
                      dask_address=args.dask)
@@ -546,6 +654,22 @@ def _nonneg_float(text: str) -> float:
     value = _finite_float(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
+def _frame_rate(text: str) -> float:
+    value = _positive_float(text)
+    if not 1e-3 <= value <= 1e6:
+        raise argparse.ArgumentTypeError(f"{text!r} is outside 0.001 .. 1e6 Hz (a nominal frame rate)")
+    return value
+
+
+def _emulator_rate(text: str) -> float:
+    from fogcompass.hw.emulator import MAX_RATE_HZ
+
+    value = _positive_float(text)
+    if value > MAX_RATE_HZ:
+        raise argparse.ArgumentTypeError(f"{text!r} is above the emulator's {MAX_RATE_HZ:g} Hz limit")
     return value
 
 
@@ -656,6 +780,7 @@ def _cmd_record(args) -> int:
             raise CliError(why + (f"; {out} left as it was" if mode != "x" else ""))
         t0 = _time.monotonic()
         last_t, last_frames = t0, 0
+        lost = False  # the port was seen disconnected at some time
         end = None if args.duration is None else t0 + args.duration
         try:
             while not stop.event.is_set():
@@ -667,6 +792,7 @@ def _cmd_record(args) -> int:
                 frames += len(reader.frames())
                 now = _time.monotonic()
                 st = reader.stats
+                lost = lost or st.status is PortStatus.DISCONNECTED
                 if st.last_error.startswith("raw sink failed"):
                     raise CliError(f"{out}: recording stopped: {st.last_error}")
                 rate = (frames - last_frames) / max(now - last_t, 1e-9)
@@ -682,6 +808,7 @@ def _cmd_record(args) -> int:
             if isinstance(exc, CliError):
                 raise CliError(f"{exc}{note}" + (f"; {out} left as it was" if mode == "w" else "")) from None
             raise
+        lost = lost or reader.stats.status is PortStatus.DISCONNECTED
         reader.close()
         frames += len(reader.frames())
         rec.close()
@@ -695,14 +822,20 @@ def _cmd_record(args) -> int:
           f"{st.checksum_failures}, bytes skipped {st.bytes_skipped}, sequence gaps {st.sequence_gaps}, frames dropped "
           f"{st.frames_dropped}, ascii errors {st.ascii_errors}, reconnects {st.reconnects}"
           + (f", last port error: {st.last_error}" if st.last_error else ""))
+    if lost or st.reconnects:
+        # everything that arrived is in the file, but the stream has a gap: say so, and exit 1
+        print(f"fogcompass record: warning: the port was lost during the recording ({st.reconnects} reconnect(s); "
+              f"{st.last_error or 'no data'}): {out} holds every byte received, with a gap", file=sys.stderr)
+        return 1
     return 0
 
 
 def _cmd_replay(args) -> int:
-    from fogcompass.datafile import write_columns_csv
+    from fogcompass.datafile import CsvWriter
     from fogcompass.hw.recorder import FrameReplay, RecordingError
     from fogcompass.hw.source import FrameIndexer, frame_rates, status_ok
 
+    _refuse_overwriting_input(args.output, "-o", ("recording", args.file))
     try:
         replay = FrameReplay(args.file, profile=args.profile)
     except (RecordingError, ValueError) as exc:
@@ -717,32 +850,45 @@ def _cmd_replay(args) -> int:
     modulo = profile.sequence.modulo if profile.sequence is not None else None
     indexer = FrameIndexer(rate, modulo, profile.timeout_s)
     t_start = replay.recording.start_time
-    rows = []
+    rows = []  # rows not yet written: the CSV is written in blocks, in memory bounded whatever the recording
+    written = 0
     invalid = 0
+    names = ("time_s", "gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2",
+             "accel_z_m_s2", "receive_time_s")
 
-    def take(items):
-        nonlocal invalid
+    def take(items, out):
+        nonlocal invalid, written
         for idx, t, frame in items:
             g, a = frame_rates(frame, dt)
             invalid += not status_ok(profile, frame.status)
             rows.append((idx * dt, g[0] / units.DEG_PER_H, g[1] / units.DEG_PER_H, g[2] / units.DEG_PER_H,
                          a[0], a[1], a[2], t - t_start))
+        if len(rows) >= 65536:
+            out.write(np.asarray(rows))
+            written += len(rows)
+            rows.clear()
+
+    class _NoFrames(Exception):
+        pass
 
     try:
-        for t, frames in replay.iter_chunks():
-            take(indexer.push(t, frames))
-        take(indexer.flush())
+        with CsvWriter(args.output, names) as out:  # published only when every frame is written
+            for t, frames in replay.iter_chunks():
+                take(indexer.push(t, frames), out)
+            take(indexer.flush(), out)
+            if rows:
+                out.write(np.asarray(rows))
+                written += len(rows)
+            if not written:
+                raise _NoFrames
     except RecordingError as exc:
         raise CliError(str(exc)) from None
-    st = replay.stats
-    if not rows:
+    except _NoFrames:
+        st = replay.stats
         raise CliError(f"{args.file}: no frame decoded with profile {profile.name} ({rec.data_bytes} bytes, "
-                       f"{st.checksum_failures} checksum failures, {st.ascii_errors} ascii errors)")
-    data = np.asarray(rows)
-    names = ("time_s", "gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2",
-             "accel_z_m_s2", "receive_time_s")
-    write_columns_csv(args.output, {n: data[:, i] for i, n in enumerate(names)})
-    print(f"wrote {args.output}: {len(rows)} frames of {profile.name} at a nominal {rate:g} Hz from {args.file} "
+                       f"{st.checksum_failures} checksum failures, {st.ascii_errors} ascii errors)") from None
+    st = replay.stats
+    print(f"wrote {args.output}: {written} frames of {profile.name} at a nominal {rate:g} Hz from {args.file} "
           f"({rec.records} records, {rec.data_bytes} bytes" + (f"; left out: {rec.describe_loss()}" if rec.partial
                                                                else "") + ")")
     print(f"  time_s = frame index / {rate:g} Hz (lost frames keep their slot); receive_time_s from the recording "
@@ -780,7 +926,7 @@ def _cmd_emulate(args) -> int:
     if args.json:
         out = dict(c.as_dict(), port=name, profile=profile.name, rate_hz=em.rate_hz, noise_profile=args.noise_profile,
                    seed=args.seed)
-        print(json.dumps(out), flush=True)
+        _print_json(out, flush=True)
     print(f"fogcompass emulate: {c.frames_generated} frames of {profile.name} at {em.rate_hz:g} Hz in "
           f"{c.elapsed_s:.1f} s on {name}: {c.bytes_written} bytes written, {c.bit_flips} bit flips, "
           f"{c.dropped_bytes} dropped bytes, {c.truncated_frames} truncated, {c.pauses} pauses "
@@ -792,7 +938,7 @@ def _cmd_emulate(args) -> int:
 def _cmd_demo(args) -> int:
     from fogcompass.demo import run_demo
 
-    return run_demo(Path(args.output_dir), seed=args.seed)
+    return run_demo(_output_dir(args.output_dir, "-o"), seed=args.seed)
 
 
 # --- parser ---------------------------------------------------------------------------------
@@ -816,10 +962,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", required=True, type=_positive_float, metavar="S", help="record length [s]")
     p.add_argument("--rate", required=True, type=_positive_float, metavar="HZ", help="sample rate [Hz]")
     p.add_argument("--latitude", required=True, type=_latitude, metavar="DEG", help="site latitude [deg]")
-    p.add_argument("--heading", required=True, type=_finite_float, metavar="DEG", help="true heading, clockwise from north [deg]")
-    p.add_argument("--pitch", type=_finite_float, default=0.0, metavar="DEG", help="true pitch, nose up [deg] (default 0)")
-    p.add_argument("--roll", type=_finite_float, default=0.0, metavar="DEG", help="true roll, right wing down [deg] (default 0)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("--heading", required=True, type=_angle, metavar="DEG", help="true heading, clockwise from north [deg]")
+    p.add_argument("--pitch", type=_angle, default=0.0, metavar="DEG", help="true pitch, nose up [deg] (default 0)")
+    p.add_argument("--roll", type=_angle, default=0.0, metavar="DEG", help="true roll, right wing down [deg] (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, metavar="FILE.csv", help="output CSV file")
     p.set_defaults(func=_cmd_simulate)
 
@@ -878,7 +1024,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", metavar="NAME",
                    help="noise prior for sigma and the filters: a profile name or 'none' (default: the sidecar's "
                         "profile if FILE.json exists, else none)")
-    p.add_argument("--settling", type=_positive_float, default=120.0, metavar="S", help="filter settling time [s] (default 120)")
+    p.add_argument("--settling", type=_positive_float, metavar="S",
+                   help="filter settling time [s], at most the alignment time (default 120)")
     p.add_argument("--required-accuracy", type=_positive_float, metavar="DEG",
                    help="heading requirement [deg] (default 0.3 * sec(latitude))")
     p.add_argument("--json", action="store_true", help="write one JSON object to stdout")
@@ -890,7 +1037,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "and the efficiency bound^2/MSE against the GLS limit of the true noise model.")
     p.add_argument("--profile", default="imu500", help="noise profile (default imu500)")
     p.add_argument("--latitude", type=_latitude, default=21.0278, metavar="DEG", help="latitude [deg] (default 21.0278)")
-    p.add_argument("--headings", type=_finite_float, nargs="+", default=[0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0],
+    p.add_argument("--headings", type=_angle, nargs="+", default=[0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0],
                    metavar="DEG", help="true headings [deg]")
     p.add_argument("--runs", type=_positive_int, default=25, metavar="N", help="seeds per heading (default 25)")
     p.add_argument("--durations", type=_positive_float, nargs="+", default=[60.0 * k for k in range(1, 11)],
@@ -899,7 +1046,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--methods", nargs="+", default=["raw", "okf", "swakf", "best"],
                    choices=["raw", "okf", "swakf", "best"], help="methods to compare")
     p.add_argument("--formula", default="atan2", choices=["atan2", "acos"], help="heading formula")
-    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="N", help="base seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N", help="base seed (default 0)")
     p.add_argument("--workers", type=_positive_int, default=1, metavar="N", help="worker processes (default 1)")
     p.add_argument("--json", action="store_true", help="write one JSON object to stdout")
     p.set_defaults(func=_cmd_evaluate)
@@ -943,7 +1090,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="a reduced run (under a minute on 2 cores; what the tests run)")
     p.add_argument("--seeds", type=_positive_int, metavar="N", help="Monte Carlo seeds (default: the scenario's)")
     p.add_argument("--workers", type=_positive_int, default=1, metavar="N", help="worker processes (default 1)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="N", help="base seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N", help="base seed (default 0)")
     p.add_argument("--dask", metavar="ADDRESS", help="run the tasks on a dask.distributed scheduler (extra 'dask')")
     p.add_argument("-o", "--output-dir", metavar="DIR", help="output folder (default out/scenarios/NAME)")
     p.set_defaults(func=_cmd_scenario)
@@ -952,7 +1099,10 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Record every byte read from a serial port, with receive times, to a recording "
                                    "file (format: fogcompass.hw.recorder), decoding it on the way for a live progress "
                                    "line (frames, rate, errors) on stderr. Ends after --duration or on Ctrl-C/SIGTERM; "
-                                   "a killed recording stays readable up to its last complete record.")
+                                   "a killed recording stays readable up to its last complete record. Exit status 0: "
+                                   "recorded without a break; 1: recorded, but the port was lost on the way (the "
+                                   "file holds every byte received, with a gap); 2: nothing recorded (bad "
+                                   "arguments, the port cannot be opened, FILE exists).")
     p.add_argument("--port", required=True, metavar="URL",
                    help="serial port: a device path (/dev/ttyUSB0), a pty, or a pyserial URL (socket://host:port)")
     p.add_argument("--profile", required=True, metavar="P", help="frame profile: a built-in name or a .toml file")
@@ -977,7 +1127,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "over the nominal rate; receive_time_s counts from the recording start.")
     p.add_argument("file", metavar="FILE", help="recording file")
     p.add_argument("--profile", metavar="P", help="frame profile (default: the one named in the recording)")
-    p.add_argument("--rate", type=_positive_float, metavar="HZ", help="nominal data rate [Hz] (default: the profile's)")
+    p.add_argument("--rate", type=_frame_rate, metavar="HZ",
+                   help="nominal data rate [Hz], 0.001 to 1e6 (default: the profile's)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="output CSV file")
     p.add_argument("--allow-partial", action="store_true",
                    help="replay a recording with corrupt or cut-off bytes (skipped, and reported) instead of "
@@ -994,14 +1145,15 @@ def build_parser() -> argparse.ArgumentParser:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--pty", action="store_true", help="open a pseudo-terminal and print its path")
     where.add_argument("--port", metavar="URL", help="write to this serial port / pyserial URL instead (real hardware)")
-    p.add_argument("--rate", type=_positive_float, metavar="HZ", help="frame rate [Hz] (default: the profile's)")
-    p.add_argument("--heading", type=_finite_float, default=0.0, metavar="DEG", help="true heading [deg] (default 0)")
-    p.add_argument("--pitch", type=_finite_float, default=0.0, metavar="DEG", help="true pitch [deg] (default 0)")
-    p.add_argument("--roll", type=_finite_float, default=0.0, metavar="DEG", help="true roll [deg] (default 0)")
+    p.add_argument("--rate", type=_emulator_rate, metavar="HZ",
+                   help="frame rate [Hz], at most 100000 (default: the profile's)")
+    p.add_argument("--heading", type=_angle, default=0.0, metavar="DEG", help="true heading [deg] (default 0)")
+    p.add_argument("--pitch", type=_angle, default=0.0, metavar="DEG", help="true pitch [deg] (default 0)")
+    p.add_argument("--roll", type=_angle, default=0.0, metavar="DEG", help="true roll [deg] (default 0)")
     p.add_argument("--latitude", type=_latitude, default=21.0278, metavar="DEG", help="latitude [deg] (default 21.0278)")
     p.add_argument("--noise-profile", default="imu500", metavar="NAME",
                    help=f"noise profile: {', '.join(profile_names())} (default imu500)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--bit-flip-rate", type=_probability, default=0.0, metavar="R",
                    help="fraction of frames with one bit flipped (default 0)")
     p.add_argument("--drop-rate", type=_probability, default=0.0, metavar="R",
@@ -1018,7 +1170,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="run the main demo and write its figures",
                        description="The main demo (see the README quick start).")
     p.add_argument("-o", "--output-dir", default="out/demo", metavar="DIR", help="where figures go (default out/demo)")
-    p.add_argument("--seed", type=_nonneg_int, default=2025, metavar="N", help="random seed (default 2025)")
+    p.add_argument("--seed", type=_seed, default=2025, metavar="N", help="random seed (default 2025)")
     p.set_defaults(func=_cmd_demo)
     return parser
 
@@ -1035,6 +1187,13 @@ def main(argv=None) -> int:
         return 2
     except ValueError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError as exc:  # a backstop: sizes from the command line are checked against budgets first
+        print(f"{prog}: error: out of memory ({exc or 'the arguments ask for more than this machine has'})",
+              file=sys.stderr)
+        return 2
+    except OverflowError as exc:  # a backstop, like MemoryError
+        print(f"{prog}: error: a number out of range ({exc})", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into a pager or head that closed early
         try:

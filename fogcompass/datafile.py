@@ -24,6 +24,7 @@ from fogcompass.model import units
 
 __all__ = [
     "DataFileError",
+    "CSV_MEMORY_BUDGET_BYTES",
     "CsvData",
     "IMU_COLUMNS",
     "read_csv",
@@ -32,6 +33,7 @@ __all__ = [
     "write_imu_csv_chunks",
     "CsvWriter",
     "check_sidecar",
+    "read_sidecar",
     "sidecar_path",
     "column_scale_to_si",
 ]
@@ -49,6 +51,12 @@ _RATE_SUFFIXES = {
     "_deg_s": units.DEG_PER_S,
     "_rad_s": 1.0,
 }
+
+
+#: memory :func:`read_csv` may use for the cells of one file [bytes], checked while reading
+CSV_MEMORY_BUDGET_BYTES = 2 * 1024**3
+#: peak bytes per cell: the flat float64 buffer, the array it is viewed as and the column copies
+_CSV_BYTES_PER_CELL = 24
 
 
 class DataFileError(ValueError):
@@ -138,36 +146,69 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
     Raises
     ------
     DataFileError
-        Missing file or column, non-numeric or non-finite cell (row and column
-        named; rows count from 1 at the first line of the file), ragged row,
-        a last row without a line end (a cut file), non-increasing time, too few rows.
+        Missing file or column, a directory, non-numeric or non-finite cell (row and column
+        named; rows count from 1 at the first line of the file), ragged row, a last row without a
+        line end (a cut file), non-increasing time, too few rows, or more cells than
+        :data:`CSV_MEMORY_BUDGET_BYTES` holds.
+
+    Notes
+    -----
+    Cells are parsed as the file is read, into flat float64 storage (about 24 bytes per cell at the
+    peak, whatever the text), so the memory is bounded by the budget before it is used.
     """
+    from array import array
+
     path = Path(path)
+    if path.is_dir():
+        raise DataFileError(f"{path}: is a directory, expected a CSV data file")
     if not path.is_file():
         raise DataFileError(f"{path}: no such file")
     try:
         fh = path.open(newline="", encoding="utf-8")
     except OSError as exc:
         raise DataFileError(f"{path}: cannot open ({exc.strerror})") from None
+    max_cells = CSV_MEMORY_BUDGET_BYTES // _CSV_BYTES_PER_CELL
     with fh:
         reader = csv.reader(fh)
         header = None
-        rows = []
-        line_numbers = []
+        ncol = 0
+        values = array("d")
+        line_numbers = array("q")
+        cell_error = None  # the first bad cell or ragged row, reported after the file-level checks
         try:
             for row in reader:
                 if not row or (len(row) == 1 and not row[0].strip()) or row[0].lstrip().startswith("#"):
                     continue
                 if header is None:
                     header = [c.strip() for c in row]
+                    ncol = len(header)
                     continue
-                rows.append(row)
-                line_numbers.append(reader.line_num)
+                line = reader.line_num
+                line_numbers.append(line)
+                if cell_error is not None:
+                    continue
+                if len(row) != ncol:
+                    cell_error = f"{path}: row {line} has {len(row)} cells, header has {ncol}"
+                    continue
+                if len(values) + ncol > max_cells:
+                    raise DataFileError(
+                        f"{path}: more than {len(line_numbers) - 1} rows of {ncol} columns would need more than the "
+                        f"{CSV_MEMORY_BUDGET_BYTES / 2**30:g} GiB budget for data files; split the file")
+                for j, cell in enumerate(row):
+                    try:
+                        value = float(cell)
+                    except ValueError:
+                        cell_error = f"{path}: row {line}, column {header[j]!r}: {cell.strip()!r} is not a number"
+                        break
+                    if not math.isfinite(value):
+                        cell_error = f"{path}: row {line}, column {header[j]!r}: value {cell.strip()!r} is not finite"
+                        break
+                    values.append(value)
         except (csv.Error, UnicodeDecodeError) as exc:
             raise DataFileError(f"{path}: not a readable CSV file ({exc})") from None
     if header is None:
         raise DataFileError(f"{path}: empty file, expected a header row with time_s")
-    if rows and not _ends_with_newline(path):
+    if line_numbers and not _ends_with_newline(path):
         raise DataFileError(f"{path}: row {line_numbers[-1]} has no line end, so the file may be cut short (an "
                             f"interrupted copy or write); if it is complete, end it with a newline")
     if len(set(header)) != len(header):
@@ -176,22 +217,12 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
     for name in ("time_s", *required):
         if name not in header:
             raise DataFileError(f"{path}: missing column {name!r}; columns are {', '.join(header)}")
-    ncol = len(header)
-    data = np.empty((len(rows), ncol))
-    for i, (row, line) in enumerate(zip(rows, line_numbers)):
-        if len(row) != ncol:
-            raise DataFileError(f"{path}: row {line} has {len(row)} cells, header has {ncol}")
-        for j, cell in enumerate(row):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise DataFileError(
-                    f"{path}: row {line}, column {header[j]!r}: {cell.strip()!r} is not a number"
-                ) from None
-            if not math.isfinite(value):
-                raise DataFileError(f"{path}: row {line}, column {header[j]!r}: value {cell.strip()!r} is not finite")
-            data[i, j] = value
+    if cell_error is not None:
+        raise DataFileError(cell_error)
+    data = np.frombuffer(values, dtype=np.float64).reshape(len(line_numbers), ncol) if len(values) else \
+        np.empty((len(line_numbers), ncol))
     columns = {name: data[:, j].copy() for j, name in enumerate(header)}
+    del data, values
     t = columns["time_s"]
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
@@ -200,8 +231,8 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
         raise DataFileError(
             f"{path}: time_s must increase strictly; row {line_numbers[k]} has {t[k]!r} after {t[k - 1]!r}"
         )
-    if len(rows) < min_rows:
-        raise DataFileError(f"{path}: {len(rows)} data row(s), need at least {min_rows}")
+    if len(line_numbers) < min_rows:
+        raise DataFileError(f"{path}: {len(line_numbers)} data row(s), need at least {min_rows}")
     fs = 1.0 / float(np.median(dt))
     return CsvData(path, columns, fs)
 
@@ -288,6 +319,80 @@ def check_sidecar(csv_path) -> Path:
         raise DataFileError(f"{csv_path}: the output would be overwritten by its own JSON sidecar; name the data "
                             f"file *.csv")
     return side
+
+
+#: largest sidecar file read [bytes] (a sidecar is a few kB of metadata)
+SIDECAR_MAX_BYTES = 16 * 1024**2
+#: keys of ``true_attitude_deg`` in a sidecar
+_ATTITUDE_KEYS = ("heading", "pitch", "roll")
+
+
+def read_sidecar(csv_path) -> dict:
+    """The JSON sidecar ``FILE.json`` of ``FILE.csv``, checked; ``{}`` if there is none.
+
+    Checked (the keys ``fogcompass align`` uses): a JSON object; ``profile`` (if present) a string;
+    ``true_attitude_deg`` (if present) an object with a ``heading`` and, if present, ``pitch`` and
+    ``roll``, each a finite number of degrees in [-360, 360].  Other keys are kept as they are.
+
+    Raises
+    ------
+    DataFileError
+        Naming the sidecar file and the key (an unreadable file, not JSON, a wrong type, a missing,
+        NaN or infinite value).
+    """
+    side = sidecar_path(csv_path)
+    if not side.exists():
+        return {}
+    if not side.is_file():
+        raise DataFileError(f"{side}: the sidecar of {csv_path} is not a regular file")
+    try:
+        size = side.stat().st_size
+        if size > SIDECAR_MAX_BYTES:
+            raise DataFileError(f"{side}: sidecar of {size} bytes, more than {SIDECAR_MAX_BYTES} (it holds a few kB "
+                                f"of metadata)")
+        text = side.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DataFileError(f"{side}: unreadable sidecar ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise DataFileError(f"{side}: unreadable sidecar, not UTF-8 text ({exc})") from None
+    try:
+        meta = json.loads(text)
+    except ValueError as exc:
+        raise DataFileError(f"{side}: unreadable sidecar, not JSON ({exc})") from None
+    except RecursionError:
+        raise DataFileError(f"{side}: unreadable sidecar, nested too deeply") from None
+    if not isinstance(meta, dict):
+        raise DataFileError(f"{side}: the sidecar must be a JSON object, got a JSON {_json_type(meta)}")
+
+    if "profile" in meta and not isinstance(meta["profile"], str):
+        raise DataFileError(f"{side}: key 'profile' must be a profile name (a string), got {_json_repr(meta['profile'])}")
+    if "true_attitude_deg" in meta:
+        att = meta["true_attitude_deg"]
+        if not isinstance(att, dict):
+            raise DataFileError(f"{side}: key 'true_attitude_deg' must be an object with heading, pitch and roll "
+                                f"[deg], got {_json_repr(att)}")
+        if "heading" not in att:
+            raise DataFileError(f"{side}: key 'true_attitude_deg.heading' is missing (the true heading [deg])")
+        for key in _ATTITUDE_KEYS:
+            value = att.get(key, 0.0)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                    and abs(value) <= 360.0):
+                raise DataFileError(f"{side}: key 'true_attitude_deg.{key}' must be a finite number of degrees in "
+                                    f"[-360, 360], got {_json_repr(value)}")
+    return meta
+
+
+def _json_type(value) -> str:
+    return {dict: "object", list: "array", str: "string", bool: "boolean", type(None): "null"}.get(
+        type(value), "number")
+
+
+def _json_repr(value) -> str:
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    text = json.dumps(value)
+    text = text[:60] + ("..." if len(text) > 60 else "")
+    return f"{_json_type(value)} {text}" if isinstance(value, (dict, list, str)) else text
 
 
 def write_imu_csv(path, record, metadata: dict | None = None) -> Path:

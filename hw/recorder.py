@@ -153,6 +153,13 @@ class Recorder:
         self.records = 0
         self.data_bytes = 0
         header = _FIXED.pack(MAGIC, FORMAT_VERSION, 0, self.start_time, len(name)) + name + _U32.pack(len(meta)) + meta
+        if self.path.is_dir():
+            raise RecordingError(f"{self.path}: is a directory, not a recording file")
+        for parent in self.path.parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise RecordingError(f"{self.path}: cannot write ({parent} is a file, not a folder)")
+                break
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             if mode == "x":
@@ -379,7 +386,7 @@ def read_recording(path) -> Recording:
     Raises
     ------
     RecordingError
-        No such file, not a recording (bad magic), an unknown version, a cut header.
+        No such file, not a recording (bad magic), an unknown version, a cut or corrupt header.
     """
     path = Path(path)
     try:
@@ -397,6 +404,8 @@ def read_recording(path) -> Recording:
         _, version, _flags, start, n_name = _FIXED.unpack(head)
         if version != FORMAT_VERSION:
             raise RecordingError(f"{path}: format version {version}, this reader knows {FORMAT_VERSION}")
+        if not math.isfinite(start):
+            raise RecordingError(f"{path}: corrupt header: start time {start!r} is not finite")
         name = fh.read(n_name)
         m = fh.read(_U32.size)
         if len(name) < n_name or len(m) < _U32.size:

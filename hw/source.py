@@ -284,6 +284,8 @@ class FrameIndexer:
     def __init__(self, rate_hz: float, modulo=None, silence_s: float = 0.5, lookahead_s: float = 0.1,
                  leak: float = 1e-3):
         self.rate_hz = float(rate_hz)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ValueError(f"rate_hz = {rate_hz!r} must be a finite number > 0 [Hz]")
         self.modulo = int(modulo) if modulo else None
         self.silence_s = float(silence_s)
         self.lookahead_s = float(lookahead_s)

@@ -40,9 +40,20 @@ from fogcompass.model.gyrocompass import (
     alignment_curve,
 )
 from fogcompass.model.noise import ImuModel, ImuProfile, get_profile
-from fogcompass.model.parallel import process_pool
+from fogcompass.model.parallel import max_workers, process_pool
 
-__all__ = ["MonteCarloSpec", "MethodStats", "MonteCarloResult", "run_monte_carlo", "heading_bound"]
+__all__ = ["MonteCarloSpec", "MethodStats", "MonteCarloResult", "run_monte_carlo", "heading_bound",
+           "MEMORY_BUDGET_BYTES", "BYTES_PER_SAMPLE", "BYTES_PER_RUN"]
+
+#: memory a Monte Carlo may use (all workers together) [bytes]; checked before anything is allocated
+MEMORY_BUDGET_BYTES = 2 * 1024**3
+#: peak memory of one run per sample of its longest alignment time [bytes] (measured: about 620 with every
+#: method; the record, its filtered copy, the running sums and the GLS gains)
+BYTES_PER_SAMPLE = 1024
+#: memory kept per finished run besides its result arrays [bytes] (task tuple, result objects)
+BYTES_PER_RUN = 1024
+#: fewest samples an alignment time must hold
+_MIN_SAMPLES = 4
 
 
 @dataclass(frozen=True)
@@ -85,6 +96,68 @@ class MonteCarloSpec:
 
     def resolved_profile(self) -> ImuProfile:
         return self.profile if isinstance(self.profile, ImuProfile) else get_profile(self.profile)
+
+    def samples_per_run(self) -> int:
+        """Samples simulated per run: the longest alignment time at the sample rate (call :meth:`validate` first)."""
+        return int(round(max(self.durations_s) * self.sample_rate_hz))
+
+    def memory_bytes(self, workers: int = 1) -> int:
+        """Estimated peak memory of :func:`run_monte_carlo` with ``workers`` processes [bytes]."""
+        total = len(self.headings) * self.runs
+        per_run = BYTES_PER_RUN + 16 * len(self.methods) * len(self.durations_s)
+        return min(workers, total) * self.samples_per_run() * BYTES_PER_SAMPLE + total * per_run
+
+    def validate(self, workers: int = 1) -> None:
+        """Check every field and the memory budget before anything runs.
+
+        Raises
+        ------
+        ValueError
+            Naming the field, its value and what was expected (or the memory needed against
+            :data:`MEMORY_BUDGET_BYTES`).
+        """
+        def real(v):
+            return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
+
+        if not isinstance(self.runs, int) or isinstance(self.runs, bool) or self.runs < 1:
+            raise ValueError(f"runs must be an integer >= 1, got {self.runs!r}")
+        if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        if workers > max_workers():
+            raise ValueError(f"workers = {workers} is more than {max_workers()} (4 per CPU of this machine, at least "
+                             "8): more processes only oversubscribe the cores")
+        if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        for name in ("latitude", "pitch", "roll", "sample_rate_hz", "settling_s"):
+            if not real(getattr(self, name)):
+                raise ValueError(f"{name} must be a finite number, got {getattr(self, name)!r}")
+        if not self.sample_rate_hz > 0:
+            raise ValueError(f"sample_rate_hz must be > 0 [Hz], got {self.sample_rate_hz!r}")
+        for name in ("headings", "durations_s", "methods"):
+            if len(getattr(self, name)) == 0:
+                raise ValueError(f"{name} must not be empty")
+        for h in self.headings:
+            if not real(h):
+                raise ValueError(f"headings must be finite [rad], got {h!r}")
+        fs = float(self.sample_rate_hz)
+        for d in self.durations_s:
+            if not (real(d) and d > 0):
+                raise ValueError(f"durations_s must be finite numbers > 0 [s], got {d!r}")
+            if d * fs > 2**62:
+                raise ValueError(f"durations_s {d:g} s at sample_rate_hz {fs:g} Hz is {d * fs:.3g} samples, not a "
+                                 "countable record")
+            if round(d * fs) < _MIN_SAMPLES:
+                raise ValueError(f"durations_s {d:g} s at sample_rate_hz {fs:g} Hz is {round(d * fs)} sample(s); an "
+                                 f"alignment needs at least {_MIN_SAMPLES} ({_MIN_SAMPLES / fs:g} s)")
+        self.resolved_profile()
+        for method in self.methods:
+            GyrocompassConfig(latitude=self.latitude, method=method, formula=self.formula, settling_s=self.settling_s)
+        need = self.memory_bytes(workers)
+        if need > MEMORY_BUDGET_BYTES:
+            n, total = self.samples_per_run(), len(self.headings) * self.runs
+            raise ValueError(f"{total} run(s) of {n:.3g} samples (the longest alignment time {max(self.durations_s):g} s "
+                             f"at sample_rate_hz {fs:g} Hz) on {min(workers, total)} worker(s) need about "
+                             f"{need / 2**30:.3g} GiB, more than the {MEMORY_BUDGET_BYTES / 2**30:g} GiB budget")
 
 
 def heading_bound(profile: ImuProfile, latitude: float, heading: float, pitch: float, roll: float,
@@ -236,12 +309,10 @@ def run_monte_carlo(spec: MonteCarloSpec, workers: int = 1, progress=None) -> Mo
     progress : callable(done, total), optional
         Called after each finished run.
     """
-    if not isinstance(spec.runs, int) or spec.runs < 1:
-        raise ValueError(f"runs must be an integer >= 1, got {spec.runs!r}")
-    if not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    spec.validate(workers)
     profile = spec.resolved_profile()
     tasks = [(spec, h, r) for h in range(len(spec.headings)) for r in range(spec.runs)]
+    workers = min(workers, len(tasks))
     results = [None] * len(tasks)
     if workers == 1:
         from threadpoolctl import threadpool_limits

@@ -729,7 +729,7 @@ def identify_series(x, nlags: int = 40, order: int = 5) -> IdentifyResult:
     nlags : int, optional
         Largest ACF/PACF lag, ``>= 2`` (a cut-off needs a tail).  Default 40.
     order : int, optional
-        AR(inf) truncation order, ``>= 1``.  Default 5 (the paper's).
+        AR(inf) truncation order, ``1 <= order < len(x)``.  Default 5 (the paper's).
 
     Returns
     -------
@@ -749,6 +749,9 @@ def identify_series(x, nlags: int = 40, order: int = 5) -> IdentifyResult:
     nlags = _check_int("nlags", nlags, 2)
     order = _check_int("order", order, 1)
     arr, nlags = _check_series(x, nlags)
+    if order >= arr.size:
+        raise ValueError(f"order must be < len(x) (an AR model of the series' own length or longer says nothing), "
+                         f"got order={order} with len(x)={arr.size}")
     r = acf(arr, nlags)
     p = pacf_from_acf(r)
     n = arr.size

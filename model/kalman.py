@@ -140,6 +140,10 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
 __all__ = [
     "HAVE_NUMBA",
     "DEFAULT_R_FLOOR_FRACTION",
+    "MAX_STEP",
+    "VARIANCE_RANGE",
+    "MAX_ORDER",
+    "MEMORY_BUDGET_BYTES",
     "Method",
     "Residual",
     "ProcessNoise",
@@ -159,6 +163,16 @@ HAVE_NUMBA = numba is not None
 
 #: default floor of the estimated measurement variance, as a fraction of R0
 DEFAULT_R_FLOOR_FRACTION = 1e-6
+
+#: largest step index (n_start, a restored step) the int64 kernel takes, with room to count on
+MAX_STEP = 2**62
+#: variances (r, q, r_floor, p0_scale * r) are kept in this range [(rad/s)^2]: outside it the covariance
+#: arithmetic (products of two variances) under- or overflows
+VARIANCE_RANGE = (1e-200, 1e100)
+#: largest AR order p: theta**p underflows long before, and the work grows as p**2 per sample
+MAX_ORDER = 100
+#: memory a stream may allocate for its window ring and covariances [bytes], checked before allocating
+MEMORY_BUDGET_BYTES = 2 * 1024**3
 
 # method codes inside the kernel
 _OKF, _SWAKF, _SAGE_HUSA = 0, 1, 2
@@ -234,6 +248,36 @@ def _check_int(name: str, value, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
+
+
+def _check_step(name: str, value: int) -> int:
+    if value > MAX_STEP:
+        raise ValueError(f"{name} = {value:.3g} samples is beyond the largest step index the filter counts "
+                         f"to (2**62 = {MAX_STEP:.3g})")
+    return value
+
+
+def _check_variance(name: str, value: float, lower: bool = False) -> float:
+    """A variance [(rad/s)^2] inside :data:`VARIANCE_RANGE` (``lower``: also its lower end; 0 passes otherwise)."""
+    lo, hi = VARIANCE_RANGE
+    if value > hi or (lower and value < lo):
+        raise ValueError(f"{name} = {value!r} (rad/s)^2 is outside [{lo:g}, {hi:g}], where the covariance "
+                         "arithmetic under- or overflows")
+    return value
+
+
+def _check_stationary(phi: np.ndarray) -> None:
+    """The AR(p) part must be stationary: every eigenvalue of its companion matrix inside the unit circle."""
+    p = phi.size
+    comp = np.zeros((p, p))
+    comp[0] = phi
+    if p > 1:
+        comp[1:, :-1] = np.eye(p - 1)
+    radius = float(np.max(np.abs(np.linalg.eigvals(comp))))
+    if not radius < 1.0:
+        raise ValueError(f"phi = {tuple(float(v) for v in phi)!r} is not a stationary AR model (the largest root "
+                         f"of z**p - phi_1 z**(p-1) - ... - phi_p has modulus {radius:.6g}, must be < 1): the "
+                         "adaptive filters diverge on it")
 
 
 # ---------------------------------------------------------------------------
@@ -328,21 +372,26 @@ class FilterConfig:
 
     Attributes
     ----------
-    phi : tuple of float, length p >= 1, dimensionless
-        AR coefficients ``phi_1 .. phi_p`` (eq. 2; the paper's p = 5).  The
-        state has ``p + 1`` elements.
+    phi : tuple of float, length 1 <= p <= MAX_ORDER, dimensionless
+        AR coefficients ``phi_1 .. phi_p`` (eq. 2; the paper's p = 5) of a
+        stationary AR model (every root of ``z**p - phi_1 z**(p-1) - ... - phi_p``
+        inside the unit circle, as the AR(inf) form of an invertible MA(1) is).
+        The state has ``p + 1`` elements.
     r : float
-        Measurement variance R0, (rad/s)^2, ``> 0``: the OKF's R and the
-        adaptive filters' R before they adapt.
+        Measurement variance R0, (rad/s)^2, in :data:`VARIANCE_RANGE`: the OKF's R
+        and the adaptive filters' R before they adapt.
     q : float
-        Process-noise variance ``sigma^2``, (rad/s)^2, ``>= 0``.
+        Process-noise variance ``sigma^2``, (rad/s)^2, ``>= 0`` and at most
+        ``VARIANCE_RANGE[1]``.
     method : Method or str, optional
         ``"okf"``, ``"swakf"`` (default) or ``"sage-husa"``.
     n_start : int, optional
-        Step index from which r_hat/R_hat are used, ``>= 0``.  Default 12000
-        (2 min at 100 Hz, the paper's stabilisation time).
+        Step index from which r_hat/R_hat are used, ``0 <= n_start <= MAX_STEP``.
+        Default 12000 (2 min at 100 Hz, the paper's stabilisation time).
     n_window : int, optional
-        Sage window length N in samples, ``>= 2``.  Default 1000 (10 s at 100 Hz).
+        Sage window length N in samples, ``>= 2``, its ring (8 bytes per sample
+        and channel) within :data:`MEMORY_BUDGET_BYTES`.  Default 1000 (10 s at
+        100 Hz).
     residual : Residual or str, optional
         ``"posterior"`` (default) or ``"prior"``; see the module docstring.
     process_noise : ProcessNoise or str, optional
@@ -351,7 +400,8 @@ class FilterConfig:
         Floor of R_hat, (rad/s)^2, ``> 0``; ``None`` (default) means
         ``DEFAULT_R_FLOOR_FRACTION * r`` (see :attr:`measurement_floor`).
     p0_scale : float, optional
-        ``P_0 = p0_scale * r * I``, ``> 0``.  Default 1.
+        ``P_0 = p0_scale * r * I``, ``> 0``, with ``p0_scale * r`` in
+        :data:`VARIANCE_RANGE`.  Default 1.
     forgetting : float, optional
         Sage-Husa forgetting factor b, ``0 < b < 1`` (typically 0.95-0.999).
         Default 0.99.  Unused by OKF and SWAKF.
@@ -382,17 +432,29 @@ class FilterConfig:
         bad = np.flatnonzero(~np.isfinite(phi))
         if bad.size:
             raise ValueError(f"phi must be finite, got phi[{bad[0]}]={phi[bad[0]]}")
+        if phi.size > MAX_ORDER:
+            raise ValueError(f"phi has {phi.size} AR coefficients, at most MAX_ORDER = {MAX_ORDER}")
+        _check_stationary(phi)
         set_(self, "phi", tuple(float(v) for v in phi))
-        set_(self, "r", _check_real("r", self.r, minimum=0.0))
-        set_(self, "q", _check_real("q", self.q, minimum=0.0, strict=False))
+        set_(self, "r", _check_variance("r", _check_real("r", self.r, minimum=0.0), lower=True))
+        set_(self, "q", _check_variance("q", _check_real("q", self.q, minimum=0.0, strict=False)))
         set_(self, "method", _enum(Method, "method", self.method))
-        set_(self, "n_start", _check_int("n_start", self.n_start, 0))
+        set_(self, "n_start", _check_step("n_start", _check_int("n_start", self.n_start, 0)))
         set_(self, "n_window", _check_int("n_window", self.n_window, 2))
+        if self.n_window * 8 > MEMORY_BUDGET_BYTES:
+            raise ValueError(f"n_window = {self.n_window} samples needs a window ring of "
+                             f"{self.n_window * 8 / 2**30:.3g} GiB per channel, more than the "
+                             f"{MEMORY_BUDGET_BYTES / 2**30:g} GiB budget")
         set_(self, "residual", _enum(Residual, "residual", self.residual))
         set_(self, "process_noise", _enum(ProcessNoise, "process_noise", self.process_noise))
         if self.r_floor is not None:
-            set_(self, "r_floor", _check_real("r_floor", self.r_floor, minimum=0.0))
+            set_(self, "r_floor", _check_variance("r_floor", _check_real("r_floor", self.r_floor, minimum=0.0)))
         set_(self, "p0_scale", _check_real("p0_scale", self.p0_scale, minimum=0.0))
+        lo, hi = VARIANCE_RANGE
+        if not lo <= self.p0_scale * self.r <= hi:
+            raise ValueError(f"P_0 = p0_scale * r = {self.p0_scale!r} * {self.r!r} = {self.p0_scale * self.r:g} "
+                             f"(rad/s)^2 is outside [{lo:g}, {hi:g}], where the covariance arithmetic under- or "
+                             "overflows")
         set_(self, "forgetting", _check_real("forgetting", self.forgetting, minimum=0.0,
                                              maximum=1.0))
 
@@ -461,6 +523,12 @@ class FilterConfig:
         fs = _check_real("sample_rate_hz", sample_rate_hz, minimum=0.0)
         start_s = _check_real("start_s", start_s, minimum=0.0, strict=False)
         window_s = _check_real("window_s", window_s, minimum=0.0)
+        if not isinstance(order, bool) and isinstance(order, numbers.Integral) and order > MAX_ORDER:
+            raise ValueError(f"order must be an integer in 1..{MAX_ORDER} (MAX_ORDER), got order={order!r}")
+        for name, seconds in (("start_s", start_s), ("window_s", window_s)):
+            if seconds * fs > MAX_STEP:
+                raise ValueError(f"{name} = {seconds:g} s at sample_rate_hz = {fs:g} is {seconds * fs:.3g} samples, "
+                                 f"beyond the largest step index the filter counts to (2**62 = {MAX_STEP:.3g})")
         ar = ar_inf_coefficients(theta, order)
         if r is None:
             r = default_measurement_variance(arw, fs, theta)
@@ -768,6 +836,11 @@ class KalmanStream:
         self._config = config
         self._channels = _check_int("channels", channels, 1)
         n = config.order + 1
+        need = 8 * self._channels * (config.n_window + n * n + n + 4)
+        if need > MEMORY_BUDGET_BYTES:
+            raise ValueError(f"a filter of {self._channels} channel(s) with n_window = {config.n_window} and AR order "
+                             f"{config.order} needs {need / 2**30:.3g} GiB of state, more than the "
+                             f"{MEMORY_BUDGET_BYTES / 2**30:g} GiB budget")
         self._phi = tuple(float(v) for v in config.phi)
         self._qd = tuple(float(v) for v in _q_diagonal(config))
         self._method = {Method.OKF: _OKF, Method.SWAKF: _SWAKF,
@@ -913,7 +986,7 @@ class KalmanStream:
             raise ValueError(
                 f"state has channels={state['channels']!r}, expected channels={self._channels}"
             )
-        step = _check_int("state['step']", state["step"], 0)
+        step = _check_step("state['step']", _check_int("state['step']", state["step"], 0))
         arrays = {}
         for key, current in (("x", self._x), ("P", self._P), ("window", self._buf),
                              ("window_sums", self._sums), ("sage_husa", self._sh)):

@@ -880,7 +880,11 @@ def static_samples(duration_s: float, sample_rate_hz: float) -> int:
         raise ValueError(f"duration_s must be a finite number > 0, got {duration_s!r}")
     if not (isinstance(sample_rate_hz, (int, float)) and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
         raise ValueError(f"sample_rate_hz must be a finite number > 0, got {sample_rate_hz!r}")
-    n = int(round(duration_s * sample_rate_hz))
+    product = duration_s * sample_rate_hz
+    if not math.isfinite(product):
+        raise ValueError(f"duration_s * sample_rate_hz = {duration_s!r} s x {sample_rate_hz!r} Hz is not a finite "
+                         "number of samples")
+    n = int(round(product))
     if n < 1:
         raise ValueError(f"duration_s * sample_rate_hz must give at least one sample, got {duration_s!r} s at "
                          f"{sample_rate_hz!r} Hz")

@@ -201,6 +201,11 @@ def run_scenario(name: str, out_dir, quick: bool = False, seeds: int | None = No
         raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    from fogcompass.model.parallel import max_workers
+
+    if workers > max_workers():
+        raise ValueError(f"workers = {workers} is more than {max_workers()} (4 per CPU of this machine, at least 8): "
+                         "more processes only oversubscribe the cores")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     mod = importlib.import_module(f"fogcompass.scenarios.{name}")
