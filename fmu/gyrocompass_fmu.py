@@ -17,9 +17,10 @@ samples.
 The heading and its sigma are recomputed every ``update_interval_s`` (and at
 least every step when the step is longer); the noise prior (``profile``) sets the
 filters and the GLS and supplies bias instability, rate random walk and
-run-to-run bias to sigma, the data the white level.  ``raw`` and ``best`` are
-recursive (bounded memory, every sample used); ``okf``/``swakf`` keep the first
-``max_duration_s`` (allocated at initialisation).  ``alignment_time_s`` is -1
+run-to-run bias to sigma, the data the white level.  Every method is recursive:
+O(1) memory and time per sample, every sample used, no duration limit (the
+SWAKF's accumulators grow with the square of its window and are allocated, and
+checked against a memory budget, at initialisation).  ``alignment_time_s`` is -1
 until the first time ``aligned`` becomes true.
 """
 
@@ -30,15 +31,13 @@ import math
 import numpy as np
 
 from fogcompass.fmu import contract
-from fogcompass.fmu.slavebase import FogcompassSlave, require, state_number
+from fogcompass.fmu.slavebase import SAMPLE_CLOCK_SLACK, FogcompassSlave, require, state_number
 from fogcompass.model import units
 from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.gyrocompass import GyrocompassConfig, check_latitude
 from fogcompass.model.noise import get_profile
 
 _IN = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
-#: more samples than the sample clock allows by this many means the sample rates differ
-SAMPLE_CLOCK_SLACK = 1
 
 
 class Gyrocompass(FogcompassSlave):
@@ -127,4 +126,4 @@ def _stream(p):
         required_accuracy=None if p.required_accuracy_deg == 0 else math.radians(p.required_accuracy_deg),
         settling_s=p.settling_s, swakf_window_s=p.swakf_window_s, noise=prior, on_motion="ignore",
     )
-    return config, GyrocompassStream(config, float(p.sample_rate_hz), float(p.max_duration_s))
+    return config, GyrocompassStream(config, float(p.sample_rate_hz))

@@ -1,7 +1,7 @@
 """The gyrocompass of :func:`~fogcompass.model.gyrocompass.align`, updated sample by sample.
 
 :class:`GyrocompassStream` is what the Gyrocompass FMU runs (in Python, and the native
-FMU runs the same operations in C, ``fmu/native/core/fc_gyrocompass.c``).  It takes
+FMU runs the same operations in C, ``fmu/native/src/fc_gyrocompass.c``).  It takes
 *blocks*: the mean of ``m`` consecutive sensor samples (an FMU receives the mean of the
 samples of one communication step and their number).  A block is processed as ``m``
 sample ticks at the sensor rate holding the block mean; with one sample per block
@@ -11,8 +11,8 @@ hold them to 1e-9).
 
 Work and memory
 ---------------
-``raw`` and ``best`` are recursive: O(1) memory and O(d^2) time per sample (d the
-number of noise states of the prior), every sample used, no duration limit.
+Every method is O(1) in memory and in time per sample (independent of the record length),
+uses every sample and has no duration limit.
 
 * ``raw``: running sums; the variance of the mean in the low-frequency noise, ``w^T C w``
   for uniform weights, by a recursion per Gauss-Markov component and the closed form of
@@ -26,12 +26,37 @@ number of noise states of the prior), every sample used, no duration limit.
   ``c = P[0, 0] - r a - (1 - sum w)^2 p0 + s_b^2 (sum w)^2`` (the design model is the
   prior's Gauss-Markov sum and rate random walk, white noise of variance r, and the
   prior p0 on the constant).  The rank-one form of F makes each recursion O(d^2).
-
-``okf`` and ``swakf`` keep what their exact sigma needs -- the gain vectors of every
-sample (the SWAKF's depend on the data) -- for the first ``max_duration_s``; later
-samples are counted but not used.  The allocation is made, and checked against a
-memory budget, when the stream is created.  Their estimate (the mean of the filtered
-signal after the settling time) comes from running sums.
+* ``okf`` and ``swakf``: the estimate, the mean of the filtered signal over samples
+  ``start .. n-1`` (``start = settle_n`` once ``n > 2 settle_n``, else ``n // 2``), comes
+  from running sums.  For given measurement variances (the OKF's constant R, the SWAKF's
+  realised ``R_hat``, giving the gains ``K_k``) the filter is a linear time-varying
+  system in z: state ``x_hat`` (p + 1 numbers) and, for the SWAKF, the Sage window's
+  last ``W = n_window`` residuals, whose mean ``r_hat`` is removed in the update (the
+  residuals, posterior or prior, are linear in z as well; step 0 sets ``x_hat_0 = z_0
+  [1, .., 1, 1 - sum phi]``).  Its estimate's error variance for a noise input is
+  propagated forward with the covariance of an augmented state, as the error covariance
+  of a filter with given gains is [1]: the input's own state xi, ``x_hat``, the
+  accumulator ``S = sum_{k >= settle_n} x_hat_k[0]``, the window sum ``R`` and, for the
+  SWAKF, the window's residuals -- their W x W covariance and their covariance with the
+  rest, kept in a ring indexed by ``k mod W`` (nothing shifts).  Each sample applies
+  the filter step to the covariance's columns and then to its rows (``V <- L V L^T``
+  with the sparse step map L); a residual leaving the window takes its covariances
+  with it.  Three inputs give the three terms of sigma: unit white noise gives
+  ``Var(S) / (n - start)^2 = a = sum w^2``; ``z_k = v_k + v_{k-1}`` (MA(1) with theta
+  = 1, v unit white, ``v_{-1}`` included) gives ``2 a + 2 b``; the low-frequency model
+  gives ``c = w^T C_low w`` (each Gauss-Markov component an AR(1) stationary from
+  power-on, the rate random walk ``q^2`` at sample 0 and a step of variance ``q^2``
+  per sample, the run-to-run bias a constant: the covariances of
+  :mod:`fogcompass.model.covariance`).  These are the numbers the adjoint weights w of
+  :func:`~fogcompass.model.kalman_weights.filtered_mean_weights` give (to rounding; the
+  tests hold them to 1e-9).  The OKF's gains are the same on every axis, so one
+  propagation serves the three; the SWAKF's are per axis.  Per sample the OKF costs
+  O(s^2) for the s = dim xi + p + 3 numbers of the small state, the SWAKF O(s W); the
+  SWAKF keeps ``3 axes x 3 inputs`` W x W matrices (72 MiB for a 10 s window at
+  100 Hz), checked against :data:`MEMORY_BUDGET_BYTES` when the stream is created.
+  While ``n <= 2 settle_n`` the averaging start moves with n, so sigma comes from the
+  adjoint weights over the gains of the first ``2 settle_n + 1`` samples, which are
+  kept for that (bounded by ``settling_s``, not by the record).
 
 Blocks of several samples
 -------------------------
@@ -84,9 +109,9 @@ from fogcompass.model.gyrocompass import (
     level,
     white_from_moments,
 )
-from fogcompass.model.kalman import FilterConfig, KalmanStream
+from fogcompass.model.kalman import FilterConfig, KalmanStream, Residual, process_noise_matrix, transition_matrix
 from fogcompass.model.kalman import Method as FilterMethod
-from fogcompass.model.kalman_weights import GainHistory, filtered_mean_weights
+from fogcompass.model.kalman_weights import _gain_step_kernel, filtered_mean_weights
 
 try:  # numba is a declared dependency; plain Python gives the same numbers without it
     import numba
@@ -95,7 +120,7 @@ except ImportError:  # pragma: no cover - only where numba is missing
 
 __all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES"]
 
-#: most memory the okf/swakf history may take (bytes); more is refused when the stream is made
+#: most memory the okf/swakf accumulators may take (bytes); more is refused when the stream is made
 MEMORY_BUDGET_BYTES = 2 * 1024**3
 #: slots of the motion test's doubling segments (K = n // L lies in 16 .. 31)
 _SEG_SLOTS = 2 * MOTION_SEGMENTS
@@ -253,6 +278,207 @@ def _block_kernel(z, f, m, best, low_a, gls_a, gls_q, gls_p0, gls_r,
         ic[0] += 1
 
 
+@_jit
+def _cov_apply(y, yold, k, kg, phi, oms, posterior, won, ring_on, g, inv_w, nq, hv, ix):  # pragma: no cover
+    """One filter step applied to a covariance vector: y (m,) = Cov(small state, u) -> Cov(new small state, u).
+
+    ``yold`` is Cov(e_old, u) (the residual leaving the window); returns Cov(e_new, u), the new residual's
+    covariance with u.  Layout of the small state: [xi (qm), x_hat (p + 1), S, R] with x_hat at ``ix``.
+    The operations are those of the filter (fogcompass.model.kalman) on a state, with z = h . xi.
+    """
+    p = phi.shape[0]
+    isx = ix + p + 1
+    hz = 0.0
+    for i in range(nq):
+        hz += hv[i] * y[i]
+    if k == 0:
+        # x_0 = z_0 [1 .. 1, 1 - sum(phi)]: no prediction, zero innovation and residual (reading 5)
+        for i in range(p):
+            y[ix + i] = hz
+        y[ix + p] = hz * oms
+        e = 0.0
+    else:
+        fx = y[ix + p]
+        for i in range(p):
+            fx += phi[i] * y[ix + i]
+        inn = hz - fx
+        if won:
+            inn -= inv_w * y[isx + 1]
+        y[ix + p] += kg[p] * inn
+        for i in range(p - 1, 0, -1):
+            y[ix + i] = y[ix + i - 1] + kg[i] * inn
+        y[ix] = fx + kg[0] * inn
+        e = hz - y[ix] if posterior else hz - fx
+    y[isx] += g * y[ix]
+    if ring_on:
+        y[isx + 1] += e - yold
+    return e
+
+
+@_jit
+def _cov_step(k, kg, phi, oms, posterior, won, ring_on, g, slot, inv_w, nq, al, ga, be, v0, hv,
+              V, C, E, T, y, te, ce, co, vec):  # pragma: no cover - compiled
+    """Advance the covariance of one noise input by one sample (the module docstring, "Work and memory").
+
+    V (m, m): covariance of the small state [xi, x_hat, S, R]; C (m, W): its covariance with the residual
+    ring (column = ring slot); E (W, W): E[s, j] = Cov(e in slot s, e_j) for every e_j newer than the one
+    in slot s (written by columns, read by rows).  T (m, m + 1), y, te, ce, co (m + 1,), vec (4, W): scratch.
+    """
+    m = V.shape[0]
+    qm = al.shape[0]
+    ix = qm
+    p = phi.shape[0]
+    isx = ix + p + 1
+    ir = isx + 1
+    nw = E.shape[0]
+    if k == 0:
+        for i in range(nq):
+            V[i, i] = v0[i]
+    else:
+        # the noise state: xi_k = A xi_{k-1} + eta_k, A = diag(al) + subdiagonal ga
+        for c in range(m):
+            for i in range(nq - 1, 0, -1):
+                V[i, c] = al[i] * V[i, c] + ga[i] * V[i - 1, c]
+            V[0, c] = al[0] * V[0, c]
+        for r in range(m):
+            for i in range(nq - 1, 0, -1):
+                V[r, i] = al[i] * V[r, i] + ga[i] * V[r, i - 1]
+            V[r, 0] = al[0] * V[r, 0]
+        for i in range(nq):
+            V[i, i] += be[i]
+    # co: Cov(small, e_old) with xi advanced (the ring's other slots are advanced below)
+    for r in range(m):
+        co[r] = C[r, slot] if ring_on else 0.0
+    if ring_on and k > 0:
+        for i in range(nq - 1, 0, -1):
+            co[i] = al[i] * co[i] + ga[i] * co[i - 1]
+        co[0] = al[0] * co[0]
+    # small block: V' = L_aug V_aug L_aug^T, V_aug the covariance of [small, e_old]
+    eoo = E[slot, slot] if ring_on else 0.0
+    for i in range(m):
+        for r in range(m):
+            y[r] = V[r, i]
+        te[i] = _cov_apply(y, co[i], k, kg, phi, oms, posterior, won, ring_on, g, inv_w, nq, hv, ix)
+        for r in range(m):
+            T[r, i] = y[r]
+    for r in range(m):
+        y[r] = co[r]
+    _cov_apply(y, eoo, k, kg, phi, oms, posterior, won, ring_on, g, inv_w, nq, hv, ix)
+    for r in range(m):
+        T[r, m] = y[r]
+    for r in range(m):
+        for i in range(m):
+            y[i] = T[r, i]
+        ce[r] = _cov_apply(y, T[r, m], k, kg, phi, oms, posterior, won, ring_on, g, inv_w, nq, hv, ix)
+        for i in range(m):
+            V[r, i] = y[i]
+    for r in range(m):
+        for i in range(r + 1, m):
+            v = 0.5 * (V[r, i] + V[i, r])
+            V[r, i] = v
+            V[i, r] = v
+    if not ring_on:
+        return
+    var_e = _cov_apply(te, 0.0, k, kg, phi, oms, posterior, won, ring_on, g, inv_w, nq, hv, ix)
+    # the ring: every column through the same map (vectorised over the slots), the leaving residual's
+    # covariances from row `slot` of E, the new residual's written into column `slot` (column `slot` itself
+    # is overwritten at the end)
+    fx = vec[0]
+    hz = vec[1]
+    inn = vec[2]
+    ee = vec[3]
+    if k > 0:
+        for i in range(nq - 1, 0, -1):
+            ai = al[i]
+            gi = ga[i]
+            for j in range(nw):
+                C[i, j] = ai * C[i, j] + gi * C[i - 1, j]
+        a0 = al[0]
+        for j in range(nw):
+            C[0, j] = a0 * C[0, j]
+    for j in range(nw):
+        fx[j] = C[ix + p, j]
+    for i in range(p):
+        ph = phi[i]
+        for j in range(nw):
+            fx[j] += ph * C[ix + i, j]
+    for j in range(nw):
+        hz[j] = 0.0
+    for i in range(nq):
+        hi = hv[i]
+        for j in range(nw):
+            hz[j] += hi * C[i, j]
+    if k == 0:
+        for i in range(p):
+            for j in range(nw):
+                C[ix + i, j] = hz[j]
+        for j in range(nw):
+            C[ix + p, j] = hz[j] * oms
+            ee[j] = 0.0
+    else:
+        for j in range(nw):
+            inn[j] = hz[j] - fx[j]
+        if won:
+            for j in range(nw):
+                inn[j] -= inv_w * C[ir, j]
+        kp = kg[p]
+        for j in range(nw):
+            C[ix + p, j] += kp * inn[j]
+        for i in range(p - 1, 0, -1):
+            ki = kg[i]
+            for j in range(nw):
+                C[ix + i, j] = C[ix + i - 1, j] + ki * inn[j]
+        k0 = kg[0]
+        for j in range(nw):
+            C[ix, j] = fx[j] + k0 * inn[j]
+        if posterior:
+            for j in range(nw):
+                ee[j] = hz[j] - C[ix, j]
+        else:
+            for j in range(nw):
+                ee[j] = hz[j] - fx[j]
+    for j in range(nw):
+        C[isx, j] += g * C[ix, j]
+    for j in range(nw):
+        C[ir, j] += ee[j] - E[slot, j]
+    for j in range(nw):
+        E[j, slot] = ee[j]
+    E[slot, slot] = var_e
+    for r in range(m):
+        C[r, slot] = ce[r]
+
+
+@_jit
+def _forward_kernel(n0, r_used, f, qd, p0, gains, pg, gtmp, gout, phi, oms, posterior, settle_n, n_start, n_window,
+                    swakf, ring_from, nq, al, ga, be, v0, hv, V, C, E, T, y, te, ce, co, vec):  # pragma: no cover
+    """Gains and forward covariances of m ticks: r_used (H, m) the measurement variance of each history.
+
+    gains (H, cap, p + 1) keeps the gain vectors of the first cap steps (for the early-phase adjoint);
+    pg (H, p + 1, p + 1) the gain recursion's covariances; V, C, E (H, NP, ...) see _cov_step.
+    """
+    nh = r_used.shape[0]
+    m = r_used.shape[1]
+    npr = V.shape[1]
+    cap = gains.shape[1]
+    d = f.shape[0]
+    inv_w = 1.0 / n_window
+    for t in range(m):
+        k = n0 + t
+        won = swakf and k >= n_start and k >= n_window
+        ring_on = swakf and k >= ring_from
+        g = 1.0 if k >= settle_n else 0.0
+        slot = k % n_window
+        for h in range(nh):
+            _gain_step_kernel(f, qd, r_used[h, t:t + 1], p0, k, pg[h], gtmp, gout)
+            kg = gout[0]
+            if k < cap:
+                for i in range(d):
+                    gains[h, k, i] = kg[i]
+            for pi in range(npr):
+                _cov_step(k, kg, phi, oms, posterior, won, ring_on, g, slot, inv_w, nq[pi], al[pi], ga[pi],
+                          be[pi], v0[pi], hv[pi], V[h, pi], C[h, pi], E[h, pi], T, y, te, ce, co, vec)
+
+
 class GyrocompassStream:
     """Gyrocompass fed block by block (or sample by sample), in bounded memory, for the FMU.
 
@@ -268,22 +494,19 @@ class GyrocompassStream:
         ``white_from_data`` must be False; ``okf`` and ``swakf`` need a noise prior.
     sample_rate_hz : float
         The sensor's sample rate [Hz].
-    max_duration_s : float
-        Longest record used by ``okf`` and ``swakf`` [s] (``raw`` and ``best`` use every sample).
 
     Raises
     ------
     ValueError
-        On a bad argument, or an okf/swakf history larger than :data:`MEMORY_BUDGET_BYTES`.
+        On a bad argument, or okf/swakf accumulators larger than :data:`MEMORY_BUDGET_BYTES` (the
+        SWAKF's grow with the square of its window, ``swakf_window_s * sample_rate_hz`` samples).
     """
 
-    def __init__(self, config: GyrocompassConfig, sample_rate_hz: float, max_duration_s: float = 3600.0):
+    def __init__(self, config: GyrocompassConfig, sample_rate_hz: float):
         if not isinstance(config, GyrocompassConfig):
             raise ValueError(f"config must be a GyrocompassConfig, got {config!r}")
         if not (isinstance(sample_rate_hz, (int, float)) and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
             raise ValueError(f"sample_rate_hz must be a finite number > 0, got {sample_rate_hz!r}")
-        if not (isinstance(max_duration_s, (int, float)) and math.isfinite(max_duration_s) and max_duration_s > 0):
-            raise ValueError(f"max_duration_s must be a finite number > 0, got {max_duration_s!r}")
         if config.white_from_data:
             raise ValueError("white_from_data=True needs the whole record (the filters are set from its first "
                              "settling_s); GyrocompassStream takes the white level for them from the noise prior")
@@ -307,22 +530,13 @@ class GyrocompassStream:
         d = self._gls_a.size
         self._has_low = bool(low.gm_sigma) or low.rrw_step > 0 or low.turn_on_sigma > 0
         self._filter = None
-        self.capacity = None
         if method in (Method.OKF, Method.SWAKF):
             fcfg = FilterConfig.from_noise(max(prior.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, 1e-30), fs,
                                            prior.ma1_theta, FilterMethod(method.value), start_s=config.settling_s,
                                            window_s=config.swakf_window_s, **dict(config.filter_options))
             self._fcfg = fcfg
-            cap = max(4, int(round(max_duration_s * fs)))
-            histories = 1 if method is Method.OKF else 3
-            need = cap * (histories * (fcfg.order + 1) + 2) * 8 + (self.settle_n + 1) * 3 * 8
-            if need > MEMORY_BUDGET_BYTES:
-                raise ValueError(f"max_duration_s = {max_duration_s:g} s at {fs:g} Hz needs {need / 2**20:.0f} MiB for "
-                                 f"the {method.value} history, more than the {MEMORY_BUDGET_BYTES / 2**20:.0f} MiB "
-                                 "budget; shorten max_duration_s (raw and best need no history)")
-            self.capacity = cap
+            self._setup_forward(fcfg, method)
             self._filter = KalmanStream(fcfg, channels=3)
-            self._gains = [GainHistory(fcfg, cap) for _ in range(histories)]
             self._prefix = np.zeros((self.settle_n + 1, 3))  # sum of filtered[:k] for k <= settle_n
             self._ftotal = np.zeros(3)
         self._s = {
@@ -335,10 +549,63 @@ class GyrocompassStream:
         self._tmp = np.zeros((4, d))
         self._cached = None  # (samples, result): no new sample used since, the same result
 
+    def _setup_forward(self, fcfg, method):
+        """Allocate the okf/swakf accumulators (the module docstring, "Work and memory"), budget checked."""
+        fs = self.sample_rate_hz
+        low = self._cov_low
+        dim = fcfg.order + 1
+        swakf = method is Method.SWAKF
+        histories = 3 if swakf else 1
+        # noise inputs: unit white; MA(1) with theta = 1 (z_k = v_k + v_{k-1}); the low-frequency terms
+        comps = [(a, s2 * (1.0 - a * a), s2) for a, s2 in zip(self._low_a, self._low_s2)]
+        if low.rrw_step > 0:
+            comps.append((1.0, low.rrw_step**2, low.rrw_step**2))
+        if low.turn_on_sigma > 0:
+            comps.append((1.0, 0.0, low.turn_on_sigma**2))
+        inputs = [[(0.0, 0.0, 1.0, 1.0)], [(0.0, 0.0, 1.0, 1.0), (0.0, 1.0, 0.0, 1.0)]]
+        if comps:
+            inputs.append([(a, 0.0, b, v) for a, b, v in comps])
+        qm = max(len(c) for c in inputs)
+        npr = len(inputs)
+        self._fw_nq = np.array([len(c) for c in inputs], dtype=np.int64)
+        par = np.zeros((5, npr, qm))  # alpha, gamma, beta, v0, h
+        for pi, c in enumerate(inputs):
+            for i, (al, ga, be, v0) in enumerate(c):
+                par[:, pi, i] = (al, ga, be, v0, 1.0)
+        self._fw_par = par
+        nw = fcfg.n_window if swakf else 0
+        m = qm + dim + 2  # small state [xi, x_hat, S, R]
+        self._fw_ix = qm
+        self._fw_ring_from = max(fcfg.n_start, fcfg.n_window) - fcfg.n_window
+        cap = 2 * self.settle_n + 1  # gains for the early phase (n <= 2 settle_n): the adjoint
+        ring_bytes = 8.0 * histories * npr * nw * nw
+        if ring_bytes > MEMORY_BUDGET_BYTES:
+            raise ValueError(f"swakf_window_s = {self.config.swakf_window_s:g} s at sample_rate_hz = {fs:g} Hz is a "
+                             f"window of {nw} samples; the swakf sigma needs {ring_bytes / 2**20:.0f} MiB for the "
+                             f"window's residual covariances ({histories * npr} x {nw}^2 x 8 bytes), more than the "
+                             f"{MEMORY_BUDGET_BYTES / 2**20:.0f} MiB budget; shorten swakf_window_s")
+        need = ring_bytes + 8.0 * (histories * npr * m * (m + nw) + histories * cap * dim + 3 * (self.settle_n + 1))
+        if need > MEMORY_BUDGET_BYTES:
+            raise ValueError(f"settling_s = {self.config.settling_s:g} s at sample_rate_hz = {fs:g} Hz needs "
+                             f"{need / 2**20:.0f} MiB for the {method.value} accumulators (the gains of the first "
+                             f"2 x settling_s), more than the {MEMORY_BUDGET_BYTES / 2**20:.0f} MiB budget; "
+                             "shorten settling_s")
+        self._fw_f = transition_matrix(fcfg.phi)
+        self._fw_qd = np.diag(process_noise_matrix(fcfg)).copy()
+        self._fw_phi = np.array(fcfg.phi, dtype=float)
+        self._fw_oms = 1.0 - float(np.sum(fcfg.phi))
+        self._fw = {
+            "gains": np.zeros((histories, cap, dim)), "pg": np.zeros((histories, dim, dim)),
+            "V": np.zeros((histories, npr, m, m)), "C": np.zeros((histories, npr, m, nw)),
+            "E": np.zeros((histories, npr, nw, nw)),
+        }
+        self._fw_scratch = (np.zeros((dim, dim)), np.zeros((1, dim)), np.zeros((m, m + 1)), np.zeros(m + 1),
+                            np.zeros(m + 1), np.zeros(m + 1), np.zeros(m + 1), np.zeros((4, nw)))
+
     # --- input -------------------------------------------------------------------------
     @property
     def samples(self) -> int:
-        """Samples used (sample ticks of the blocks so far, up to ``capacity`` for okf/swakf)."""
+        """Samples used (sample ticks of the blocks so far; every estimator uses every sample)."""
         return int(self._s["ic"][0])
 
     @property
@@ -377,10 +644,6 @@ class GyrocompassStream:
         m = int(count)
         ic = self._s["ic"]
         ic[1] += m
-        if self.capacity is not None:
-            m = min(m, self.capacity - int(ic[0]))
-            if m <= 0:
-                return
         if self._filter is not None:
             self._filter_block(z, m)
         s = self._s
@@ -417,11 +680,19 @@ class GyrocompassStream:
             if k <= settle:
                 self._prefix[k] = self._ftotal
             self._ftotal = self._ftotal + res.filtered[t]
-        if self._fcfg.method is FilterMethod.OKF:
-            self._gains[0].extend(np.full(m, self._fcfg.r))
+        fcfg = self._fcfg
+        if fcfg.method is FilterMethod.OKF:
+            r_used = np.full((1, m), fcfg.r)
         else:
-            for ax in range(3):
-                self._gains[ax].extend(res.R_hat[:, ax])
+            r_used = np.ascontiguousarray(res.R_hat.T)
+        fw = self._fw
+        gtmp, gout, T, y, te, ce, co, vec = self._fw_scratch
+        par = self._fw_par
+        _forward_kernel(n0, r_used, self._fw_f, self._fw_qd, fcfg.p0_scale * fcfg.r, fw["gains"], fw["pg"], gtmp,
+                        gout, self._fw_phi, self._fw_oms, fcfg.residual is Residual.POSTERIOR, settle,
+                        fcfg.n_start, fcfg.n_window, fcfg.method is FilterMethod.SWAKF, self._fw_ring_from,
+                        self._fw_nq, par[0], par[1], par[2], par[3], par[4], fw["V"], fw["C"], fw["E"], T, y, te, ce,
+                        co, vec)
 
     # --- output ------------------------------------------------------------------------
     def _white(self, ax):
@@ -460,8 +731,19 @@ class GyrocompassStream:
         start = self.settle_n if n > 2 * self.settle_n else n // 2
         before = self._prefix[start, ax] if start > 0 else 0.0
         rate = (self._ftotal[ax] - before) / (n - start)
-        gains = self._gains[0 if method is Method.OKF else ax].gains[:n]
-        a, b, c = _weight_terms(filtered_mean_weights(self._fcfg, gains, start, n), low)
+        h = 0 if method is Method.OKF else ax
+        if n <= 2 * self.settle_n:  # the averaging start moves with n: exact weights by the adjoint
+            gains = self._fw["gains"][h, :n]
+            a, b, c = _weight_terms(filtered_mean_weights(self._fcfg, gains, start, n), low)
+            return rate, a, b, c
+        # the forward accumulators: Var(S) of S = sum_{k >= settle_n} x_hat_k[0] for each noise input
+        isx = self._fw_ix + self._fcfg.order + 1
+        var = self._fw["V"][h, :, isx, isx]
+        length = float(n - start)
+        length2 = length * length
+        a = var[0] / length2
+        b = (0.5 * var[1] - var[0]) / length2
+        c = var[2] / length2 if var.shape[0] > 2 else 0.0
         return rate, a, b, c
 
     def _static(self, n):
@@ -491,8 +773,8 @@ class GyrocompassStream:
     def result(self) -> Alignment | None:
         """Alignment from the samples so far (None before 4 samples).
 
-        Without a new sample since the last call (okf/swakf past ``max_duration_s``) the last
-        result is returned again (it would be computed the same).
+        Without a new sample since the last call the last result is returned again (it would be
+        computed the same).
         """
         s = self._s
         n = int(s["ic"][0])
@@ -548,7 +830,7 @@ class GyrocompassStream:
             fs = self._filter.get_state()
             state["filter"] = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in fs.items()
                                if k not in ("config", "channels")}
-            state["gains"] = [g.get_state() for g in self._gains]
+            state["forward"] = {k: v.copy() for k, v in self._fw.items()}
             state["prefix"] = self._prefix.copy()
             state["ftotal"] = self._ftotal.copy()
         return state
@@ -572,10 +854,10 @@ class GyrocompassStream:
                 raise ValueError(f"state[{k!r}] holds non-finite values")
             arrays[k] = arr
         ic = arrays["ic"]
-        if ic[0] < 0 or ic[1] < ic[0] or ic[2] < 0 or (self.capacity is not None and ic[0] > self.capacity):
+        if ic[0] < 0 or ic[1] < ic[0] or ic[2] < 0:
             raise ValueError(f"state counters {ic.tolist()} are impossible")
         if self._filter is not None:
-            for key in ("filter", "gains", "prefix", "ftotal"):
+            for key in ("filter", "forward", "prefix", "ftotal"):
                 if key not in state:
                     raise ValueError(f"state lacks {key!r}")
             probe = KalmanStream(self._filter.config, channels=3)
@@ -584,20 +866,21 @@ class GyrocompassStream:
                 raise ValueError("state['filter'] is not a dict")
             fstate.update(config=self._filter.config, channels=3)
             probe.set_state(fstate)  # checks the filter state
-            gains = state["gains"]
-            if not isinstance(gains, list) or len(gains) != len(self._gains):
-                raise ValueError(f"state has {len(gains) if isinstance(gains, list) else 'no'} gain histories, "
-                                 f"this stream {len(self._gains)}")
-            probes = []
-            for g, gs in zip(self._gains, gains):
-                gp = GainHistory(g.config, g._gains.shape[0])
-                if not isinstance(gs, dict) or not isinstance(gs.get("gains"), np.ndarray) or \
-                        not isinstance(gs.get("p"), np.ndarray) or not isinstance(gs.get("k"), int):
-                    raise ValueError("a gain history of the state is malformed")
-                if gs["gains"].shape != (gs["k"], g._gains.shape[1]) or gs["p"].shape != g._p.shape:
-                    raise ValueError("a gain history of the state has the wrong shape")
-                gp.set_state(gs)
-                probes.append(gp)
+            if probe.step != ic[0]:
+                raise ValueError(f"state['filter'] has step {probe.step}, the stream {int(ic[0])} samples")
+            forward = state["forward"]
+            if not isinstance(forward, dict) or set(forward) != set(self._fw):
+                raise ValueError(f"state['forward'] must be a dict with the arrays {sorted(self._fw)}")
+            fw = {}
+            for k, v in self._fw.items():
+                arr = forward[k]
+                if not isinstance(arr, np.ndarray) or arr.shape != v.shape:
+                    raise ValueError(f"state['forward'][{k!r}] must be an array of shape {v.shape}, got "
+                                     f"{getattr(arr, 'shape', type(arr).__name__)}")
+                arr = arr.astype(float)
+                if not np.all(np.isfinite(arr)):
+                    raise ValueError(f"state['forward'][{k!r}] holds non-finite values")
+                fw[k] = arr
             prefix = np.asarray(state["prefix"], dtype=float)
             ftotal = np.asarray(state["ftotal"], dtype=float)
             if prefix.shape != self._prefix.shape or ftotal.shape != (3,):
@@ -608,6 +891,7 @@ class GyrocompassStream:
             v[...] = arrays[k]
         if self._filter is not None:
             self._filter = probe
-            self._gains = probes
+            for k, v in self._fw.items():
+                v[...] = fw[k]
             self._prefix[...] = prefix
             self._ftotal = ftotal.copy()

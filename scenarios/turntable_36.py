@@ -314,7 +314,7 @@ def _replica_task(args):
     s = np.empty_like(h)
     for m_i, m in enumerate(METHODS):
         for f_i, f in enumerate(FORMULAS):
-            stream = GyrocompassStream(_gyrocompass_config(m, f), RATE_HZ, 3600.0)
+            stream = GyrocompassStream(_gyrocompass_config(m, f), RATE_HZ)
             for k in range(gyro.shape[0]):
                 stream.push_block(gyro[k] * units.DEG_PER_H, accel[k], int(counts[k]))
             res = stream.result()

@@ -1,5 +1,6 @@
 """GyrocompassStream: the recursive gyrocompass against align()/alignment_curve on the same samples."""
 
+import dataclasses
 import math
 import tracemalloc
 
@@ -7,7 +8,10 @@ import numpy as np
 import pytest
 
 from fogcompass.model.alignment_stream import GyrocompassStream
-from fogcompass.model.gyrocompass import GyrocompassConfig, align, alignment_curve, white_from_moments
+from fogcompass.model.covariance import NoiseCovariance
+from fogcompass.model.gyrocompass import GyrocompassConfig, _weight_terms, align, alignment_curve, white_from_moments
+from fogcompass.model.kalman import kalman_filter
+from fogcompass.model.kalman_weights import filtered_mean_weights, gain_history
 from fogcompass.model.noise import get_profile, simulate_static
 
 LAT = math.radians(21.0278)
@@ -22,8 +26,8 @@ def record():
 
 def _cfg(method, formula="atan2", profile="imu500", **kw):
     prior = get_profile(profile).gyro[0] if profile else None
-    return GyrocompassConfig(latitude=LAT, method=method, formula=formula, noise=prior, settling_s=20.0,
-                             swakf_window_s=2.0, on_motion="ignore", **kw)
+    kw = {"settling_s": 20.0, "swakf_window_s": 2.0, **kw}
+    return GyrocompassConfig(latitude=LAT, method=method, formula=formula, noise=prior, on_motion="ignore", **kw)
 
 
 @pytest.mark.parametrize("method", ["raw", "best", "okf", "swakf"])
@@ -34,7 +38,7 @@ def test_stream_equals_alignment_curve_sample_by_sample(record, method, formula,
     times = [1.0, 7.3, 30.0, 55.0, 120.0, 299.0]
     cfg = _cfg(method, formula, profile)
     curve = alignment_curve(record.gyro, record.accel, FS, cfg, times)
-    stream = GyrocompassStream(cfg, FS, 400.0)
+    stream = GyrocompassStream(cfg, FS)
     k = 0
     for i, t in enumerate(times):
         n = int(round(t * FS))
@@ -118,7 +122,7 @@ def test_white_level_from_block_means_is_unbiased_for_ma1_noise(theta):
 
 def test_state_restore_continues_bit_for_bit(record):
     for method in ("best", "swakf"):
-        stream = GyrocompassStream(_cfg(method), FS, 400.0)
+        stream = GyrocompassStream(_cfg(method), FS)
         stream.push(record.gyro[:800], record.accel[:800])
         state = stream.get_state()
         stream.push(record.gyro[800:1600], record.accel[800:1600])
@@ -147,13 +151,106 @@ def test_raw_and_best_memory_does_not_grow_with_the_record(record):
     assert stream.samples == 100 + 200_000 and math.isfinite(res.heading)
 
 
-def test_okf_and_swakf_stop_at_max_duration_and_budget_is_checked(record):
-    stream = GyrocompassStream(_cfg("okf"), FS, 50.0)
-    stream.push(record.gyro[:2000], record.accel[:2000])
-    assert stream.samples == 1000 and stream.received == 2000
-    assert stream.result().duration_s == pytest.approx(50.0)
-    with pytest.raises(ValueError, match=r"max_duration_s = 1e\+08 s at 20 Hz needs .* MiB for the swakf history"):
-        GyrocompassStream(_cfg("swakf"), FS, 1e8)
+@pytest.mark.parametrize("method", ["okf", "swakf"])
+@pytest.mark.parametrize("profile", ["imu500", "kvh1750", "imu500+turn-on"])
+@pytest.mark.parametrize("residual", ["posterior", "prior"])
+@pytest.mark.parametrize("settling_s,window_s", [(20.0, 2.0), (1.0, 2.0)])
+def test_forward_sigma_terms_equal_the_adjoint_weights(method, profile, residual, settling_s, window_s):
+    """(a, b, c) of the forward accumulators against the adjoint weights over the whole gain history
+    (filtered_mean_weights, the reference of align()) on a seeded record: just above 2 x settling and
+    thousands of samples later, 1e-9 relative.  imu500 has Gauss-Markov terms and a rate random walk,
+    kvh1750 Gauss-Markov terms only; the third prior adds a 0.5 deg/h run-to-run bias.  The second
+    setting opens the Sage window (n_window = 40) after n_start = 20, so the residual ring is tracked
+    from sample 0."""
+    prior = get_profile(profile.split("+")[0]).gyro[0]
+    if profile.endswith("+turn-on"):
+        prior = dataclasses.replace(prior, turn_on_bias_sigma_deg_h=0.5)
+    cfg = GyrocompassConfig(latitude=LAT, method=method, noise=prior, on_motion="ignore", settling_s=settling_s,
+                            swakf_window_s=window_s, filter_options=(("residual", residual),))
+    stream = GyrocompassStream(cfg, FS)
+    fcfg = stream._fcfg
+    settle = stream.settle_n
+    rng = np.random.default_rng(2024)
+    n_max = 2 * settle + 6001
+    gyro = np.array([6.0e-5, -3.0e-5, -2.6e-5]) + 1e-4 * rng.standard_normal((n_max, 3))
+    accel = np.array([0.0, 0.0, -9.78]) + 1e-4 * rng.standard_normal((n_max, 3))
+    r_hat = kalman_filter(gyro, fcfg).R_hat
+    cov_low = NoiseCovariance.from_gyro_noise(prior, FS).with_white(0.0, 0.0)
+    done = 0
+    for n in (2 * settle + 1, 2 * settle + 2, 2 * settle + 57, 2 * settle + 2500, n_max):
+        stream.push(gyro[done:n], accel[done:n])
+        done = n
+        for ax in range(3):
+            r_used = np.full(n, fcfg.r) if method == "okf" else r_hat[:n, ax]
+            w = filtered_mean_weights(fcfg, gain_history(fcfg, r_used), settle, n)
+            want = _weight_terms(w, cov_low)
+            got = stream._rate(ax, n)[1:]
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=0.0, err_msg=f"n = {n}, axis {ax}")
+
+
+def _state_nbytes(tree):
+    if isinstance(tree, np.ndarray):
+        return tree.nbytes
+    if isinstance(tree, dict):
+        return sum(_state_nbytes(v) for v in tree.values())
+    if isinstance(tree, (list, tuple)):
+        return sum(_state_nbytes(v) for v in tree)
+    return 0
+
+
+@pytest.mark.parametrize("method", ["okf", "swakf"])
+def test_okf_and_swakf_use_every_sample_in_constant_memory(method):
+    """No duration cap: the state's arrays take the same bytes after 10 s and after 10 000 s (20 Hz,
+    200 000 samples), every sample is used and the heading still moves after 3600 s."""
+    stream = GyrocompassStream(_cfg(method), FS)
+    rng = np.random.default_rng(7)
+    earth = np.array([6.0e-5, -3.0e-5, -2.6e-5])
+    accel = np.array([0.0, 0.0, -9.78])
+
+    def feed(seconds, block=100):
+        for _ in range(int(round(seconds * FS)) // block):
+            stream.push_block(earth + 2e-6 * rng.standard_normal(3), accel, block)
+
+    feed(10.0, block=10)
+    early = _state_nbytes(stream.get_state())
+    feed(3590.0)
+    at_3600 = stream.result()
+    feed(6400.0)
+    late = stream.result()
+    assert _state_nbytes(stream.get_state()) == early
+    assert stream.samples == stream.received == int(10_000 * FS)
+    assert late.duration_s == pytest.approx(10_000.0) and at_3600.duration_s == pytest.approx(3600.0)
+    assert late.heading != at_3600.heading and late.heading_sigma != at_3600.heading_sigma
+    assert math.isfinite(late.heading_sigma)
+
+
+def test_swakf_window_and_settling_memory_are_checked_when_the_stream_is_made():
+    with pytest.raises(ValueError, match=r"swakf_window_s = 300 s at sample_rate_hz = 20 Hz is a window of 6000 "
+                                         r"samples; the swakf sigma needs .* MiB"):
+        GyrocompassStream(_cfg("swakf", swakf_window_s=300.0), FS)
+    with pytest.raises(ValueError, match=r"settling_s = 1e\+07 s at sample_rate_hz = 20 Hz needs .* MiB for the okf"):
+        GyrocompassStream(_cfg("okf", settling_s=1e7), FS)
+    GyrocompassStream(_cfg("okf", swakf_window_s=300.0), FS)  # the OKF keeps no window
+
+
+def test_set_state_refuses_a_bad_forward_state_and_changes_nothing(record):
+    stream = GyrocompassStream(_cfg("swakf"), FS)
+    stream.push(record.gyro[:1000], record.accel[:1000])
+    before = stream.result()
+    state = stream.get_state()
+    bad = dict(state, forward=dict(state["forward"], E=state["forward"]["E"][..., :-1]))
+    with pytest.raises(ValueError, match=r"state\['forward'\]\['E'\] must be an array of shape"):
+        stream.set_state(bad)
+    nan = dict(state, forward=dict(state["forward"], V=np.full_like(state["forward"]["V"], np.nan)))
+    with pytest.raises(ValueError, match=r"state\['forward'\]\['V'\] holds non-finite values"):
+        stream.set_state(nan)
+    kept = stream.get_state()
+    for key, arr in state["forward"].items():
+        np.testing.assert_array_equal(kept["forward"][key], arr, err_msg=key)
+    stream.push(record.gyro[1000:1001], record.accel[1000:1001])
+    stream.set_state(state)
+    again = stream.result()
+    assert (again.heading, again.heading_sigma) == (before.heading, before.heading_sigma)
 
 
 def test_bad_input_is_refused_and_nothing_is_added(record):

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from fogcompass.fmu.build import FMU_NAMES
@@ -30,7 +29,7 @@ from fogcompass.model.gyrocompass import GyrocompassConfig
 from fogcompass.model.kalman import FilterConfig, KalmanStream
 from fogcompass.model.noise import ImuModel, get_profile, profile_names
 from fogcompass.model.platform import PlatformConfig, platform_motion
-from fmi_logging import logging_callbacks
+from fmu_slave import Slave
 from needs import assert_compliant, compliance_checker, require_tool
 
 HERE = Path(__file__).parent
@@ -202,7 +201,7 @@ def test_native_outputs_equal_the_model_at_every_communication_point(nat, mode, 
             cfg = GyrocompassConfig(latitude=math.radians(LAT), method=mth, formula=f,
                                     noise=get_profile("imu500").gyro[0], settling_s=5.0, swakf_window_s=1.0,
                                     on_motion="ignore")
-            stream = GyrocompassStream(cfg, 100.0, 3600.0)
+            stream = GyrocompassStream(cfg, 100.0)
             last = None
             heading = np.zeros(len(t))
             sigma = np.zeros(len(t))
@@ -231,48 +230,6 @@ def test_native_outputs_equal_the_model_at_every_communication_point(nat, mode, 
 
 
 # --- FogImu: the same samples whatever the steps ----------------------------------------------------------
-class Slave:
-    """One FMU instance through fmpy (logs collected)."""
-
-    def __init__(self, fmu_dir, name, tmp, instance="i"):
-        path = str(fmu_dir / f"{name}.fmu")
-        self.md = read_model_description(path)
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        unzip = extract(path, unzipdir=str(tmp / f"{name}_{instance}_{id(self)}"))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
-        self.messages = []
-        self._cb = logging_callbacks(self.messages)
-        self.fmu.instantiate(callbacks=self._cb)
-
-    def start(self, **values):
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.set(**values)
-        self.fmu.exitInitializationMode()
-        return self
-
-    def set(self, **values):
-        for k, v in values.items():
-            if isinstance(v, bool):
-                self.fmu.setBoolean([self.vr[k]], [v])
-            elif isinstance(v, int):
-                self.fmu.setInteger([self.vr[k]], [v])
-            elif isinstance(v, str):
-                self.fmu.setString([self.vr[k]], [v])
-            else:
-                self.fmu.setReal([self.vr[k]], [float(v)])
-
-    def real(self, *names):
-        return self.fmu.getReal([self.vr[n] for n in names])
-
-    def integer(self, *names):
-        return self.fmu.getInteger([self.vr[n] for n in names])
-
-    def free(self):
-        self.fmu.freeInstance()
-
-
 _IMU_OUT = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
 
 
@@ -397,8 +354,8 @@ def test_native_fogimu_bias_instability_and_rrw_read_offs_match_the_profiles(nat
     ("FogImu", {"roll_deg": float("nan")}, "input roll_deg = nan at initialisation is not finite"),
     ("Gyrocompass", {"method": "mean"}, "method = 'mean' is not one of raw, okf, swakf, best"),
     ("Gyrocompass", {"profile": "none", "method": "okf"}, "method = 'okf' needs a noise prior"),
-    ("Gyrocompass", {"max_duration_s": 1e7, "method": "swakf", "sample_rate_hz": 1000.0},
-     "max_duration_s = 1e+07 s at 1000 Hz needs"),
+    ("Gyrocompass", {"swakf_window_s": 1e4, "method": "swakf", "sample_rate_hz": 1000.0},
+     "swakf_window_s = 10000 s at sample_rate_hz = 1000 Hz is a window of 10000000 samples"),
     ("Swakf", {"method": "kalman"}, "method = 'kalman' is not one of okf, swakf"),
     ("Swakf", {"window_s": 0.01}, "window_s = 0.01 s is less than 2 samples at sample_rate_hz = 100"),
     ("Platform", {"pitch_deg": 95.0}, "pitch_deg = 95 must satisfy |pitch| < 90"),
@@ -578,20 +535,22 @@ def test_compliance_checker_reports_no_warning_and_no_error(nat, tmp_path):
 
 
 def test_24_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
-    """The C master runs Platform -> FogImu -> Gyrocompass (best; okf with max_duration_s = 600) and Swakf
-    at 100 Hz, one sample per step, for 24 simulated hours: the resident set grows by less than 1 MiB
-    between hour 2 and hour 24 (raw/best are recursive; the okf history is allocated at initialisation)."""
+    """The C master runs Platform -> FogImu -> Gyrocompass (best, and okf) and Swakf at 100 Hz, one sample
+    per step, for 24 simulated hours: the resident set grows by less than 1 MiB between hour 2 and hour 24
+    (every method is recursive; the okf accumulators are allocated at initialisation), and the okf heading
+    still follows the data at hour 24 (no duration cap)."""
     from fogcompass.fmu.native.host import compile_host, host_script
 
     host = compile_host(tmp_path / "host")
     spec = chain_spec(nat, sample_rate_hz=100.0, step=0.01, stop=86400.0, seed=5, method="best")
     spec.fmus["okf"] = nat / "Gyrocompass.fmu"
-    spec.parameters += [("okf", "method", "okf"), ("okf", "max_duration_s", 600.0)]
+    spec.parameters += [("okf", "method", "okf")]
     spec.connections += [(s, sv, "okf", dv) for s, sv, d, dv in list(spec.connections) if d == "compass"]
     spec.fmus["filter"] = nat / "Swakf.fmu"
     spec.connections += [("imu", f"gyro_{a}_deg_h", "filter", f"gyro_{a}_deg_h") for a in "xyz"]
     spec.connections.append(("imu", "samples_in_step", "filter", "samples_in_step"))
-    spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("okf", "heading_deg")]
+    spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("okf", "heading_deg"),
+                    ("okf", "heading_sigma_deg")]
     script = tmp_path / "soak.txt"
     script.write_text(host_script(spec, tmp_path) + "rss 7200\nrss 86400\n", encoding="utf-8")
     proc = subprocess.run([str(host), str(script)], capture_output=True, text=True, env={}, timeout=1200)
@@ -602,6 +561,8 @@ def test_24_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
     results = {ln.split()[1]: float(ln.split()[2]) for ln in proc.stdout.splitlines() if ln.startswith("RESULT")}
     err = (results["compass.heading_deg"] - 30.0 + 180.0) % 360.0 - 180.0
     assert abs(err) < 4.0 * results["compass.heading_sigma_deg"]
+    err = (results["okf.heading_deg"] - 30.0 + 180.0) % 360.0 - 180.0
+    assert abs(err) < 4.0 * results["okf.heading_sigma_deg"]
 
 
 def test_readme_fmu_table_is_generated_from_the_contract():

@@ -2,8 +2,12 @@
  * fc_gyrocompass: the recursive gyrocompass of fogcompass.model.alignment_stream (GyrocompassStream)
  * with the levelling, heading formulas and heading sigma of fogcompass.model.gyrocompass, in C.
  *
- * Blocks (the mean of m sensor samples) are processed as m ticks holding the mean; raw and best
- * are recursive (O(1) memory), okf/swakf keep their gain history for at most `capacity` samples.
+ * Blocks (the mean of m sensor samples) are processed as m ticks holding the mean.  Every method is
+ * recursive: O(1) memory and O(1) time per sample, every sample used, no duration limit.  okf/swakf
+ * carry, besides their filters, the forward accumulators of their sigma (alignment_stream's "Work and
+ * memory": the covariance of [noise state xi, x_hat, S, window sum R] and, for the swakf, of the Sage
+ * window's residuals, for three noise inputs, after Anderson & Moore, "Optimal Filtering" sec. 3.3),
+ * and the gains of the first 2 settle_n + 1 samples for the adjoint weights of the early phase.
  */
 #ifndef FC_GYROCOMPASS_H
 #define FC_GYROCOMPASS_H
@@ -20,6 +24,10 @@ enum { FC_GC_ATAN2 = 0, FC_GC_ACOS = 1 };
 #define FC_GC_SEG_SLOTS 32
 #define FC_GC_SEGMENTS 16
 #define FC_GLS_MAX (FC_MAX_GM_AXIS + 2)
+/* forward accumulators: noise inputs (white, MA(1) theta = 1, low-frequency), their states, small state */
+#define FC_FW_INPUTS 3
+#define FC_FW_QMAX (FC_MAX_GM_AXIS + 2)
+#define FC_FW_MMAX (FC_FW_QMAX + FC_KF_N + 2)
 
 /* a gyro noise prior at one sample rate: the low-frequency terms of fogcompass.model.covariance */
 typedef struct {
@@ -33,14 +41,23 @@ typedef struct {
 typedef struct {
     double latitude, fs, requirement, accel_bias_sigma;
     int method, formula;
-    int64_t settle_n, capacity; /* capacity: okf/swakf history [samples], 0 for raw/best */
+    int64_t settle_n;
+    int filters;      /* okf or swakf: the filters and their forward accumulators are on */
+    int64_t gains_cap; /* gains kept for the early-phase adjoint: 2 settle_n + 1 [samples] */
     fc_prior prior;
     double low_a[FC_MAX_GM_AXIS], low_s2[FC_MAX_GM_AXIS];
     int has_low;
     int d;
     double gls_a[FC_GLS_MAX], gls_q[FC_GLS_MAX], gls_p0[FC_GLS_MAX], gls_r;
     fc_kf_config kf;
-    int histories;
+    int histories;    /* gain sequences: 1 (okf, shared by the axes) or 3 (swakf) */
+    /* the forward accumulators' layout and noise inputs (GyrocompassStream._setup_forward) */
+    int fw_np, fw_qm, fw_m; /* inputs, noise-state slots, small-state size fw_qm + FC_KF_N + 2 */
+    int64_t fw_nw;          /* residual ring length: n_window (swakf), 0 (okf) */
+    int64_t fw_ring_from;   /* first step whose residual enters the ring's covariances */
+    int fw_nq[FC_FW_INPUTS];
+    double fw_par[5][FC_FW_INPUTS][FC_FW_QMAX]; /* alpha, gamma, beta, v0, h of each input's states */
+    double fw_oms, fw_inv_w;
 } fc_gc_config;
 
 typedef struct {
@@ -51,12 +68,18 @@ typedef struct {
     double y[FC_GLS_MAX], kprev[FC_GLS_MAX], x[3][FC_GLS_MAX];
     /* okf / swakf */
     fc_kf_state kf;
-    double pg[FC_KF_CHANNELS][FC_KF_N][FC_KF_N]; /* gain-history covariances */
+    double pg[FC_KF_CHANNELS][FC_KF_N][FC_KF_N]; /* gain recursions' covariances */
     double ftotal[3];
     double *kf_buf;  /* n_window x 3 */
-    double *gains;   /* histories x capacity x FC_KF_N */
+    double *gains;   /* histories x gains_cap x FC_KF_N */
     double *prefix;  /* (settle_n + 1) x 3 */
-    double *work;    /* 2 x (capacity + 1): weights and the adjoint's difference array */
+    double *work;    /* 2 x (gains_cap + 1): weights and the adjoint's difference array */
+    double *fw_V;    /* histories x fw_np x fw_m x fw_m */
+    double *fw_C;    /* histories x fw_np x fw_m x fw_nw */
+    double *fw_E;    /* histories x fw_np x fw_nw x fw_nw */
+    double *fw_vec;  /* 4 x fw_nw scratch */
+    double fw_T[FC_FW_MMAX][FC_FW_MMAX + 1], fw_y[FC_FW_MMAX + 1], fw_te[FC_FW_MMAX + 1], fw_ce[FC_FW_MMAX + 1];
+    double fw_co[FC_FW_MMAX + 1]; /* scratch of the forward step */
 } fc_gc_stream;
 
 typedef struct {
@@ -68,10 +91,10 @@ typedef struct {
 
 /* the prior of a profile's x gyro at fs (NoiseCovariance.from_gyro_noise) */
 void fc_prior_from_terms(fc_prior *prior, const fc_gyro_terms *g, double fs);
-/* 0 or -1 (the message says why: a filter window below 2 samples) */
+/* 0 or -1 (the message says why: a filter window below 2 samples, or okf/swakf accumulators beyond
+   FC_MEMORY_BUDGET_BYTES -- the swakf's grow with the square of its window) */
 int fc_gc_config_init(fc_gc_config *c, double latitude, double fs, int method, int formula, double requirement,
-                      double settling_s, double swakf_window_s, double max_duration_s, const fc_prior *prior,
-                      char *why, int why_len);
+                      double settling_s, double swakf_window_s, const fc_prior *prior, char *why, int why_len);
 /* bytes of the heap arrays the stream needs */
 double fc_gc_heap_bytes(const fc_gc_config *c);
 /* allocation through the caller's functions; returns 0 or -1 (out of memory) */

@@ -20,7 +20,7 @@
 #include "fc_vars.h"
 
 #define FC_STATE_MAGIC "FCST"
-#define FC_STATE_VERSION 1u
+#define FC_STATE_VERSION 2u /* 2: the Gyrocompass carries its forward covariances (no gain history) */
 #define FC_MAX_STRING 4096
 
 static const char *const phase_names[] = {"instantiated", "initialization mode", "step mode", "terminated", "error"};

@@ -21,7 +21,7 @@ typedef struct {
     fc_gc_stream st;
     int have_update;
     double last_update;
-    /* the last result and the samples it used: no new sample (okf/swakf past max_duration_s), same result */
+    /* the last result and the samples it used: no new sample since, the same result */
     int have_cached;
     int64_t cached_n;
     fc_gc_result cached;
@@ -63,23 +63,19 @@ static int configure(fc_inst *in, gc_model *m)
                in->s[VR_method]);
         return -1;
     }
+    /* the okf/swakf accumulators are checked against FC_MEMORY_BUDGET_BYTES here (the message names
+       swakf_window_s or settling_s) */
     if (fc_gc_config_init(&m->cfg, lat, fs, method, strcmp(in->s[VR_formula], "acos") == 0 ? FC_GC_ACOS : FC_GC_ATAN2,
                           req == 0 ? 0.3 * FC_DEG / cos(lat) : req * FC_DEG_TO_RAD, in->r[VR_settling_s],
-                          in->r[VR_swakf_window_s], in->r[VR_max_duration_s], &prior, why, (int)sizeof(why)) != 0) {
+                          in->r[VR_swakf_window_s], &prior, why, (int)sizeof(why)) != 0) {
         fc_log(in, fmi2Error, "%s", why);
         return -1;
     }
     bytes = fc_gc_heap_bytes(&m->cfg);
-    if (bytes > FC_MEMORY_BUDGET_BYTES) {
-        fc_log(in, fmi2Error,
-               "max_duration_s = %g s at %g Hz needs %.0f MiB for the %s history, more than the %.0f MiB budget; "
-               "shorten max_duration_s (raw and best need no history)",
-               in->r[VR_max_duration_s], fs, bytes / 1048576.0, in->s[VR_method], FC_MEMORY_BUDGET_BYTES / 1048576.0);
-        return -1;
-    }
     if (fc_gc_stream_alloc(&m->st, &m->cfg, host_alloc, in) != 0) {
         fc_gc_stream_free(&m->st, host_free, in);
-        fc_log(in, fmi2Error, "out of memory for the %s history of %.0f MiB", in->s[VR_method], bytes / 1048576.0);
+        fc_log(in, fmi2Error, "out of memory for the %s accumulators of %.0f MiB", in->s[VR_method],
+               bytes / 1048576.0);
         return -1;
     }
     fc_gc_stream_reset(&m->st, &m->cfg);
@@ -184,7 +180,7 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
     gc_model *m = (gc_model *)in->model;
     fc_gc_stream *s = &m->st;
     const fc_gc_config *c = &m->cfg;
-    int64_t used = c->capacity ? s->n : 0;
+    int64_t used = c->filters ? (s->n < c->gains_cap ? s->n : c->gains_cap) : 0;
     fc_w_i64(w, m->have_update);
     fc_w_f64(w, m->last_update);
     fc_w_i64(w, s->n);
@@ -207,7 +203,7 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
     fc_w_f64s(w, s->y, FC_GLS_MAX);
     fc_w_f64s(w, s->kprev, FC_GLS_MAX);
     fc_w_f64s(w, &s->x[0][0], 3 * FC_GLS_MAX);
-    if (c->capacity) {
+    if (c->filters) {
         int h;
         fc_w_i64(w, s->kf.step);
         fc_w_f64s(w, &s->kf.x[0][0], FC_KF_CHANNELS * FC_KF_N);
@@ -219,7 +215,11 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
         fc_w_f64s(w, s->prefix, ((size_t)c->settle_n + 1) * 3);
         fc_w_i64(w, used);
         for (h = 0; h < c->histories; ++h)
-            fc_w_f64s(w, s->gains + (size_t)h * (size_t)c->capacity * FC_KF_N, (size_t)used * FC_KF_N);
+            fc_w_f64s(w, s->gains + (size_t)h * (size_t)c->gains_cap * FC_KF_N, (size_t)used * FC_KF_N);
+        /* the forward accumulators (fc_gyrocompass.h) */
+        fc_w_f64s(w, s->fw_V, (size_t)(c->histories * c->fw_np * c->fw_m * c->fw_m));
+        fc_w_f64s(w, s->fw_C, (size_t)(c->histories * c->fw_np * c->fw_m) * (size_t)c->fw_nw);
+        fc_w_f64s(w, s->fw_E, (size_t)(c->histories * c->fw_np) * (size_t)c->fw_nw * (size_t)c->fw_nw);
     }
 }
 
@@ -228,7 +228,6 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
     gc_model *m = (gc_model *)fc_model_new(in, sizeof(gc_model));
     fc_gc_stream *s;
     const fc_gc_config *c;
-    int64_t cap;
     if (!m) {
         fc_r_fail(r, "out of memory");
         return -1;
@@ -239,10 +238,9 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
     }
     s = &m->st;
     c = &m->cfg;
-    cap = c->capacity ? c->capacity : INT64_MAX;
     m->have_update = (int)fc_r_i64_range(r, 0, 1, "update flag");
     m->last_update = fc_r_f64(r);
-    s->n = fc_r_i64_range(r, 0, cap, "samples used");
+    s->n = fc_r_i64_range(r, 0, INT64_MAX, "samples used");
     s->received = fc_r_i64_range(r, s->n, INT64_MAX, "samples received");
     s->blocks = fc_r_i64_range(r, 0, s->n, "blocks");
     s->seg_l = fc_r_i64_range(r, 1, (int64_t)1 << 62, "segment length");
@@ -262,10 +260,10 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
     fc_r_f64s(r, s->y, FC_GLS_MAX);
     fc_r_f64s(r, s->kprev, FC_GLS_MAX);
     fc_r_f64s(r, &s->x[0][0], 3 * FC_GLS_MAX);
-    if (c->capacity) {
-        int64_t used;
+    if (c->filters) {
+        int64_t used, want = s->n < c->gains_cap ? s->n : c->gains_cap;
         int h;
-        s->kf.step = fc_r_i64_range(r, 0, s->n, "filter step");
+        s->kf.step = fc_r_i64_range(r, s->n, s->n, "filter step");
         fc_r_f64s(r, &s->kf.x[0][0], FC_KF_CHANNELS * FC_KF_N);
         fc_r_f64s(r, &s->kf.P[0][0][0], FC_KF_CHANNELS * FC_KF_N * FC_KF_N);
         fc_r_f64s(r, &s->kf.sums[0][0], FC_KF_CHANNELS * 2);
@@ -273,11 +271,14 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
         fc_r_f64s(r, &s->pg[0][0][0], FC_KF_CHANNELS * FC_KF_N * FC_KF_N);
         fc_r_f64s(r, s->ftotal, 3);
         fc_r_f64s(r, s->prefix, ((size_t)c->settle_n + 1) * 3);
-        used = fc_r_i64_range(r, s->n, s->n, "gain history length");
+        used = fc_r_i64_range(r, want, want, "gain history length");
         if (r->failed)
             return -1;
         for (h = 0; h < c->histories; ++h)
-            fc_r_f64s(r, s->gains + (size_t)h * (size_t)c->capacity * FC_KF_N, (size_t)used * FC_KF_N);
+            fc_r_f64s(r, s->gains + (size_t)h * (size_t)c->gains_cap * FC_KF_N, (size_t)used * FC_KF_N);
+        fc_r_f64s(r, s->fw_V, (size_t)(c->histories * c->fw_np * c->fw_m * c->fw_m));
+        fc_r_f64s(r, s->fw_C, (size_t)(c->histories * c->fw_np * c->fw_m) * (size_t)c->fw_nw);
+        fc_r_f64s(r, s->fw_E, (size_t)(c->histories * c->fw_np) * (size_t)c->fw_nw * (size_t)c->fw_nw);
     }
     return r->failed ? -1 : 0;
 }
