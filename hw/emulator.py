@@ -57,7 +57,11 @@ from fogcompass.model import units
 from fogcompass.model.earth import ideal_imu
 from fogcompass.model.noise import ImuModel, get_profile
 
-__all__ = ["Emulator", "FaultConfig", "EmulatorCounters", "SentFrame", "Fault"]
+__all__ = ["Emulator", "FaultConfig", "EmulatorCounters", "SentFrame", "Fault", "MAX_RATE_HZ"]
+
+#: highest frame rate the emulator takes [Hz]: it generates 50 ms of frames ahead and up to 250 ms per burst in
+#: memory, and no IMU streams faster than a few kHz
+MAX_RATE_HZ = 100_000.0
 
 
 @dataclass(frozen=True)
@@ -222,6 +226,11 @@ class Emulator:
         self.rate_hz = float(self.profile.data_rate_hz if rate_hz is None else rate_hz)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"rate_hz = {rate_hz!r} must be > 0 [Hz]")
+        if self.rate_hz > MAX_RATE_HZ:
+            line = (f"; {self.profile.name} at {self.profile.baud} baud carries at most "
+                    f"{self.profile.baud / 10 / self.profile.length:.0f} frames/s" if self.profile.length else "")
+            raise ValueError(f"rate_hz = {rate_hz!r} Hz is above the emulator's {MAX_RATE_HZ:g} Hz limit (it keeps "
+                             f"up to 250 ms of frames in memory{line})")
         for name, v in (("heading_deg", heading_deg), ("pitch_deg", pitch_deg), ("roll_deg", roll_deg)):
             if not math.isfinite(v):
                 raise ValueError(f"{name} = {v!r} must be finite")
@@ -447,6 +456,8 @@ class Emulator:
         self._t0 = t0
         limit = None
         if duration_s is not None:
+            if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s >= 0):
+                raise ValueError(f"duration_s = {duration_s!r} must be a finite number >= 0 [s] (None: until stopped)")
             limit = int(round(float(duration_s) * self.rate_hz))
         if max_frames is not None:
             limit = int(max_frames) if limit is None else min(limit, int(max_frames))
@@ -523,16 +534,25 @@ class Emulator:
             self._thread = None
 
     def close(self) -> None:
-        """Stop and close the port (the pty disappears: readers see a disconnection)."""
-        self.stop()
+        """Stop and close the port (the pty disappears: readers see a disconnection).
+
+        The port is closed even if the thread does not stop in time (the :class:`HardwareError` of
+        :meth:`stop` is raised after it): a stuck thread must not also keep the pty open.
+        """
+        try:
+            self.stop()
+        finally:
+            self._close_port()
+
+    def _close_port(self) -> None:
         for name in ("_master", "_slave"):
             fd = getattr(self, name)
             if fd is not None:
+                setattr(self, name, None)  # first: a thread that is still running writes nowhere, not to a reused fd
                 try:
                     os.close(fd)
                 except OSError:
                     pass
-                setattr(self, name, None)
         if self._port is not None and isinstance(self._port_arg, str):
             try:
                 self._port.close()

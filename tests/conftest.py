@@ -1,4 +1,9 @@
-"""Shared fixtures: the FMUs are built once per test session and binary."""
+"""Shared fixtures: the FMUs are built once per test session and binary; no test leaves work running."""
+
+import os
+import signal
+import threading
+import time
 
 import pytest
 
@@ -22,3 +27,115 @@ def fmu_builds(tmp_path_factory):
 
     return get
 
+
+# --- nothing left running ---------------------------------------------------------------------------------
+# A thread, child process or pseudo-terminal a test leaves behind keeps working (an emulator at 1 kHz, a reader
+# polling every 20 ms, a worker pool) and slows or disturbs every later test.  Each test is checked after its
+# fixtures are torn down: whatever it started must have ended by then.
+
+#: threads that libraries keep for the life of the process, idle between uses (name prefixes):
+#: dask.distributed's offload executor (``distributed.utils._offload_executor``, started by a Client)
+LIBRARY_THREADS = ("Dask-Offload",)
+#: child processes that the standard library keeps for the life of the process (command-line parts):
+#: multiprocessing's resource tracker (started by the first semaphore of a spawn/forkserver context)
+LIBRARY_CHILDREN = ("multiprocessing.resource_tracker", "multiprocessing.forkserver")
+#: how long a thread or child process that is ending is waited for before it counts as left running [s]
+GRACE_S = 5.0
+
+
+def _proc_stat(pid: int):
+    """(state, ppid) of a process from /proc, or None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read().decode(errors="replace")
+    except OSError:
+        return None
+    fields = stat[stat.rfind(")") + 2:].split()  # the command name in parentheses may contain spaces
+    return fields[0], int(fields[1])
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+    except OSError:
+        return "?"
+
+
+def _running_children() -> set:
+    """Pids of the running (not exited) child processes of this process (Linux /proc; empty elsewhere)."""
+    me = os.getpid()
+    out = set()
+    try:
+        names = os.listdir("/proc")
+    except OSError:
+        return out
+    for name in names:
+        if name.isdigit():
+            st = _proc_stat(int(name))
+            if st is not None and st[1] == me and st[0] not in ("Z", "X"):
+                out.add(int(name))
+    return out
+
+
+def _pty_fds() -> set:
+    """``(fd, target)`` of this process's open pseudo-terminal descriptors (master /dev/ptmx, slaves /dev/pts/N)."""
+    out = set()
+    try:
+        fds = os.listdir("/proc/self/fd")
+    except OSError:
+        return out
+    for fd in fds:
+        try:
+            target = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            continue
+        if target == "/dev/ptmx" or target.startswith("/dev/pts/"):
+            out.add((int(fd), target))
+    return out
+
+
+def _alive_threads() -> set:
+    return {t for t in threading.enumerate() if t.is_alive() and not t.name.startswith(LIBRARY_THREADS)}
+
+
+@pytest.fixture(autouse=True)
+def nothing_left_running():
+    """Fail a test that leaves a thread (daemon or not), a child process or a pseudo-terminal behind.
+
+    Library-owned singletons (``LIBRARY_THREADS``, ``LIBRARY_CHILDREN``) are allowed.  Threads and processes
+    that are ending get ``GRACE_S`` seconds; a child process still running after that is killed (by its pid)
+    so that it cannot disturb the next test.
+    """
+    threads = _alive_threads()
+    children = _running_children()
+    ptys = _pty_fds()
+    yield
+    deadline = time.monotonic() + GRACE_S
+    left_threads = []
+    for t in _alive_threads() - threads:
+        try:
+            t.join(max(0.0, deadline - time.monotonic()))
+        except RuntimeError:  # a thread started outside Python cannot be joined
+            pass
+        if t.is_alive():
+            left_threads.append(t)
+    new_children = _running_children() - children
+    while new_children and time.monotonic() < deadline:
+        time.sleep(0.05)
+        new_children = _running_children() - children
+    left_children = {pid: _cmdline(pid) for pid in new_children}
+    left_children = {pid: cmd for pid, cmd in left_children.items() if not any(s in cmd for s in LIBRARY_CHILDREN)}
+    left_ptys = sorted(_pty_fds() - ptys)
+    if not (left_threads or left_children or left_ptys):
+        return
+    lines = [f"thread {t.name!r} ({'daemon' if t.daemon else 'non-daemon'}) is still running" for t in left_threads]
+    for pid, cmd in sorted(left_children.items()):
+        lines.append(f"child process {pid} ({cmd[:200]}) is still running; killed now")
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    lines += [f"pseudo-terminal fd {fd} -> {target} is still open" for fd, target in left_ptys]
+    pytest.fail("the test left work running after it ended (stop, join and close what it starts, in a finally "
+                "or a fixture that cleans up):\n  " + "\n  ".join(lines), pytrace=False)

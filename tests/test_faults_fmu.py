@@ -254,24 +254,31 @@ def _fix_crc(build, blob: bytearray) -> bytes:
 
 
 def _damaged(rng, good: bytes, foreign: list, n: int):
-    """n blobs that are not a state of this instance: random bytes, cuts, extensions, flips, foreign states."""
-    blobs = list(foreign) + [b"", good[:4], good[:16], good[:-1], good + b"\0", good[:len(good) // 2]]
+    """n distinct blobs that are not a state of this instance: random bytes, cuts, extensions, flips, foreign
+    states."""
+    blobs = list(dict.fromkeys(list(foreign) + [b"", good[:4], good[:16], good[:-1], good + b"\0",
+                                                  good[:len(good) // 2]]))
+    seen = set(blobs) | {good}
+    tries = 0
     while len(blobs) < n:
-        kind = len(blobs) % 5
+        tries += 1
+        kind = tries % 5
         if kind == 0:
             size = int(rng.integers(0, 2 * len(good) + 16))
             head = good[:int(rng.integers(0, 17))]
-            blobs.append(head + bytes(rng.integers(0, 256, size, dtype=np.uint8)))
+            blob = head + bytes(rng.integers(0, 256, size, dtype=np.uint8))
         elif kind == 1:
             cut = int(rng.integers(0, len(good)))
-            blobs.append(good[:cut] if rng.random() < 0.5 else good + bytes(rng.integers(0, 256, cut + 1,
-                                                                                            dtype=np.uint8)))
+            blob = good[:cut] if rng.random() < 0.5 else good + bytes(rng.integers(0, 256, cut + 1, dtype=np.uint8))
         else:
             b = bytearray(good)
             for _ in range(int(rng.integers(1, 4))):
                 i = int(rng.integers(0, len(b)))
                 b[i] ^= 1 << int(rng.integers(0, 8)) if kind != 4 else int(rng.integers(1, 256))
-            blobs.append(bytes(b))
+            blob = bytes(b)
+        if blob not in seen:
+            seen.add(blob)
+            blobs.append(blob)
     return blobs[:n]
 
 
@@ -290,7 +297,7 @@ def test_ten_thousand_damaged_states_are_refused_and_change_nothing(unzipped, tm
                 o.free()
     rng = np.random.default_rng(20261215)
     blobs = _damaged(rng, good, foreign, 10_000)
-    assert len(set(blobs)) > 9_000 and good not in blobs
+    assert len(set(blobs)) == 10_000 and good not in blobs
     refused = 0
     for blob in blobs:
         with pytest.raises(FMICallException, match="status 3"):
@@ -423,3 +430,18 @@ def test_fmpy_loading_the_python_build_a_thousand_times_keeps_the_heap_flat(unzi
     gc.collect()
     grown = libc.mallinfo2().uordblks - before
     assert grown < 1024 * 1024, f"the heap grew by {grown / 1024:.0f} KiB over 1000 load/instantiate/free cycles"
+
+
+@pytest.mark.parametrize("build", BUILDS)
+def test_the_gyrocompass_claims_no_accuracy_before_its_first_estimate(unzipped, tmp_path, build):
+    """Before 4 samples there is no heading: sigma 180 deg (anything), not 0 (perfect), and not aligned."""
+    s = _slave(unzipped, tmp_path, build, "Gyrocompass").start()
+    seen = [s.real("heading_sigma_deg")[0]]
+    for k in range(5):
+        s.set(gyro_x_deg_h=14.0, gyro_y_deg_h=0.1, accel_z_m_s2=-9.78)
+        s.fmu.doStep(0.01 * k, 0.01)
+        seen.append(s.real("heading_sigma_deg")[0])
+        assert s.fmu.getBoolean([s.vr["aligned"]]) == [False]
+    assert seen[:4] == [180.0] * 4  # after initialisation and 3 samples
+    assert 0.0 < seen[4] < 180.0  # the first estimate, from 4 samples
+    s.free()

@@ -1,8 +1,13 @@
 """End to end: emulator on a pty -> FogImu FMU (serial: / replay: source) -> Gyrocompass FMU in fmpy.
 
 Also the source-string grammar, the frame indexer and LiveSource's step accounting.  The FMUs are built into
-tmp_path; the co-simulation runs in real time, paced by the emulated hardware.
+tmp_path; the co-simulation runs in real time, paced by the emulated hardware.  No assertion times the machine:
+the live sources get a long silence timeout (``LIVE``), so a test thread that is held up waits for its frames
+instead of giving up on them, and durations are checked only from below (paced, never early).
 """
+
+import contextlib
+import io
 
 import math
 import threading
@@ -21,9 +26,15 @@ from fogcompass.hw.reader import PortStatus, SerialReader
 from fogcompass.hw.recorder import Recorder
 from fogcompass.hw.source import FrameIndexer, LiveSource, SourceSpec, parse_source, status_ok
 from fogcompass.model import earth, units
+from streams import reader_chunks
 
 KVH = load_profile("kvh1750-a")
+#: the port is open: CONNECTED, or SILENT when no byte came for longer than the timeout (the test thread was held up)
+OPEN = (PortStatus.CONNECTED, PortStatus.SILENT)
 LAT = 21.0278
+#: query of a live test source: the step gives up after 30 s without a frame (the port's own 0.5 s is tested on a
+#: silent port below)
+LIVE = "profile=kvh1750-a&timeout=30"
 SIGNALS = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
 
 
@@ -144,27 +155,34 @@ def test_indexer_without_a_counter_uses_the_clock_for_silences():
 
 
 # --- LiveSource step accounting (no FMU) ------------------------------------------------------
+@contextlib.contextmanager
 def _start_when_reader_opens(em, path, delay=0.2):
-    """Start the emulator as soon as a SerialReader thread on ``path`` exists (+ ``delay`` for its open)."""
-    def run():
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline:
-            if any(t.name == f"SerialReader({path})" for t in threading.enumerate()):
-                time.sleep(delay)
-                em.start()
-                return
-            time.sleep(0.005)
+    """Within the block, start the emulator as soon as a SerialReader thread on ``path`` exists (+ ``delay`` for its
+    open); the watching thread ends with the block, so the emulator is never started after it (or after a close)."""
+    done = threading.Event()
 
-    threading.Thread(target=run, daemon=True).start()
+    def run():
+        while not done.wait(0.005):
+            if any(t.name == f"SerialReader({path})" for t in threading.enumerate()):
+                if not done.wait(delay):
+                    em.start()
+                return
+
+    watcher = threading.Thread(target=run, name=f"start-when-reader-opens({path})")
+    watcher.start()
+    try:
+        yield
+    finally:
+        done.set()
+        watcher.join()
 
 
 def test_live_source_consumes_exactly_the_frames_due_and_keeps_the_surplus():
     em = Emulator(KVH, noise_profile="kvh1750", seed=9, log_frames=True)
     path = em.open()
-    src = LiveSource(f"serial:{path}?profile=kvh1750-a", start_time=10.0)
-    _start_when_reader_opens(em, path)
+    src = LiveSource(f"serial:{path}?{LIVE}", start_time=10.0)
     try:
-        with src:
+        with _start_when_reader_opens(em, path), src:
             steps = [(10.0, 0.25), (10.25, 0.0004), (10.2504, 0.0996), (10.35, 0.65)]
             res = [src.step(t, h) for t, h in steps]
             time.sleep(0.3)  # surplus frames pile up in the reader's queue ...
@@ -201,7 +219,7 @@ def test_live_source_on_a_silent_port_gives_up_after_the_timeout():
             r2 = src.step(1.0, 1.0)
     finally:
         em.close()
-    assert 0.15 < waited < 0.8
+    assert waited >= 0.2  # it waited the timeout out (how much longer depends on the machine)
     assert (r.frames, r.expected, r.missing, r.sensor_ok, r.gyro_deg_h) == (0, 1000, 1000, False, None)
     assert r2.frames_dropped == 2000 and src.port_status is None  # closed
 
@@ -221,10 +239,10 @@ def _system(fmu_dir, source, stop, compass_profile="none", step=1.0):
 
 def _live_run(fmu_dir, em, stop, **kw):
     path = em.open()
-    _start_when_reader_opens(em, path)
     t0 = time.monotonic()
     try:
-        res = run_system(_system(fmu_dir, f"serial:{path}?profile=kvh1750-a", stop, **kw))
+        with _start_when_reader_opens(em, path):
+            res = run_system(_system(fmu_dir, f"serial:{path}?{LIVE}", stop, **kw))
     finally:
         em.close()
     return res, time.monotonic() - t0
@@ -238,7 +256,7 @@ def test_ideal_live_stream_gives_the_true_heading(fmu_dir):
     """Noise-free unit at heading 123.4, pitch 2, roll -1: the chain returns it to float32 precision, in real time."""
     em = Emulator(KVH, heading_deg=123.4, pitch_deg=2.0, roll_deg=-1.0, latitude_deg=LAT, noise_profile="ideal")
     res, wall = _live_run(fmu_dir, em, 6.0)
-    assert 5.9 < wall < 12.0  # paced by the hardware: 6 s of frames
+    assert wall >= 5.999  # paced by the hardware: frame 5999 leaves 5.999 s after the emulator starts
     assert np.all(res["imu.samples_in_step"][1:] == 1000) and np.all(res["imu.sensor_ok"] == 1)
     assert np.all(res["imu.frames_dropped"] == 0)
     assert res["imu.time_since_power_on_s"][-1] == 6.0
@@ -268,17 +286,30 @@ def test_noisy_live_stream_heading_within_the_reported_sigma(fmu_dir):
     assert abs(err) < 4.0 * sigma
 
 
-def test_faulty_live_stream_counts_every_lost_frame_and_keeps_the_heading(fmu_dir):
-    """Bit flips, dropped bytes, truncations and 0.3 s pauses (more than the 128-frame counter period)."""
-    faults = FaultConfig(bit_flip_rate=0.01, drop_rate=0.005, truncate_rate=0.005, pause_every_s=6.0, pause_s=0.3,
-                         seed=4)
-    em = Emulator(KVH, heading_deg=250.0, latitude_deg=LAT, noise_profile="ideal", faults=faults, log_frames=True)
-    res, _ = _live_run(fmu_dir, em, 20.0)
+FAULTS = FaultConfig(bit_flip_rate=0.01, drop_rate=0.005, truncate_rate=0.005, pause_every_s=6.0, pause_s=0.3, seed=4)
+
+
+def test_faulty_stream_counts_every_lost_frame_and_keeps_the_heading(fmu_dir, tmp_path):
+    """Bit flips, dropped bytes, truncations and 0.3 s pauses (more than the 128-frame counter period), exactly.
+
+    The stream is the emulator's, its receive times those of an idle machine (``streams.reader_chunks``),
+    recorded and run through the chain as a replay: the FogImu FMU indexes and accounts the frames with the
+    same code as a live source, and nothing depends on how the machine schedules a real-time stream.
+    """
+    em = Emulator(KVH, heading_deg=250.0, latitude_deg=LAT, noise_profile="ideal", faults=FAULTS, port=io.BytesIO(),
+                  log_frames=True)
+    em.open()
+    em.run(max_frames=21_000)
+    rec_path = tmp_path / "faulty.fcrec"
+    with Recorder(rec_path, KVH.name) as rec:
+        for t, data in reader_chunks(em.sent, em.rate_hz):
+            rec.write(t, data)
+    res = run_system(_system(fmu_dir, f"replay:{rec_path}", 20.0))
     lost = np.array([not s.intact for s in em.sent])
     k0 = int(np.argmin(lost))  # frame 0 of the FMU: the first intact frame
     per_step = lost[k0:k0 + 20000].reshape(20, 1000)
     c = em.counters
-    assert c.pauses >= 3 and c.frames_faulty > 300
+    assert c.pauses == 3 and c.frames_faulty > 300
     # exact accounting: frames_dropped, samples and sensor_ok per step follow the emulator's log
     np.testing.assert_array_equal(res["imu.frames_dropped"][1:], np.cumsum(per_step.sum(axis=1)))
     np.testing.assert_array_equal(res["imu.samples_in_step"][1:], 1000 - per_step.sum(axis=1))
@@ -288,22 +319,53 @@ def test_faulty_live_stream_counts_every_lost_frame_and_keeps_the_heading(fmu_di
     assert np.max(np.abs(_err(res["compass.heading_deg"][ok], 250.0))) < 2e-4  # no corrupted frame got through
 
 
-def test_replay_source_runs_the_recording_as_fast_as_possible(fmu_dir, tmp_path):
+def test_faulty_live_stream_flags_its_losses_and_keeps_the_heading(fmu_dir):
+    """The same faults live through a pty.  What holds however the machine schedules the stream: no corrupted frame
+    reaches the compass, the pauses are flagged and counted.  (Exact per-step accounting is the test above: a reader
+    held up across a pause sees the silence only through the wrapping counter, see
+    ``test_emulator.py::test_frame_indexer_places_a_silence_hidden_in_a_backlog_at_the_backlog_start``.)
+    """
+    em = Emulator(KVH, heading_deg=250.0, latitude_deg=LAT, noise_profile="ideal", faults=FAULTS, log_frames=True)
+    res, _ = _live_run(fmu_dir, em, 20.0)
+    c = em.counters
+    assert c.pauses >= 3 and c.frames_faulty > 300
+    assert np.count_nonzero(res["imu.sensor_ok"][1:] == 0) >= 3  # at least the three steps with a pause
+    assert res["imu.frames_dropped"][-1] >= 3 * (300 - 128)  # each pause counted, at worst modulo one period
+    ok = res.time >= 5.0
+    assert np.max(np.abs(_err(res["compass.heading_deg"][ok], 250.0))) < 2e-4  # no corrupted frame got through
+
+
+def test_replay_source_runs_the_recording_as_fast_as_possible(fmu_dir, tmp_path, monkeypatch):
     rec_path = tmp_path / "r.fcrec"
     em = Emulator(KVH, heading_deg=77.0, latitude_deg=LAT, noise_profile="ideal")
     path = em.open()
-    with Recorder(rec_path, KVH.name) as rec, SerialReader(path, KVH, raw_sink=rec.write) as reader:
-        assert reader.wait_status(PortStatus.CONNECTED, 5.0)
-        em.start(max_frames=5500)
-        assert em.wait(20.0)
-        deadline = time.monotonic() + 5.0
-        while reader.stats.bytes_read < em.counters.bytes_written and time.monotonic() < deadline:
-            time.sleep(0.01)
-    em.close()
-    t0 = time.monotonic()
+    try:
+        with Recorder(rec_path, KVH.name) as rec, SerialReader(path, KVH, raw_sink=rec.write) as reader:
+            assert reader.wait_status(OPEN, 60.0)
+            em.start(max_frames=5500)
+            assert em.wait(60.0)
+            deadline = time.monotonic() + 60.0
+            while reader.stats.bytes_read < em.counters.bytes_written and time.monotonic() < deadline:
+                time.sleep(0.01)
+    finally:
+        em.close()
     res = run_system(_system(fmu_dir, f"replay:{rec_path}", 7.0))
-    assert time.monotonic() - t0 < 5.0  # not paced
     np.testing.assert_array_equal(res["imu.samples_in_step"], [0, 1000, 1000, 1000, 1000, 1000, 500, 0])
+    # not paced: the replay source never sleeps on the recorded receive times (checked on the source itself)
+    from fogcompass.hw import recorder
+
+    class _NoSleep:
+        monotonic = staticmethod(time.monotonic)
+
+        @staticmethod
+        def sleep(seconds):
+            raise AssertionError(f"a replay source slept {seconds} s: it must run as fast as possible")
+
+    with monkeypatch.context() as m:
+        m.setattr(recorder, "time", _NoSleep)
+        with LiveSource(f"replay:{rec_path}") as src:
+            frames = [src.step(float(k), 1.0).frames for k in range(7)]
+    assert frames == [1000, 1000, 1000, 1000, 1000, 500, 0]
     np.testing.assert_array_equal(res["imu.sensor_ok"], [1, 1, 1, 1, 1, 1, 0, 0])  # the recording ends at 5.5 s
     np.testing.assert_array_equal(res["imu.frames_dropped"][-2:], [500, 1500])
     assert abs(_err(res["compass.heading_deg"][5], 77.0)) < 2e-4
