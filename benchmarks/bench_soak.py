@@ -2,16 +2,19 @@
 
 1. The native Platform -> FogImu -> Gyrocompass chain at 100 Hz in the C master
    (``fogcompass.fmu.native.host``), communication step 0.01 s (one sample per step) and 1 s (100
-   samples per step), for 24 simulated hours (``--quick``: 1 h), static imu500, heading 30 deg, the
+   samples per step), for 24 simulated hours (``--quick``: 10 min), static imu500, heading 30 deg, the
    Gyrocompass recomputing every 1 s (``update_interval_s = 1``), each method of ``--methods``.  The
    host prints its resident set size and the loop's wall time at 25 marks; from them:
-   ``rss_growth_mb_per_h`` (least-squares slope of RSS over simulated hours, the first mark left out
-   as warm-up) and ``step_time_ratio_last_vs_first`` (wall time of the last segment over the first).
+   ``rss_growth_mb_per_h`` (least-squares slope of RSS over simulated hours) and
+   ``step_time_ratio_last_vs_first`` (wall time of the last segment over the first), both from the
+   first mark after 300 s on (the okf/swakf early phase -- a gain buffer filling, the Sage window not
+   yet in use -- ends at 2 x 120 s settling; in a short run, from the second half).
 2. The model streams (``GyrocompassStream`` of every method, fed one block of 100 samples per
-   simulated second from ``simulate_static_chunks``) for 7 simulated days (``--quick``: 6 h):
+   simulated second from ``simulate_static_chunks``) for 7 simulated days (``--quick``: 1 h, and not
+   the SWAKF, whose O(W) work per sample makes a week take hours):
    the stream's state in bytes at the start and the end (its arrays: the memory it holds), the
-   stream's own wall time in the last seventh of the run over the first (a day each in the full
-   run), and the final heading error.
+   stream's own wall time per sample in the last seventh of the run over the first (a day each in
+   the full run), and the final heading error.
 
 Goal: rss_growth_mb_per_h < 0.1 and step_time_ratio_last_vs_first < 1.2 everywhere.
 
@@ -45,7 +48,7 @@ def _chain(host, fmu_dir, tmp, method, step, hours):
     marks = np.linspace(0.0, stop, MARKS)[1:]
     label = f"{method}_{step:g}".replace(".", "p")
     script = Path(tmp) / f"soak_{label}.txt"
-    script.write_text(host_script(spec, Path(tmp) / f"u_{label}") + "".join(f"rss {m!r}\n" for m in marks),
+    script.write_text(host_script(spec, Path(tmp) / f"u_{label}") + "".join(f"rss {float(m)!r}\n" for m in marks),
                       encoding="utf-8")
     proc = subprocess.run([str(host), str(script)], capture_output=True, text=True, env={}, timeout=6 * 3600)
     if proc.returncode != 0:
@@ -60,8 +63,13 @@ def _chain(host, fmu_dir, tmp, method, step, hours):
     t = np.array([r[0] for r in rows]) / 3600.0
     rss_mb = np.array([r[1] for r in rows]) / 1024.0
     wall = np.array([r[2] for r in rows])
-    growth = float(np.polyfit(t[1:], rss_mb[1:], 1)[0])
-    seg = np.diff(np.concatenate([[0.0], wall]))
+    # after the warm-up: the okf/swakf early phase (n <= 2 settle_n: a gain buffer filling, the Sage window
+    # not yet used) ends at 240 s; the fit and the first segment start at the first mark after 300 s
+    # (or in the second half of a short run)
+    first = int(np.searchsorted(t, min(300.0 / 3600.0, t[len(t) // 2]), side="left"))
+    first = min(first, len(t) - 3)
+    growth = float(np.polyfit(t[first:], rss_mb[first:], 1)[0])
+    seg = np.diff(wall)[first:]
     ratio = float(seg[-1] / seg[0])
     err = _wrap_deg(result["compass.heading_deg"] - HEADING_DEG) * 60.0
     return {"growth": growth, "ratio": ratio, "error_arcmin": err, "sigma_arcmin": result["compass.heading_sigma_deg"] * 60,
@@ -96,13 +104,14 @@ def _stream(method, days):
             stream.push_block(g[i], a[i], 100)
             if i % 60 == 59:
                 stream.result()  # a heading every simulated minute, as a master would read it
-        per_chunk.append(time.perf_counter() - t0)
+        per_chunk.append((time.perf_counter() - t0) / rec.gyro.shape[0])  # per sample
         if start_bytes is None:
             start_bytes = held()
-    # the stream's own time (not the noise generator's): last seventh of the run over the first (after
-    # the first chunk, which compiles the kernels)
+    # the stream's own time per sample (not the noise generator's): last seventh of the run over the
+    # first (after the first chunk, which compiles the kernels and holds the early phase)
     k = max(1, (len(per_chunk) - 1) // 7)
     ratio = float(np.mean(per_chunk[-k:]) / np.mean(per_chunk[1:1 + k])) if len(per_chunk) > 2 else float("nan")
+    per_chunk = np.array(per_chunk) * chunk
     res = stream.result()
     err = _wrap_deg(math.degrees(res.heading) - HEADING_DEG) * 60.0
     return {"bytes": (start_bytes, held()), "ratio": ratio, "error_arcmin": err,
@@ -134,13 +143,14 @@ def _arrays(obj, seen=None):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="1 h chains and 6 h streams (under a minute)")
+    ap.add_argument("--quick", action="store_true",
+                    help="10 min chains and 1 h streams without the SWAKF stream (about a minute)")
     ap.add_argument("--methods", default="best,okf,swakf",
                     help="Gyrocompass methods to soak, comma separated (default best,okf,swakf)")
     args = ap.parse_args(argv)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    hours = 1.0 if args.quick else 24.0
-    days = 0.25 if args.quick else 7.0
+    hours = 1.0 / 6.0 if args.quick else 24.0
+    days = 1.0 / 24.0 if args.quick else 7.0
     from fogcompass.fmu.build import build_fmus
     from fogcompass.fmu.native.host import compile_host
 
@@ -156,7 +166,8 @@ def main(argv=None):
                       f"{r['rss_mb'][0]:.1f} -> {r['rss_mb'][1]:.1f} MB, growth {r['growth']:+.4f} MB/h, step time "
                       f"last/first segment {r['ratio']:.2f}, final heading error {r['error_arcmin']:+.2f}' "
                       f"(sigma {r['sigma_arcmin']:.2f}')", flush=True)
-    for method in ("raw",) + tuple(methods):
+    # the SWAKF stream costs O(W) per sample (W = 1000 window samples: ~0.2 ms in Python): full run only
+    for method in ("raw",) + tuple(m for m in methods if m != "swakf" or not args.quick):
         r = streams[method] = _stream(method, days)
         print(f"stream {method:5s}, {days:g} simulated days at 100 Hz (1 s blocks): state {r['bytes'][0]} -> "
               f"{r['bytes'][1]} bytes, stream time {r['stream_s']:.1f} s, last/first seventh {r['ratio']:.2f}, "
