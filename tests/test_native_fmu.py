@@ -204,7 +204,7 @@ def test_native_outputs_equal_the_model_at_every_communication_point(nat, mode, 
             stream = GyrocompassStream(cfg, 100.0)
             last = None
             heading = np.zeros(len(t))
-            sigma = np.zeros(len(t))
+            sigma = np.full(len(t), 180.0)  # no estimate yet: sigma 180 deg
             for k in range(1, len(t)):
                 stream.push_block(fmu_gyro[k - 1] * units.DEG_PER_H, fmu_accel[k - 1], counts[k - 1])
                 heading[k], sigma[k] = heading[k - 1], sigma[k - 1]
