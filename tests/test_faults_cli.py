@@ -642,3 +642,27 @@ def test_json_output_is_strict_json_without_nan_or_infinity(ws, capsys, argv):
     assert isinstance(out, dict) and out
     if argv[0] == "allan":
         assert out["rrw_deg_h_sqrt_h"] is None or math.isfinite(out["rrw_deg_h_sqrt_h"])
+
+
+def test_simulate_streams_its_csv_in_bounded_memory(tmp_path):
+    """Peak resident memory of simulate for 30 s and 300 s at 1 kHz: holding the record (424 B per sample)
+    would add ~114 MB for the 270,000 more samples; streamed in chunks it adds one chunk's worth (measured
+    +16 MB)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom fogcompass.cli import main\n"
+            "rc = main(['simulate', '--profile', 'imu500', '--duration', sys.argv[1], '--rate', '1000', "
+            "'--latitude', '21', '--heading', '30', '-o', sys.argv[2]])\n"
+            "print(rc, [l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')][0])\n")
+    peaks = {}
+    for dur in (30, 300):
+        out = tmp_path / f"r{dur}.csv"
+        proc = subprocess.run([sys.executable, "-c", code, str(dur), str(out)], capture_output=True, text=True,
+                              timeout=300)
+        rc, hwm = proc.stdout.split()[-2:]
+        assert rc == "0", proc.stderr
+        with open(out, "rb") as f:
+            assert sum(1 for _ in f) == dur * 1000 + 1
+        peaks[dur] = int(hwm)
+    assert peaks[300] - peaks[30] < 60 * 1024, f"peak RSS {peaks[30] / 1024:.0f} -> {peaks[300] / 1024:.0f} MiB"
