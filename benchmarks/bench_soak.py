@@ -147,10 +147,12 @@ def main(argv=None):
                     help="10 min chains and 1 h streams without the SWAKF stream (about a minute)")
     ap.add_argument("--methods", default="best,okf,swakf",
                     help="Gyrocompass methods to soak, comma separated (default best,okf,swakf)")
+    ap.add_argument("--hours", type=float, help="simulated hours of the chains (default 24; --quick 1/6)")
+    ap.add_argument("--days", type=float, help="simulated days of the streams (default 7; --quick 1/24)")
     args = ap.parse_args(argv)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    hours = 1.0 / 6.0 if args.quick else 24.0
-    days = 1.0 / 24.0 if args.quick else 7.0
+    hours = args.hours or (1.0 / 6.0 if args.quick else 24.0)
+    days = args.days or (1.0 / 24.0 if args.quick else 7.0)
     from fogcompass.fmu.build import build_fmus
     from fogcompass.fmu.native.host import compile_host
 
