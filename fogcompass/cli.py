@@ -100,11 +100,18 @@ def _seed(text: str) -> int:
     return value
 
 
-def _angle(text: str) -> float:
-    value = _finite_float(text)
-    if not -360.0 <= value <= 360.0:
-        raise argparse.ArgumentTypeError(f"{text!r} is outside [-360, 360] deg")
-    return value
+def _degrees_within(limit: float):
+    """An argparse type: a finite angle in [-limit, limit] deg."""
+    def parse(text: str) -> float:
+        value = _finite_float(text)
+        if not -limit <= value <= limit:
+            raise argparse.ArgumentTypeError(f"{text!r} is outside [-{limit:g}, {limit:g}] deg")
+        return value
+    return parse
+
+
+_angle = _degrees_within(360.0)
+_latitude = _degrees_within(90.0)
 
 
 def _same_file(a, b) -> bool:
@@ -136,13 +143,6 @@ def _output_dir(path, option: str) -> Path:
                 raise CliError(f"{option} {path}: {parent} is a file, not a folder")
             break
     return out
-
-
-def _latitude(text: str) -> float:
-    value = _finite_float(text)
-    if not -90.0 <= value <= 90.0:
-        raise argparse.ArgumentTypeError(f"{text!r} is outside [-90, 90] deg")
-    return value
 
 
 # --- simulate -------------------------------------------------------------------------------

@@ -28,6 +28,18 @@ def fmu_builds(tmp_path_factory):
     return get
 
 
+@pytest.fixture(scope="module")
+def nat(fmu_builds):
+    """The folder of the native FMUs."""
+    return fmu_builds("native")
+
+
+@pytest.fixture(scope="module")
+def py(fmu_builds):
+    """The folder of the Python build's FMUs (pythonfmu slaves behind the shim)."""
+    return fmu_builds("shim")
+
+
 # --- nothing left running ---------------------------------------------------------------------------------
 # A thread, child process or pseudo-terminal a test leaves behind keeps working (an emulator at 1 kHz, a reader
 # polling every 20 ms, a worker pool) and slows or disturbs every later test.  Each test is checked after its

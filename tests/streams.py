@@ -4,8 +4,21 @@ A test that feeds real-time frames through a pty measures the machine as much as
 or a garbage-collector pause while the stream runs changes which bytes arrive together and when.  The
 functions here turn an emulator's log (:attr:`fogcompass.hw.emulator.Emulator.sent`, from a run into memory)
 into the read chunks of an idle machine -- or of a reader held up at a chosen moment -- so the indexing and
-accounting built on receive times can be tested exactly.
+accounting built on receive times can be tested exactly.  :func:`wait_until` is the one polling wait of the
+tests that do use a real port.
 """
+
+import time
+
+
+def wait_until(cond, timeout):
+    """Poll ``cond()`` every 10 ms for up to ``timeout`` [s] (a safety net, not a timing target); its last value."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
 
 
 def reader_chunks(sent, rate_hz, t0=1000.0, burst_s=0.005, latency_s=0.001, stall=None):

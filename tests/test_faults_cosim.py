@@ -16,16 +16,6 @@ import pytest
 from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system
 
 
-@pytest.fixture(scope="module")
-def nat(fmu_builds):
-    return fmu_builds("native")
-
-
-@pytest.fixture(scope="module")
-def py(fmu_builds):
-    return fmu_builds("shim")
-
-
 def test_an_input_connected_twice_is_refused_naming_both_sources(nat):
     spec = chain_spec(nat, stop=10.0)
     spec.connections.append(("platform", "pitch_deg", "imu", "roll_deg"))

@@ -33,6 +33,7 @@ from fogcompass.hw.decoder import decode_all
 from fogcompass.hw.profiles import encode_frame, load_profile
 from fogcompass.hw.reader import PortStatus, SerialReader
 from fogcompass.hw.recorder import Recorder, RecordingError, read_recording
+from streams import wait_until
 
 KVH = load_profile("kvh1750-a")
 WAIT_S = 30.0
@@ -48,12 +49,7 @@ def _flip(frame, pos):
 
 
 def _wait_until(cond, timeout=WAIT_S):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
+    return wait_until(cond, timeout)
 
 
 @pytest.fixture

@@ -39,16 +39,6 @@ FORMULAS = ("atan2", "acos")
 ANGLE_OUTPUTS = {"heading_deg", "pitch_deg", "roll_deg", "heading_sigma_deg"}
 
 
-@pytest.fixture(scope="module")
-def nat(fmu_builds):
-    return fmu_builds("native")
-
-
-@pytest.fixture(scope="module")
-def py(fmu_builds):
-    return fmu_builds("shim")
-
-
 # --- one contract ------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_native_fmu_validates_and_declares_the_same_variables_as_the_python_build(nat, py, name):

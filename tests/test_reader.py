@@ -15,21 +15,13 @@ from fogcompass.hw import HardwareError, PortError
 from fogcompass.hw.emulator import Emulator
 from fogcompass.hw.profiles import load_profile
 from fogcompass.hw.reader import PortStatus, SerialReader, receive_clock, split_port_url
+from streams import wait_until
 
 KVH = load_profile("kvh1750-a")
 #: the port is open: CONNECTED, or SILENT when no byte came for longer than the timeout (the test thread was held up)
 OPEN = (PortStatus.CONNECTED, PortStatus.SILENT)
 #: safety net of every wait on a live port [s] (ends as soon as the condition holds)
 WAIT_S = 30.0
-
-
-def _wait_until(cond, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 def test_pty_frames_arrive_and_counts_match_what_was_sent():
@@ -42,7 +34,7 @@ def test_pty_frames_arrive_and_counts_match_what_was_sent():
             em.start(max_frames=1500)
             frames = reader.wait_frames(1500, timeout=WAIT_S)
             assert em.wait(WAIT_S)
-            assert _wait_until(lambda: reader.stats.bytes_read >= em.counters.bytes_written, WAIT_S)
+            assert wait_until(lambda: reader.stats.bytes_read >= em.counters.bytes_written, WAIT_S)
             st = reader.stats
     assert len(frames) == 1500 == em.counters.frames_generated
     assert [f.raw for _, f in frames] == [s.frame for s in em.sent]
@@ -95,7 +87,7 @@ def test_overrun_is_counted_when_the_queue_is_tiny():
             assert reader.wait_status(OPEN, WAIT_S)
             em.start(max_frames=500)
             assert em.wait(WAIT_S)
-            assert _wait_until(lambda: reader.stats.frames == 500, WAIT_S)
+            assert wait_until(lambda: reader.stats.frames == 500, WAIT_S)
             st = reader.stats
             frames = reader.frames()
     assert (st.frames, st.queued, st.overruns) == (500, 10, 490)
