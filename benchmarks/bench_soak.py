@@ -6,9 +6,11 @@
    Gyrocompass recomputing every 1 s (``update_interval_s = 1``), each method of ``--methods``.  The
    host prints its resident set size and the loop's wall time at 25 marks; from them:
    ``rss_growth_mb_per_h`` (least-squares slope of RSS over simulated hours) and
-   ``step_time_ratio_last_vs_first`` (wall time of the last segment over the first), both from the
-   first mark after 300 s on (the okf/swakf early phase -- a gain buffer filling, the Sage window not
-   yet in use -- ends at 2 x 120 s settling; in a short run, from the second half).
+   ``step_time_ratio_last_vs_first`` (mean wall time of the last quarter of the segments over the
+   first quarter), both from the first mark after 300 s on (the okf/swakf early phase -- a gain
+   buffer filling, the Sage window not yet in use -- ends at 2 x 120 s settling; in a short run,
+   from the second half).  Run it on a quiet machine: the segments of the fast methods take a
+   fraction of a second, and another job's load shows in the ratio.
 2. The model streams (``GyrocompassStream`` of every method, fed one block of 100 samples per
    simulated second from ``simulate_static_chunks``) for 7 simulated days (``--quick``: 1 h, and not
    the SWAKF, whose O(W) work per sample makes a week take hours):
@@ -70,7 +72,8 @@ def _chain(host, fmu_dir, tmp, method, step, hours):
     first = min(first, len(t) - 3)
     growth = float(np.polyfit(t[first:], rss_mb[first:], 1)[0])
     seg = np.diff(wall)[first:]
-    ratio = float(seg[-1] / seg[0])
+    q = max(1, len(seg) // 4)  # the last quarter of the segments over the first (one segment is noisy)
+    ratio = float(np.mean(seg[-q:]) / np.mean(seg[:q]))
     err = _wrap_deg(result["compass.heading_deg"] - HEADING_DEG) * 60.0
     return {"growth": growth, "ratio": ratio, "error_arcmin": err, "sigma_arcmin": result["compass.heading_sigma_deg"] * 60,
             "rss_mb": (float(rss_mb[0]), float(rss_mb[-1])), "wall_s": float(wall[-1]), "hours": hours}
