@@ -5,6 +5,10 @@
 #include <stdio.h>
 #include <string.h>
 
+/* below this a GLS weight-sum term is flushed to zero: the sums of fast Gauss-Markov states decay into
+   subnormal floats, which are ~100x slower to compute with */
+#define FC_GC_FLUSH 1e-290
+
 #define FC_PI 3.14159265358979323846
 #define DIFFUSE_PRIOR_RATIO 1.0e6
 #define MIN_MEASUREMENT_VARIANCE 1.0e-30
@@ -595,8 +599,11 @@ void fc_gc_push_block(const fc_gc_config *c, fc_gc_stream *s, const double z[3],
                 s->y[i] *= c->gls_a[i];
                 tot += s->y[i];
             }
-            for (i = 0; i < d; ++i)
+            for (i = 0; i < d; ++i) {
                 s->y[i] += kk[i] * (1.0 - tot);
+                if (fabs(s->y[i]) < FC_GC_FLUSH) /* as alignment_stream._FLUSH: no subnormals (slow) */
+                    s->y[i] = 0.0;
+            }
             tot = 0.0;
             for (i = 0; i < d; ++i) {
                 g[i] = c->gls_a[i] * s->kprev[i];
