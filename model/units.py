@@ -11,6 +11,7 @@ Examples
 """
 
 import math
+from typing import NamedTuple
 
 #: one degree in radians
 DEG = math.pi / 180.0
@@ -47,3 +48,61 @@ MILLI_G = 1e-3 * STANDARD_GRAVITY
 PPM = 1e-6
 #: 1 mrad in rad
 MRAD = 1e-3
+
+
+class Unit(NamedTuple):
+    """One unit of the edges (CLI, CSV columns, FMU variables, frame profiles).
+
+    quantity : what it measures (the FMI ``quantity`` of an FMU variable in this unit)
+    factor : SI value = value x factor
+    base : SI base-unit exponents {kg, m, s, A, K, mol, cd, rad} for an FMI ``BaseUnit``;
+        None where the unit has no plain SI base form written (noise densities, degC)
+    """
+
+    quantity: str
+    factor: float
+    base: dict | None
+
+
+#: every unit fogcompass reads or writes at an edge, by its symbol; the one table the FMU model
+#: descriptions, the frame profiles and the CSV column suffixes are derived from
+UNITS = {
+    "rad": Unit("Angle", 1.0, {"rad": 1}),
+    "mrad": Unit("Angle", MRAD, {"rad": 1}),
+    "urad": Unit("Angle", 1e-6, {"rad": 1}),
+    "deg": Unit("Angle", DEG, {"rad": 1}),
+    "arcsec": Unit("Angle", ARCSEC, {"rad": 1}),
+    "rad/s": Unit("AngularVelocity", 1.0, {"rad": 1, "s": -1}),
+    "mrad/s": Unit("AngularVelocity", MRAD, {"rad": 1, "s": -1}),
+    "deg/s": Unit("AngularVelocity", DEG_PER_S, {"rad": 1, "s": -1}),
+    "deg/h": Unit("AngularVelocity", DEG_PER_H, {"rad": 1, "s": -1}),
+    "m/s2": Unit("Acceleration", 1.0, {"m": 1, "s": -2}),
+    "g": Unit("Acceleration", STANDARD_GRAVITY, {"m": 1, "s": -2}),
+    "mg": Unit("Acceleration", MILLI_G, {"m": 1, "s": -2}),
+    "ug": Unit("Acceleration", MICRO_G, {"m": 1, "s": -2}),
+    "m/s": Unit("Velocity", 1.0, {"m": 1, "s": -1}),
+    "mm/s": Unit("Velocity", 1e-3, {"m": 1, "s": -1}),
+    "m": Unit("Length", 1.0, {"m": 1}),
+    "s": Unit("Time", 1.0, {"s": 1}),
+    "ms": Unit("Time", 1e-3, {"s": 1}),
+    "us": Unit("Time", 1e-6, {"s": 1}),
+    "Hz": Unit("Frequency", 1.0, {"s": -1}),
+    "degC": Unit("Temperature", 1.0, None),
+    "deg/sqrt(h)": Unit("AngleRandomWalk", DEG_PER_SQRT_H, None),
+    "deg/h/sqrt(h)": Unit("RateRandomWalk", DEG_PER_H_PER_SQRT_H, None),
+    "1": Unit("Dimensionless", 1.0, None),
+}
+
+
+def factor(unit: str) -> float:
+    """SI value = value x ``factor(unit)``.
+
+    Raises
+    ------
+    ValueError
+        Naming the unit and the known ones.
+    """
+    try:
+        return UNITS[unit].factor
+    except KeyError:
+        raise ValueError(f"unknown unit {unit!r}; expected one of {', '.join(UNITS)}") from None
