@@ -49,6 +49,12 @@ Examples
 >>> r = read_recording("run.fcrec")                          # doctest: +SKIP
 >>> for t, frame in replay_frames("run.fcrec"):              # doctest: +SKIP
 ...     ...
+>>> record_port("/dev/ttyUSB0", "kvh1750-a", "run.fcrec", duration_s=60.0)   # doctest: +SKIP
+>>> replay_record("run.fcrec", "run.csv")                    # doctest: +SKIP
+
+:func:`record_port` and :func:`replay_record` are what ``fogcompass record`` and
+``fogcompass replay`` do: record a serial port into a recording file, and decode a
+recording into an IMU data file.
 """
 
 from __future__ import annotations
@@ -64,7 +70,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from fogcompass.hw.decoder import Decoder
-from fogcompass.hw.reader import HardwareError, as_profile
+from fogcompass.hw.reader import HardwareError, PortStatus, SerialReader, as_profile
 
 __all__ = [
     "MAGIC",
@@ -77,6 +83,11 @@ __all__ = [
     "read_recording",
     "FrameReplay",
     "replay_frames",
+    "RecordProgress",
+    "RecordResult",
+    "record_port",
+    "ReplayResult",
+    "replay_record",
 ]
 
 MAGIC = b"\x89FCR\r\n\x1a\n"
@@ -540,3 +551,276 @@ class FrameReplay:
 def replay_frames(path, profile=None, realtime: bool = False) -> FrameReplay:
     """Frames of a recording as ``(receive_time, Frame)``; see :class:`FrameReplay`."""
     return FrameReplay(path, profile=profile, realtime=realtime)
+
+
+# --- recording a port, replaying a recording ---------------------------------------------------------------
+#: how long :func:`record_port` waits for the port to open [s]
+OPEN_TIMEOUT_S = 10.0
+#: longest time between two progress reports of :func:`record_port` [s]
+PROGRESS_INTERVAL_S = 0.5
+#: rows :func:`replay_record` collects before it writes them (its memory does not grow with the recording)
+_REPLAY_BLOCK_ROWS = 65536
+
+
+class RecordProgress(NamedTuple):
+    """What :func:`record_port` reports every ``PROGRESS_INTERVAL_S``.
+
+    elapsed_s : time since the port opened [s]
+    frames : frames decoded so far
+    frames_per_s : decode rate since the previous report [frames/s]
+    stats : the reader's counters (:class:`fogcompass.hw.reader.ReaderStats`)
+    """
+
+    elapsed_s: float
+    frames: int
+    frames_per_s: float
+    stats: object
+
+
+@dataclass(frozen=True)
+class RecordResult:
+    """Outcome of :func:`record_port`.
+
+    Attributes
+    ----------
+    path : Path
+        The recording file.
+    recording : Recording
+        It, read back after closing.
+    stats : ReaderStats
+        The reader's final counters (frames decoded on the way, checksum failures, reconnects, ...).
+    elapsed_s : float
+        Time from the port opening to the end of the recording [s].
+    port_lost : bool
+        The port was seen disconnected (or re-opened) during the recording: the file holds every byte
+        received, but the stream has a gap.
+    """
+
+    path: Path
+    recording: Recording
+    stats: object
+    elapsed_s: float
+    port_lost: bool
+
+
+def record_port(port, profile, path, *, mode: str = "x", duration_s=None, baud=None, timeout_s=None,
+                metadata=None, stop=None, progress=None) -> RecordResult:
+    """Record every byte read from a serial port, with its receive time, into a recording file.
+
+    The port is opened first; the file is created only once it answers (a port that fails touches no
+    file).  Recording ends after ``duration_s``, when ``stop`` is set, or on an exception (Ctrl-C):
+    what was recorded is kept (see ``mode``) and the exception raised.
+
+    Parameters
+    ----------
+    port : str
+        A device path, a pty, or a pyserial URL (``socket://host:port``).
+    profile : FrameProfile or str
+        The frame profile of the stream (a built-in name or a TOML file), to decode it on the way.
+    path : str or Path
+        The recording file.
+    mode : {"x", "w", "a"}
+        ``"x"``: a new file (an error if ``path`` exists); ``"w"``: replace ``path`` when the recording
+        ends (written beside it until then; a failure leaves the old file as it was); ``"a"``: append a
+        segment to an existing recording of the same profile.  See :class:`Recorder`.
+    duration_s : float, optional
+        Record length [s] (default: until ``stop`` is set).
+    baud : int, optional
+        Baud rate (default: the profile's).
+    timeout_s : float, optional
+        Silence after which the port counts as silent [s] (default: the profile's).
+    metadata : dict, optional
+        Extra header fields (generator, ...) beside ``port``, ``profile``, ``baud`` and ``data_rate_hz``.
+    stop : threading.Event, optional
+        Ends the recording when set (a signal handler sets it, say).
+    progress : callable(RecordProgress), optional
+        Called every ``PROGRESS_INTERVAL_S`` while recording.
+
+    Returns
+    -------
+    RecordResult
+
+    Raises
+    ------
+    RecordingError
+        ``path`` exists in mode ``"x"`` or is missing in mode ``"a"``; the file cannot be written; the port
+        does not open within ``OPEN_TIMEOUT_S``; writing stopped on the way.  Nothing is replaced then, and
+        the message says where the bytes recorded so far are.
+    HardwareError, ValueError
+        The port or its settings are unusable (before any file is touched).
+    """
+    profile = as_profile(profile)
+    out = Path(path)
+    if mode not in ("x", "w", "a"):
+        raise ValueError(f"mode must be 'x', 'w' or 'a', got {mode!r}")
+    if mode == "x" and out.exists():
+        raise RecordingError(f"{out}: exists; choose another file, or --overwrite it (the old file stays until the "
+                             f"new recording is complete) or --append to it")
+    if mode == "a" and not out.exists():
+        raise RecordingError(f"{out}: --append needs an existing recording; there is none")
+    stop = stop if stop is not None else threading.Event()
+    sink = []  # the recorder, created once the port is open (a port that fails touches no file)
+    reader = SerialReader(port, profile, baud=baud, timeout=timeout_s,
+                          raw_sink=lambda t, data: sink[0].write(t, data))
+    try:
+        rec = Recorder(out, profile.name, mode=mode, metadata={
+            "port": port, "profile": profile.name, "baud": baud or profile.baud,
+            "data_rate_hz": profile.data_rate_hz, **(metadata or {})})
+    except RecordingError:
+        reader.close()
+        raise
+    sink.append(rec)
+    frames = 0
+    reader.start()
+    if not reader.wait_status((PortStatus.CONNECTED, PortStatus.DISCONNECTED), OPEN_TIMEOUT_S) or \
+            reader.status is PortStatus.DISCONNECTED:
+        why = reader.stats.last_error or f"{port}: no answer within {OPEN_TIMEOUT_S:g} s"
+        reader.close()
+        rec.discard()
+        raise RecordingError(why + (f"; {out} left as it was" if mode != "x" else ""))
+    t0 = time.monotonic()
+    last_t, last_frames = t0, 0
+    lost = False  # the port was seen disconnected at some time
+    end = None if duration_s is None else t0 + duration_s
+    try:
+        while not stop.is_set():
+            now = time.monotonic()
+            if end is not None and now >= end:
+                break
+            wait = PROGRESS_INTERVAL_S if end is None else max(0.0, min(PROGRESS_INTERVAL_S, end - now))
+            stop.wait(wait)
+            frames += len(reader.frames())
+            now = time.monotonic()
+            st = reader.stats
+            lost = lost or st.status is PortStatus.DISCONNECTED
+            if st.last_error.startswith("raw sink failed"):
+                raise RecordingError(f"{out}: recording stopped: {st.last_error}")
+            rate = (frames - last_frames) / max(now - last_t, 1e-9)
+            last_t, last_frames = now, frames
+            if progress is not None:
+                progress(RecordProgress(now - t0, frames, rate, st))
+    except BaseException as exc:
+        reader.close()
+        kept = rec.abandon()
+        if isinstance(exc, RecordingError):
+            note = f"; what was recorded is in {kept}" if kept else ""
+            raise RecordingError(f"{exc}{note}" + (f"; {out} left as it was" if mode == "w" else "")) from None
+        raise
+    lost = lost or reader.stats.status is PortStatus.DISCONNECTED
+    reader.close()
+    rec.close()
+    st = reader.stats
+    elapsed = time.monotonic() - t0
+    return RecordResult(out, read_recording(out), st, elapsed, bool(lost or st.reconnects))
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Outcome of :func:`replay_record`.
+
+    Attributes
+    ----------
+    path : Path
+        The CSV file written.
+    frames : int
+        Rows written (one per decoded frame).
+    profile : FrameProfile
+        The profile the recording was decoded with.
+    rate_hz : float
+        The nominal data rate the rows are timed by [Hz].
+    recording : Recording
+        The recording replayed.
+    stats : DecoderStats
+        The decoder's counters (checksum failures, bytes skipped, sequence gaps, ...).
+    frames_lost : int
+        Frames missing by the sequence counter and the receive clock (they keep their time slot).
+    bad_status : int
+        Frames whose status word says their data are not valid.
+    """
+
+    path: Path
+    frames: int
+    profile: object
+    rate_hz: float
+    recording: Recording
+    stats: object
+    frames_lost: int
+    bad_status: int
+
+
+def replay_record(path, output, *, profile=None, rate_hz=None, allow_partial: bool = False) -> ReplayResult:
+    """Decode a recording into an IMU data file (CSV), in memory bounded whatever its length.
+
+    The columns are :data:`fogcompass.model.signals.IMU_COLUMNS` and ``receive_time_s``: delta angles and
+    velocities become rates by the nominal data rate; ``time_s`` is the frame index (lost frames keep their
+    slot) over the nominal rate; ``receive_time_s`` counts from the recording start [s].  The file appears
+    whole when every frame is written (:class:`fogcompass.datafile.CsvWriter`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The recording (:func:`record_port`, :class:`Recorder`).
+    output : str or Path
+        The CSV file to write.
+    profile : FrameProfile or str, optional
+        Decode with this frame profile (default: the one named in the recording).
+    rate_hz : float, optional
+        Nominal data rate [Hz] (default: the profile's).
+    allow_partial : bool
+        Replay a recording with corrupt or cut-off bytes (skipped, and reported in the result's
+        ``recording``) instead of refusing it.
+
+    Returns
+    -------
+    ReplayResult
+
+    Raises
+    ------
+    RecordingError
+        The recording cannot be read, is partial (without ``allow_partial``), or no frame decodes with
+        the profile; no output is written then.
+    """
+    from fogcompass.datafile import CsvWriter
+    from fogcompass.hw.source import FrameIndexer, frame_rates, status_ok
+    from fogcompass.model.signals import IMU_COLUMNS
+    from fogcompass.model.units import DEG_PER_H
+
+    replay = FrameReplay(path, profile=profile)
+    rec = replay.recording
+    if rec.partial and not allow_partial:
+        raise RecordingError(f"{path}: partial recording: {rec.describe_loss()}; its {rec.records} valid records "
+                             f"({rec.data_bytes} bytes) replay with --allow-partial")
+    profile = replay.profile
+    rate = float(rate_hz or profile.data_rate_hz)
+    dt = 1.0 / rate
+    modulo = profile.sequence.modulo if profile.sequence is not None else None
+    indexer = FrameIndexer(rate, modulo, profile.timeout_s)
+    t_start = rec.start_time
+    rows = []  # rows not yet written: the CSV is written in blocks
+    written = 0
+    invalid = 0
+
+    def take(items, out):
+        nonlocal invalid, written
+        for idx, t, frame in items:
+            g, a = frame_rates(frame, dt)
+            invalid += not status_ok(profile, frame.status)
+            rows.append((idx * dt, g[0] / DEG_PER_H, g[1] / DEG_PER_H, g[2] / DEG_PER_H, a[0], a[1], a[2],
+                         t - t_start))
+        if len(rows) >= _REPLAY_BLOCK_ROWS:
+            out.write(rows)
+            written += len(rows)
+            rows.clear()
+
+    with CsvWriter(output, IMU_COLUMNS + ("receive_time_s",)) as out:  # published only when every frame is written
+        for t, frames in replay.iter_chunks():
+            take(indexer.push(t, frames), out)
+        take(indexer.flush(), out)
+        if rows:
+            out.write(rows)
+            written += len(rows)
+        if not written:
+            st = replay.stats
+            raise RecordingError(f"{path}: no frame decoded with profile {profile.name} ({rec.data_bytes} bytes, "
+                                 f"{st.checksum_failures} checksum failures, {st.ascii_errors} ascii errors)")
+    return ReplayResult(Path(output), written, profile, rate, rec, replay.stats, indexer.frames_lost, invalid)

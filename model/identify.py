@@ -67,6 +67,8 @@ __all__ = [
     "ma1_theta_from_r1",
     "ar_inf_coefficients",
     "identify_series",
+    "WhiteLevel",
+    "identify_white",
 ]
 
 #: two-sided 95 % normal quantile of the paper's Fig. 1 band, +-BAND_Z/sqrt(N)
@@ -780,3 +782,52 @@ def identify_series(x, nlags: int = 40, order: int = 5) -> IdentifyResult:
         suggested_model=suggestion.model,
         suggestion=suggestion,
     )
+
+
+@dataclass(frozen=True)
+class WhiteLevel:
+    """The white-noise level of a series, as :func:`identify_white` reads it.
+
+    arw : angle random walk N [unit of the series x sqrt(s)] (rad/sqrt(s) for a rate in rad/s), 0 for a
+        constant series
+    ma1_theta : MA(1) coefficient theta (eq. 3, the paper's sign convention), dimensionless, 0 for a
+        constant series
+    """
+
+    arw: float
+    ma1_theta: float
+
+
+def identify_white(x, sample_rate_hz: float) -> WhiteLevel:
+    """White-noise level and MA(1) theta of a series from its variance and lag-1 autocorrelation.
+
+    The series is read as MA(1), ``y_k = mu + e_k + theta e_{k-1}`` (eq. 1): theta from ACF(1) by
+    :func:`ma1_theta_from_r1` (ACF(1) clipped to +-0.49, so every series gives an invertible theta), the
+    innovation deviation ``sigma_e = sqrt(var / (1 + theta^2))``, and the ARW of the white noise with the
+    MA(1) spectrum's level at zero frequency, ``N = sigma_e (1 + theta) / sqrt(sample_rate_hz)``.  This is how ``fogcompass filter`` identifies the
+    filter noise levels from the first ``--start`` seconds of a column.
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (n,), n >= 2, a rate (e.g. rad/s)
+        The series (used as given: finite values expected).
+    sample_rate_hz : float
+        Its sample rate [Hz], > 0.
+
+    Returns
+    -------
+    WhiteLevel
+        ``arw`` in [unit of x * sqrt(s)], ``ma1_theta`` dimensionless; both 0 for a constant series.
+
+    References
+    ----------
+    The paper's eqs. 1 and 3; IEEE Std 952-1997, annex C (ARW as the level of the white rate noise).
+    """
+    d = x - x.mean()
+    var = float(np.dot(d, d) / d.size)
+    if var <= 0:
+        return WhiteLevel(0.0, 0.0)
+    r1 = float(np.dot(d[1:], d[:-1]) / d.size / var)
+    theta = ma1_theta_from_r1(max(-0.49, min(0.49, r1)))
+    sigma_e = math.sqrt(var / (1.0 + theta * theta))
+    return WhiteLevel(sigma_e * (1.0 + theta) / math.sqrt(sample_rate_hz), theta)

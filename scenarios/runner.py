@@ -45,31 +45,8 @@ def load_paper_results() -> dict:
     return json.loads((_HERE / "paper_results.json").read_text(encoding="utf-8"))
 
 
-class Progress:
-    """A one-line progress bar on stderr (plain lines when stderr is not a terminal)."""
-
-    def __init__(self, label: str, total: int, stream=None):
-        self.label, self.total = label, max(1, int(total))
-        self.stream = stream or sys.stderr
-        self.done = 0
-        self._last = 0.0
-        self._tty = getattr(self.stream, "isatty", lambda: False)()
-        self._t0 = time.monotonic()
-
-    def update(self, n: int = 1) -> None:
-        self.done += n
-        now = time.monotonic()
-        if self.done < self.total and now - self._last < (0.2 if self._tty else 5.0):
-            return
-        self._last = now
-        frac = self.done / self.total
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        text = f"{self.label} [{bar}] {self.done}/{self.total} {now - self._t0:5.1f} s"
-        if self._tty:
-            self.stream.write("\r" + text + ("\n" if self.done >= self.total else ""))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
+# the progress bar of Context.map (the scenarios take it from here too) is the console's one
+from fogcompass.console import Progress  # noqa: E402
 
 
 @dataclass

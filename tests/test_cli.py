@@ -16,7 +16,7 @@ from fogcompass.model import earth, units
 @pytest.fixture(scope="module")
 def sim_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("sim") / "rec.csv"
-    rc = main(["simulate", "--profile", "imu500", "--duration", "600", "--rate", "100", "--latitude", "21.0278",
+    rc = main(["simulate", "--noise-profile", "imu500", "--duration", "600", "--rate", "100", "--latitude", "21.0278",
                "--heading", "30", "--pitch", "1.5", "--roll", "-0.5", "--seed", "3", "-o", str(path)])
     assert rc == 0
     return path
@@ -38,7 +38,7 @@ def test_simulate_writes_columns_and_sidecar(sim_file):
 
 def test_simulate_ideal_is_exact_and_seeded(tmp_path):
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
-    args = ["simulate", "--profile", "ideal", "--duration", "2", "--rate", "10", "--latitude", "45", "--heading", "0"]
+    args = ["simulate", "--noise-profile", "ideal", "--duration", "2", "--rate", "10", "--latitude", "45", "--heading", "0"]
     assert main(args + ["-o", str(a)]) == 0
     assert main(args + ["-o", str(b)]) == 0
     assert a.read_bytes() == b.read_bytes()
@@ -108,11 +108,11 @@ def test_missing_file_and_unitless_column(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,pattern", [
-    (["simulate", "--profile", "imu500", "--duration", "10", "--rate", "-1", "--latitude", "0", "--heading", "0",
+    (["simulate", "--noise-profile", "imu500", "--duration", "10", "--rate", "-1", "--latitude", "0", "--heading", "0",
       "-o", "x.csv"], r"argument --rate: '-1' must be > 0"),
-    (["simulate", "--profile", "nope", "--duration", "10", "--rate", "1", "--latitude", "0", "--heading", "0",
+    (["simulate", "--noise-profile", "nope", "--duration", "10", "--rate", "1", "--latitude", "0", "--heading", "0",
       "-o", "x.csv"], r"profile must be one of"),
-    (["simulate", "--profile", "imu500", "--duration", "10", "--rate", "1", "--latitude", "95", "--heading", "0",
+    (["simulate", "--noise-profile", "imu500", "--duration", "10", "--rate", "1", "--latitude", "95", "--heading", "0",
       "-o", "x.csv"], r"outside \[-90, 90\]"),
     (["allan", "f.csv"], r"the following arguments are required: --column"),
     (["bogus"], r"invalid choice"),
@@ -169,7 +169,7 @@ def test_align_refuses_polar_latitude_and_too_long_duration(sim_file, capsys):
 
 
 def test_evaluate_json(capsys):
-    assert main(["evaluate", "--profile", "imu500-white", "--headings", "10", "200", "--runs", "2",
+    assert main(["evaluate", "--noise-profile", "imu500-white", "--headings", "10", "200", "--runs", "2",
                  "--durations", "30", "60", "--rate", "10", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert [m["method"] for m in out["methods"]] == ["raw", "okf", "swakf", "best"]

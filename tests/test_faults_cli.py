@@ -44,7 +44,7 @@ def _frames(n):
 def sources(tmp_path_factory):
     """Bytes of every file of the scratch folder, made once: a 300 s record at 10 Hz and a 20-record recording."""
     d = tmp_path_factory.mktemp("faults_src")
-    assert main(["simulate", "--profile", "imu500", "--duration", "300", "--rate", "10", "--latitude", "21",
+    assert main(["simulate", "--noise-profile", "imu500", "--duration", "300", "--rate", "10", "--latitude", "21",
                  "--heading", "30", "--seed", "7", "-o", str(d / "rec.csv")]) == 0
     frames = _frames(200)
     with Recorder(d / "good.fcrec", KVH.name, start_time=1000.0) as rec:
@@ -124,10 +124,10 @@ def _check_one_line_error(err, command, pattern):
 
 
 # --- the error matrix ---------------------------------------------------------------------------------------
-SIM = ["simulate", "--profile", "imu500", "--latitude", "21", "--heading", "0"]
-EVAL = ["evaluate", "--profile", "imu500-white", "--headings", "0", "--runs", "1", "--methods", "raw"]
-EMU = ["emulate", "--profile", "kvh1750-a", "--pty", "--duration", "0.1"]
-REC = ["record", "--profile", "kvh1750-a", "--duration", "0.2"]
+SIM = ["simulate", "--noise-profile", "imu500", "--latitude", "21", "--heading", "0"]
+EVAL = ["evaluate", "--noise-profile", "imu500-white", "--headings", "0", "--runs", "1", "--methods", "raw"]
+EMU = ["emulate", "--frame-profile", "kvh1750-a", "--pty", "--duration", "0.1"]
+REC = ["record", "--frame-profile", "kvh1750-a", "--duration", "0.2"]
 NOPE = "/dev/ttyNOPE"
 
 #: (id, argv, regex on the error line, files written over the scratch folder's before the run)
@@ -147,12 +147,12 @@ CASES = [
      r"argument --duration: '0' must be > 0", {}),
     ("sim-rate-tiny", SIM + ["--duration", "10", "--rate", "1e-300", "-o", "out.csv"],
      r"must give at least one sample, got 10\.0 s at 1e-300 Hz", {}),
-    ("sim-heading-huge", ["simulate", "--profile", "imu500", "--latitude", "21", "--heading", "1e300",
+    ("sim-heading-huge", ["simulate", "--noise-profile", "imu500", "--latitude", "21", "--heading", "1e300",
                           "--duration", "10", "--rate", "10", "-o", "out.csv"],
      r"argument --heading: '1e300' is outside \[-360, 360\] deg", {}),
     ("sim-seed-2**64", SIM + ["--duration", "10", "--rate", "10", "--seed", str(2**64), "-o", "out.csv"],
      r"argument --seed: '18446744073709551616' is not a seed in 0 \.\. 2\*\*64-1", {}),
-    ("sim-profile", ["simulate", "--profile", "nope", "--latitude", "21", "--heading", "0", "--duration", "10",
+    ("sim-profile", ["simulate", "--noise-profile", "nope", "--latitude", "21", "--heading", "0", "--duration", "10",
                      "--rate", "10", "-o", "out.csv"], r"profile must be one of .*got 'nope'", {}),
     ("sim-output-is-sidecar", SIM + ["--duration", "10", "--rate", "10", "-o", "in.json"],
      r"in\.json: the output would be overwritten by its own JSON sidecar", {}),
@@ -233,7 +233,7 @@ CASES = [
     ("align-polar", ["align", "in.csv", "--latitude", "85"], r"outside the usable range", {}),
     ("align-no-accel", ["align", "gyro_only.csv", "--latitude", "21"],
      r"gyro_only\.csv: missing column\(s\) gyro_y_deg_h, gyro_z_deg_h, accel_x_m_s2", {}),
-    ("align-profile", ["align", "in.csv", "--latitude", "21", "--profile", "nope"], r"profile must be one of", {}),
+    ("align-profile", ["align", "in.csv", "--latitude", "21", "--noise-profile", "nope"], r"profile must be one of", {}),
     ("sidecar-list", ["align", "in.csv", "--latitude", "21"],
      r"in\.json: the sidecar must be a JSON object, got a JSON array", {"in.json": b"[1, 2]\n"}),
     ("sidecar-string", ["align", "in.csv", "--latitude", "21"],
@@ -283,7 +283,7 @@ CASES = [
     ("evaluate-rate-nan", EVAL + ["--rate", "nan"], r"argument --rate: 'nan' is not a finite number", {}),
     ("evaluate-latitude", EVAL + ["--latitude", "89", "--rate", "10", "--durations", "10"],
      r"latitude_deg = 89 is outside the usable range", {}),
-    ("evaluate-profile", ["evaluate", "--profile", "nope", "--runs", "1"], r"profile must be one of", {}),
+    ("evaluate-profile", ["evaluate", "--noise-profile", "nope", "--runs", "1"], r"profile must be one of", {}),
     # emulate: the rate bound and the ports
     ("emulate-rate-1e9", EMU + ["--rate", "1e9"], r"argument --rate: '1e9' is above the emulator's 100000 Hz limit",
      {}),
@@ -294,11 +294,11 @@ CASES = [
     ("emulate-rate-inf", EMU + ["--rate", "inf"], r"argument --rate: 'inf' is not a finite number", {}),
     ("emulate-heading", EMU + ["--heading", "1e300"], r"argument --heading: '1e300' is outside \[-360, 360\]", {}),
     ("emulate-noise-profile", EMU + ["--noise-profile", "nope"], r"profile must be one of .*got 'nope'", {}),
-    ("emulate-frame-profile", ["emulate", "--profile", "nope", "--pty", "--duration", "0.1"],
+    ("emulate-frame-profile", ["emulate", "--frame-profile", "nope", "--pty", "--duration", "0.1"],
      r"profile 'nope' is neither a built-in profile", {}),
-    ("emulate-profile-garbage", ["emulate", "--profile", "garbage.toml", "--pty", "--duration", "0.1"],
+    ("emulate-profile-garbage", ["emulate", "--frame-profile", "garbage.toml", "--pty", "--duration", "0.1"],
      r"garbage\.toml: cannot read the profile file", {}),
-    ("emulate-missing-port", ["emulate", "--profile", "kvh1750-a", "--port", NOPE, "--duration", "0.1"],
+    ("emulate-missing-port", ["emulate", "--frame-profile", "kvh1750-a", "--port", NOPE, "--duration", "0.1"],
      r"cannot open '/dev/ttyNOPE'", {}),
     ("emulate-pause", EMU + ["--pause-every", "1", "--pause-s", "2"], r"pause_s = 2\.0 must be shorter than", {}),
     ("emulate-probability", EMU + ["--bit-flip-rate", "2"], r"'2' is not a probability in \[0, 1\]", {}),
@@ -317,7 +317,7 @@ CASES = [
      r"nanstart\.fcrec: corrupt header: start time nan is not finite", {}),
     ("replay-header-only", ["replay", "head.fcrec", "-o", "out.csv"],
      r"head\.fcrec: no frame decoded with profile kvh1750-a \(0 bytes", {}),
-    ("replay-wrong-profile", ["replay", "good.fcrec", "--profile", "stim300-93", "-o", "out.csv"],
+    ("replay-wrong-profile", ["replay", "good.fcrec", "--frame-profile", "stim300-93", "-o", "out.csv"],
      r"good\.fcrec: no frame decoded with profile stim300-93 \(7200 bytes, \d+ checksum failures", {}),
     ("replay-output-is-input", ["replay", "good.fcrec", "-o", "good.fcrec"],
      r"-o good\.fcrec: is the recording good\.fcrec", {}),
@@ -341,7 +341,7 @@ CASES = [
      r"none\.fcrec: --append needs an existing recording", {}),
     ("record-output-folder", REC + ["--port", "loop://", "-o", "adir", "--overwrite"],
      r"adir: is a directory, not a recording file", {}),
-    ("record-append-other-profile", ["record", "--profile", "stim300-93", "--duration", "0.2", "--port", "loop://",
+    ("record-append-other-profile", ["record", "--frame-profile", "stim300-93", "--duration", "0.2", "--port", "loop://",
                                      "-o", "old.fcrec", "--append"],
      r"old\.fcrec: is a recording of profile 'kvh1750-a'; cannot append 'stim300-93'", {}),
     ("record-duration-nan", REC[:3] + ["--duration", "nan", "--port", NOPE, "-o", "new.fcrec"],
@@ -443,7 +443,7 @@ def test_interrupted_simulate_keeps_the_previous_output_and_its_sidecar(ws, caps
 @pytest.mark.parametrize("argv", [
     ["filter", "in.csv", "--method", "okf", "-o", "out.csv"],
     ["replay", "good.fcrec", "-o", "out.csv"],
-    ["simulate", "--profile", "ideal", "--latitude", "0", "--heading", "0", "--duration", "10", "--rate", "10",
+    ["simulate", "--noise-profile", "ideal", "--latitude", "0", "--heading", "0", "--duration", "10", "--rate", "10",
      "-o", "out.csv"],
 ], ids=["filter", "replay", "simulate"])
 def test_a_writer_failing_mid_way_leaves_the_previous_output(ws, capsys, monkeypatch, argv):

@@ -151,7 +151,7 @@ def test_cli_record_killed_by_sigkill_leaves_a_readable_file(tmp_path):
     em = Emulator(KVH, noise_profile="ideal", log_frames=True)
     pty = em.open()
     em.start()
-    proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "record", "--port", pty, "--profile", "kvh1750-a",
+    proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "record", "--port", pty, "--frame-profile", "kvh1750-a",
                              "-o", str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + WAIT_S
@@ -225,7 +225,7 @@ def test_cli_record_and_replay_round_trip(tmp_path, capsys):
     pty = em.open()
     em.start()
     try:
-        assert main(["record", "--port", pty, "--profile", "kvh1750-a", "--duration", "1.5", "-o", str(rec_path)]) == 0
+        assert main(["record", "--port", pty, "--frame-profile", "kvh1750-a", "--duration", "1.5", "-o", str(rec_path)]) == 0
     finally:
         em.close()
     cap = capsys.readouterr()
@@ -254,11 +254,11 @@ def test_cli_record_and_replay_round_trip(tmp_path, capsys):
 @pytest.mark.parametrize("argv,pattern", [
     (["replay", "{tmp}/missing.fcrec", "-o", "{tmp}/x.csv"], "cannot open"),
     (["replay", "{tmp}/empty.fcrec", "-o", "{tmp}/x.csv"], "no frame decoded with profile kvh1750-a"),
-    (["replay", "{tmp}/empty.fcrec", "--profile", "nope", "-o", "{tmp}/x.csv"], "neither a built-in profile"),
-    (["record", "--port", "/dev/does-not-exist-fogcompass", "--profile", "kvh1750-a", "-o", "{tmp}/y.fcrec"],
+    (["replay", "{tmp}/empty.fcrec", "--frame-profile", "nope", "-o", "{tmp}/x.csv"], "neither a built-in profile"),
+    (["record", "--port", "/dev/does-not-exist-fogcompass", "--frame-profile", "kvh1750-a", "-o", "{tmp}/y.fcrec"],
      "cannot open /dev/does-not-exist-fogcompass"),
-    (["record", "--port", "loop://", "--profile", "nope", "-o", "{tmp}/y.fcrec"], "neither a built-in profile"),
-    (["record", "--port", "loop://", "--profile", "kvh1750-a", "--duration", "-1", "-o", "{tmp}/y.fcrec"],
+    (["record", "--port", "loop://", "--frame-profile", "nope", "-o", "{tmp}/y.fcrec"], "neither a built-in profile"),
+    (["record", "--port", "loop://", "--frame-profile", "kvh1750-a", "--duration", "-1", "-o", "{tmp}/y.fcrec"],
      "argument --duration: '-1' must be > 0"),
 ])
 def test_cli_errors_are_one_line_exit_2(tmp_path, capsys, argv, pattern):

@@ -1,0 +1,142 @@
+"""``fogcompass align``: the gyrocompass heading of a static record."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from fogcompass.cli import CliError, latitude, positive_float, print_json
+from fogcompass.model import estimators, site, units
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("align", help="gyrocompass heading from a static record",
+                              description="Static gyrocompass alignment: levelling from the accelerometers, "
+                                          "Earth-rate components by the chosen estimator, heading by atan2 "
+                                          "(two-axis) or acos (the paper's eq. 9). Prints heading_deg, "
+                                          "heading_sigma_deg, pitch_deg, roll_deg, aligned, method, formula (and the "
+                                          "error when FILE.json gives the true heading).")
+    p.add_argument("file", metavar="FILE.csv", help="data file with time_s, gyro_{x,y,z}_deg_h, accel_{x,y,z}_m_s2")
+    p.add_argument("--latitude", required=True, type=latitude, metavar="DEG", help="site latitude [deg]")
+    p.add_argument("--method", default="best", choices=estimators.names(), help="estimator (default best)")
+    p.add_argument("--formula", default="atan2", choices=["atan2", "acos"], help="heading formula (default atan2)")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="alignment time from power-on [s] (default all)")
+    p.add_argument("--noise-profile", metavar="NAME",
+                   help="noise prior for sigma and the filters: a profile name or 'none' (default: the sidecar's "
+                        "profile if FILE.json exists, else none)")
+    p.add_deprecated_alias("--profile", "--noise-profile")
+    p.add_argument("--settling", type=positive_float, metavar="S",
+                   help=f"filter settling time [s], at most the alignment time (default {site.SETTLING_S:g})")
+    p.add_argument("--required-accuracy", type=positive_float, metavar="DEG",
+                   help="heading requirement [deg] (default 0.3 * sec(latitude))")
+    p.add_argument("--json", action="store_true", help="write one JSON object to stdout")
+    p.set_defaults(func=run)
+
+
+def imu_arrays(data, path):
+    """Gyro [rad/s] and accelerometer [m/s^2] samples of a data file, each of shape (n, 3)."""
+    import numpy as np
+
+    from fogcompass.model.signals import ACCEL_NAMES, GYRO_NAMES, IMU_NAMES
+
+    missing = [c for c in IMU_NAMES if c not in data.columns]
+    if missing:
+        raise CliError(f"{path}: missing column(s) {', '.join(missing)}; columns are {', '.join(data.columns)}")
+    gyro = np.column_stack([data.columns[c] for c in GYRO_NAMES]) * units.DEG_PER_H
+    accel = np.column_stack([data.columns[c] for c in ACCEL_NAMES])
+    return gyro, accel
+
+
+def alignment_dict(res, noise_prior, true_heading_deg=None) -> dict:
+    """An :class:`fogcompass.model.gyrocompass.AlignmentResult` in the command's units (deg, deg/h), JSON-able.
+
+    ``noise_prior`` is the name of the noise profile used as the prior (or None); with ``true_heading_deg``
+    [deg] the heading error, wrapped into [-180, 180) deg, is added.
+    """
+    from fogcompass.model.angles import wrap_deg
+
+    out = {
+        "heading_deg": math.degrees(res.heading),
+        "heading_sigma_deg": math.degrees(res.heading_sigma),
+        "pitch_deg": math.degrees(res.pitch),
+        "roll_deg": math.degrees(res.roll),
+        "aligned": res.aligned,
+        "method": res.method,
+        "formula": res.formula,
+        "duration_s": res.duration_s,
+        "required_accuracy_deg": math.degrees(res.requirement),
+        "noise_prior": noise_prior or None,
+        "static": res.static,
+        "earth_rate_estimate_deg_h": (res.rate / units.DEG_PER_H).tolist(),
+        "notes": list(res.warnings),
+    }
+    if res.acos is not None:
+        out["acos_candidates_deg"] = [math.degrees(c) for c in res.acos.candidates]
+        out["acos_error_gain"] = res.acos.gain
+    if true_heading_deg is not None:
+        out["true_heading_deg"] = true_heading_deg
+        out["heading_error_deg"] = wrap_deg(out["heading_deg"] - true_heading_deg)
+    return out
+
+
+def _print_text(res, out) -> None:
+    for key in ("heading_deg", "heading_sigma_deg", "pitch_deg", "roll_deg", "aligned", "method", "formula"):
+        v = out[key]
+        print(f"{key:<18} {v:.4f}" if isinstance(v, float) else f"{key:<18} {v}")
+    print(f"{'duration_s':<18} {res.duration_s:g}   (required accuracy {out['required_accuracy_deg']:.4f} deg, "
+          f"noise prior {out['noise_prior']})")
+    if res.acos is not None:
+        c = out["acos_candidates_deg"]
+        print(f"{'acos':<18} candidates {c[0]:.3f} / {c[1]:.3f} deg, x-gyro error gain 1/|sin psi| = {res.acos.gain:.3g}")
+    if "true_heading_deg" in out:
+        print(f"{'true_heading_deg':<18} {out['true_heading_deg']:g}   error {out['heading_error_deg']:+.4f} deg")
+    for note in res.warnings:
+        print(f"note: {note}")
+
+
+def run(args) -> int:
+    import warnings
+
+    from fogcompass.datafile import read_csv, read_sidecar
+    from fogcompass.model.gyrocompass import GyrocompassConfig, MotionWarning, align
+    from fogcompass.model.noise import get_profile
+
+    data = read_csv(args.file, min_rows=10)
+    gyro, accel = imu_arrays(data, args.file)
+    side = read_sidecar(args.file)
+    profile_name = args.noise_profile or side.get("profile")
+    prior = None
+    accel_sigma = 0.0
+    if profile_name and profile_name != "none":
+        try:
+            prof = get_profile(profile_name)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+        prior = prof.gyro[0]
+        accel_sigma = max(a.bias_sigma_m_s2 for a in prof.accel)
+    duration = args.duration if args.duration is not None else len(data) / data.sample_rate_hz
+    if duration * data.sample_rate_hz > len(data) + 0.5:
+        raise CliError(f"--duration {duration:g} s is longer than the record ({len(data) / data.sample_rate_hz:g} s)")
+    if args.settling is not None and round(args.settling * data.sample_rate_hz) > round(duration * data.sample_rate_hz):
+        raise CliError(f"--settling {args.settling:g} s is longer than the alignment time ({duration:g} s): the "
+                       f"filters would never settle; give --settling {duration:g} or less")
+    try:
+        cfg = GyrocompassConfig(
+            latitude=args.latitude * units.DEG, method=args.method, formula=args.formula, noise=prior,
+            accel_bias_sigma=accel_sigma, settling_s=site.SETTLING_S if args.settling is None else args.settling,
+            required_accuracy=None if args.required_accuracy is None else args.required_accuracy * units.DEG,
+        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", MotionWarning)
+            res = align(gyro, accel, data.sample_rate_hz, cfg, duration)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    for w in caught:
+        print(f"fogcompass align: warning: {w.message}", file=sys.stderr)
+    truth = side.get("true_attitude_deg", {}).get("heading")  # checked by read_sidecar: a finite number
+    out = alignment_dict(res, profile_name, truth)
+    if args.json:
+        print_json(out, blank_line=True)
+        return 0
+    _print_text(res, out)
+    return 0
