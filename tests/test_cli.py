@@ -171,6 +171,75 @@ def test_align_refuses_polar_latitude_and_too_long_duration(sim_file, capsys):
 def test_evaluate_json(capsys):
     assert main(["evaluate", "--noise-profile", "imu500-white", "--headings", "10", "200", "--runs", "2",
                  "--durations", "30", "60", "--rate", "10", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert cap.err.splitlines()[-1].startswith("runs [" + "#" * 30 + "] 4/4 ")  # the console progress bar
     assert [m["method"] for m in out["methods"]] == ["raw", "okf", "swakf", "best"]
     assert len(out["bound_deg"]) == 2 and out["bound_deg"][1] < out["bound_deg"][0]
+
+
+# --- --noise-profile / --frame-profile, and --profile as their deprecated alias -----------------------------
+@pytest.mark.parametrize("argv,dest,flag", [
+    (["simulate", "--profile", "ideal", "--duration", "1", "--rate", "1", "--latitude", "0", "--heading", "0",
+      "-o", "x.csv"], "noise_profile", "--noise-profile"),
+    (["align", "f.csv", "--latitude", "0", "--profile", "ideal"], "noise_profile", "--noise-profile"),
+    (["evaluate", "--profile=ideal"], "noise_profile", "--noise-profile"),
+    (["record", "--port", "loop://", "--profile", "ideal", "-o", "x.fcrec"], "frame_profile", "--frame-profile"),
+    (["replay", "x.fcrec", "--profile", "ideal", "-o", "x.csv"], "frame_profile", "--frame-profile"),
+    (["emulate", "--profile", "ideal", "--pty"], "frame_profile", "--frame-profile"),
+])
+def test_the_deprecated_profile_alias_keeps_its_meaning_and_warns(capsys, argv, dest, flag):
+    """--profile was the noise profile in simulate/align/evaluate and the frame profile in record/replay/emulate:
+    it still is, with one warning line naming the new flag; the required flag is satisfied by it."""
+    from fogcompass.cli import build_parser
+
+    args = build_parser().parse_args(argv)
+    assert getattr(args, dest) == "ideal"
+    assert capsys.readouterr().err == f"fogcompass: --profile is deprecated here, use {flag}\n"
+    new = [a.replace("--profile", flag) for a in argv]
+    assert getattr(build_parser().parse_args(new), dest) == "ideal"
+    assert capsys.readouterr().err == ""
+
+
+def test_emulate_takes_both_profiles_and_help_hides_the_alias(capsys):
+    from fogcompass.cli import build_parser
+
+    args = build_parser().parse_args(["emulate", "--frame-profile", "kvh1750-a", "--noise-profile", "ideal", "--pty"])
+    assert (args.frame_profile, args.noise_profile) == ("kvh1750-a", "ideal")
+    for cmd, flag in (("simulate", "--noise-profile"), ("align", "--noise-profile"), ("evaluate", "--noise-profile"),
+                      ("record", "--frame-profile"), ("replay", "--frame-profile"), ("emulate", "--frame-profile")):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        text = capsys.readouterr().out
+        assert flag in text and "--profile" not in text, cmd
+
+
+def test_a_missing_required_profile_names_the_new_flag(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--duration", "1", "--rate", "1", "--latitude", "0", "--heading", "0", "-o", "x.csv"])
+    assert exc.value.code == 2
+    assert "the following arguments are required: --noise-profile" in capsys.readouterr().err
+
+
+def test_simulate_with_the_alias_writes_the_same_record(tmp_path, capsys):
+    args = ["--duration", "2", "--rate", "10", "--latitude", "45", "--heading", "10", "--seed", "4"]
+    assert main(["simulate", "--noise-profile", "imu500", *args, "-o", str(tmp_path / "a.csv")]) == 0
+    assert main(["simulate", "--profile", "imu500", *args, "-o", str(tmp_path / "b.csv")]) == 0
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    assert capsys.readouterr().err == "fogcompass: --profile is deprecated here, use --noise-profile\n"
+
+
+def test_cli_defaults_come_from_the_site_and_the_estimator_registry():
+    from fogcompass.cli import build_parser
+    from fogcompass.model import estimators, site
+
+    ev = build_parser().parse_args(["evaluate"])
+    assert (ev.noise_profile, ev.latitude, ev.rate) == (site.NOISE_PROFILE, site.LATITUDE_DEG, site.SAMPLE_RATE_HZ)
+    assert ev.methods == list(estimators.names())
+    em = build_parser().parse_args(["emulate", "--frame-profile", "kvh1750-a", "--pty"])
+    assert (em.noise_profile, em.latitude) == (site.NOISE_PROFILE, site.LATITUDE_DEG)
+    fi = build_parser().parse_args(["filter", "f.csv", "--method", "okf", "-o", "o.csv"])
+    assert (fi.start, fi.window) == (site.SETTLING_S, round(site.SWAKF_WINDOW_S * site.SAMPLE_RATE_HZ))
+    for argv in (["align", "f.csv", "--latitude", "0", "--method", "nope"], ["filter", "f.csv", "--method", "raw"]):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(argv)

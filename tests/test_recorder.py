@@ -16,7 +16,8 @@ from fogcompass.hw.decoder import decode_all
 from fogcompass.hw.emulator import Emulator, FaultConfig
 from fogcompass.hw.profiles import load_profile
 from fogcompass.hw.reader import PortStatus, SerialReader, receive_clock
-from fogcompass.hw.recorder import MAGIC, Recorder, RecordingError, read_recording, replay_frames
+from fogcompass.hw.recorder import (MAGIC, Recorder, RecordingError, read_recording, record_port, replay_frames,
+                                    replay_record)
 from fogcompass.model import earth, units
 
 KVH = load_profile("kvh1750-a")
@@ -282,3 +283,92 @@ def test_hw_subcommands_have_help(capsys):
             main([cmd, "--help"])
         assert exc.value.code == 0
         assert "usage: fogcompass " + cmd in capsys.readouterr().out
+
+
+# --- the library functions behind `fogcompass record` and `fogcompass replay` --------------------------------
+def test_record_port_records_a_live_pty_stream_and_reports_progress(tmp_path):
+    """record_port on a real pseudo-terminal: every byte the emulator sent is in the file, the result names it,
+    progress comes every <= 0.5 s, the metadata holds the port and the caller's fields; replay_record decodes it."""
+    path, csv_path = tmp_path / "lib.fcrec", tmp_path / "lib.csv"
+    em = Emulator(KVH, heading_deg=30.0, latitude_deg=45.0, noise_profile="ideal", log_frames=True)
+    pty = em.open()
+    em.start()
+    seen = []
+    try:
+        res = record_port(pty, "kvh1750-a", path, duration_s=1.2, metadata={"generator": "test"},
+                          progress=seen.append)
+    finally:
+        em.close()
+    assert res.path == path and not res.port_lost
+    assert res.recording.records > 0 and not res.recording.partial
+    assert res.recording.data() in b"".join(s.wire for s in em.sent)  # a contiguous piece of what was sent
+    assert res.stats.frames > 0 and res.stats.checksum_failures == 0 and 1.2 <= res.elapsed_s < 1.2 + WAIT_S
+    assert len(seen) >= 2 and seen[-1].frames > 0 and seen[-1].stats.status in OPEN
+    assert all(b.elapsed_s > a.elapsed_s for a, b in zip(seen, seen[1:]))
+    meta = res.recording.metadata
+    assert meta == {"generator": "test", "port": pty, "profile": "kvh1750-a", "baud": KVH.baud,
+                    "data_rate_hz": KVH.data_rate_hz}
+    out = replay_record(path, csv_path)
+    assert out.path == csv_path and out.profile.name == "kvh1750-a" and out.rate_hz == KVH.data_rate_hz
+    assert out.recording.records == res.recording.records and out.stats.checksum_failures == 0
+    assert out.bad_status == 0 and out.frames_lost == 0
+    data = read_csv(csv_path)
+    assert len(data) == out.frames > 0
+    truth = earth.ideal_imu(np.radians(45.0), 0.0, 0.0, np.radians(30.0))
+    np.testing.assert_allclose(data.column("gyro_x_deg_h"), truth.gyro[0] / units.DEG_PER_H, rtol=1e-6)
+
+
+def test_record_port_stops_when_told_and_keeps_modes(tmp_path):
+    """A set stop event ends the recording at once (an empty, valid file); mode "x" refuses the existing file,
+    "a" needs one and appends a segment, "w" replaces it; nothing is touched when the port does not open."""
+    import threading
+
+    path = tmp_path / "s.fcrec"
+    stop = threading.Event()
+    stop.set()
+    em = Emulator(KVH, noise_profile="ideal")
+    pty = em.open()
+    em.start()
+    try:
+        res = record_port(pty, KVH, path, stop=stop)
+        assert res.elapsed_s < 1.0 and not res.recording.partial and not res.port_lost
+        with pytest.raises(RecordingError, match=r"s\.fcrec: exists; choose another file, or --overwrite it"):
+            record_port(pty, KVH, path, stop=stop)
+        before = path.read_bytes()
+        record_port(pty, KVH, path, mode="a", duration_s=0.3)
+        assert path.read_bytes().startswith(before) and read_recording(path).start_time == res.recording.start_time
+        record_port(pty, KVH, path, mode="w", duration_s=0.3)
+        assert read_recording(path).start_time > res.recording.start_time
+    finally:
+        em.close()
+    with pytest.raises(RecordingError, match=r"none\.fcrec: --append needs an existing recording"):
+        record_port(pty, KVH, tmp_path / "none.fcrec", mode="a")
+    kept = path.read_bytes()
+    with pytest.raises(RecordingError, match=r"cannot open .*; .*s\.fcrec left as it was"):
+        record_port("/dev/does-not-exist-fogcompass", KVH, path, mode="w")
+    assert path.read_bytes() == kept and not list(tmp_path.glob(".*.part"))
+    with pytest.raises(ValueError, match=r"mode must be 'x', 'w' or 'a', got 'r'"):
+        record_port(pty, KVH, tmp_path / "m.fcrec", mode="r")
+
+
+def test_replay_record_refuses_partial_and_frameless_recordings(tmp_path):
+    from fogcompass.hw.profiles import encode_frame
+
+    frames = [encode_frame(KVH, (1e-7, 0.0, 0.0), (0.0, 0.0, -9.8), sequence=k) for k in range(20)]
+    good = tmp_path / "g.fcrec"
+    with Recorder(good, KVH.name, start_time=500.0) as rec:
+        for k in range(4):
+            rec.write(500.0 + 0.01 * k, b"".join(frames[5 * k:5 * k + 5]))
+    cut = tmp_path / "cut.fcrec"
+    cut.write_bytes(good.read_bytes()[:-50])
+    with pytest.raises(RecordingError, match=r"cut\.fcrec: partial recording: a cut final record of \d+ bytes; its "
+                                             r"3 valid records \(\d+ bytes\) replay with --allow-partial"):
+        replay_record(cut, tmp_path / "x.csv")
+    assert not (tmp_path / "x.csv").exists()
+    res = replay_record(cut, tmp_path / "x.csv", allow_partial=True, rate_hz=100.0)
+    assert res.frames == 15 and res.rate_hz == 100.0 and res.recording.partial
+    np.testing.assert_allclose(read_csv(tmp_path / "x.csv").time_s, np.arange(15) / 100.0, atol=1e-12)
+    with pytest.raises(RecordingError, match=r"g\.fcrec: no frame decoded with profile stim300-93"):
+        replay_record(good, tmp_path / "y.csv", profile="stim300-93")
+    assert not (tmp_path / "y.csv").exists()
+
