@@ -235,7 +235,7 @@ def test_emulator_argument_errors():
 
 
 def _spawn_emulator(*extra):
-    cmd = [sys.executable, "-m", "fogcompass", "emulate", "--profile", "kvh1750-a", "--pty", "--noise-profile",
+    cmd = [sys.executable, "-m", "fogcompass", "emulate", "--frame-profile", "kvh1750-a", "--pty", "--noise-profile",
            "ideal", "--heading", "45", *extra]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -280,11 +280,11 @@ def test_cli_emulate_duration_ends_by_itself():
     (["--pty", "--bit-flip-rate", "2"], "argument --bit-flip-rate: '2' is not a probability"),
     (["--pty", "--noise-profile", "nope"], "profile must be one of"),
     (["--pty", "--pause-every", "1", "--pause-s", "3"], "pause_s = 3.0 must be shorter"),
-    (["--profile", "nope.toml", "--pty"], "neither a built-in profile"),
+    (["--frame-profile", "nope.toml", "--pty"], "neither a built-in profile"),
     ([], "one of the arguments --pty --port is required"),
 ])
 def test_cli_emulate_errors_are_one_line_exit_2(args, pattern):
-    cmd = [sys.executable, "-m", "fogcompass", "emulate"] + (["--profile", "kvh1750-a"] if "--profile" not in args else []) + args
+    cmd = [sys.executable, "-m", "fogcompass", "emulate"] + (["--frame-profile", "kvh1750-a"] if "--frame-profile" not in args else []) + args
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=WAIT_S)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
