@@ -804,8 +804,9 @@ def identify_white(x, sample_rate_hz: float) -> WhiteLevel:
     The series is read as MA(1), ``y_k = mu + e_k + theta e_{k-1}`` (eq. 1): theta from ACF(1) by
     :func:`ma1_theta_from_r1` (ACF(1) clipped to +-0.49, so every series gives an invertible theta), the
     innovation deviation ``sigma_e = sqrt(var / (1 + theta^2))``, and the ARW of the white noise with the
-    MA(1) spectrum's level at zero frequency, ``N = sigma_e (1 + theta) / sqrt(sample_rate_hz)``.  This is how ``fogcompass filter`` identifies the
-    filter noise levels from the first ``--start`` seconds of a column.
+    MA(1) spectrum's level at zero frequency, ``N = sigma_e (1 + theta) / sqrt(sample_rate_hz)``.  This is
+    how ``fogcompass filter`` identifies the filter noise levels from the first ``--start`` seconds of a
+    column.
 
     Parameters
     ----------

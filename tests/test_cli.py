@@ -38,7 +38,8 @@ def test_simulate_writes_columns_and_sidecar(sim_file):
 
 def test_simulate_ideal_is_exact_and_seeded(tmp_path):
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
-    args = ["simulate", "--noise-profile", "ideal", "--duration", "2", "--rate", "10", "--latitude", "45", "--heading", "0"]
+    args = ["simulate", "--noise-profile", "ideal", "--duration", "2", "--rate", "10", "--latitude", "45",
+            "--heading", "0"]
     assert main(args + ["-o", str(a)]) == 0
     assert main(args + ["-o", str(b)]) == 0
     assert a.read_bytes() == b.read_bytes()

@@ -40,7 +40,7 @@ def test_progress_bar_throttles_and_always_shows_the_total(monkeypatch):
     out = io.StringIO()
     bar = console.Progress("runs", 5, stream=out)  # t0 = 100 s
     for _ in range(5):
-        bar.update()  # +0.05 s (the first, shown), +0.1, +0.15 (held back: < 5 s after it), +7 (shown), +7.1 (the total)
+        bar.update()  # +0.05 s (the first, shown), +0.1, +0.15 (held back: < 5 s later), +7 (shown), +7.1 (the total)
     assert bar.done == 5
     assert out.getvalue().splitlines() == [
         "runs [######------------------------] 1/5   0.0 s",

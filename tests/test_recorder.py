@@ -152,7 +152,8 @@ def test_cli_record_killed_by_sigkill_leaves_a_readable_file(tmp_path):
     em = Emulator(KVH, noise_profile="ideal", log_frames=True)
     pty = em.open()
     em.start()
-    proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "record", "--port", pty, "--frame-profile", "kvh1750-a",
+    proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "record", "--port", pty, "--frame-profile",
+                             "kvh1750-a",
                              "-o", str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + WAIT_S
@@ -226,7 +227,8 @@ def test_cli_record_and_replay_round_trip(tmp_path, capsys):
     pty = em.open()
     em.start()
     try:
-        assert main(["record", "--port", pty, "--frame-profile", "kvh1750-a", "--duration", "1.5", "-o", str(rec_path)]) == 0
+        assert main(["record", "--port", pty, "--frame-profile", "kvh1750-a", "--duration", "1.5",
+                     "-o", str(rec_path)]) == 0
     finally:
         em.close()
     cap = capsys.readouterr()

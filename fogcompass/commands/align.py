@@ -20,7 +20,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--latitude", required=True, type=latitude, metavar="DEG", help="site latitude [deg]")
     p.add_argument("--method", default="best", choices=estimators.names(), help="estimator (default best)")
     p.add_argument("--formula", default="atan2", choices=["atan2", "acos"], help="heading formula (default atan2)")
-    p.add_argument("--duration", type=positive_float, metavar="S", help="alignment time from power-on [s] (default all)")
+    p.add_argument("--duration", type=positive_float, metavar="S",
+                   help="alignment time from power-on [s] (default all)")
     p.add_argument("--noise-profile", metavar="NAME",
                    help="noise prior for sigma and the filters: a profile name or 'none' (default: the sidecar's "
                         "profile if FILE.json exists, else none)")
@@ -87,7 +88,8 @@ def _print_text(res, out) -> None:
           f"noise prior {out['noise_prior']})")
     if res.acos is not None:
         c = out["acos_candidates_deg"]
-        print(f"{'acos':<18} candidates {c[0]:.3f} / {c[1]:.3f} deg, x-gyro error gain 1/|sin psi| = {res.acos.gain:.3g}")
+        print(f"{'acos':<18} candidates {c[0]:.3f} / {c[1]:.3f} deg, x-gyro error gain 1/|sin psi| = "
+              f"{res.acos.gain:.3g}")
     if "true_heading_deg" in out:
         print(f"{'true_heading_deg':<18} {out['true_heading_deg']:g}   error {out['heading_error_deg']:+.4f} deg")
     for note in res.warnings:

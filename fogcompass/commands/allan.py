@@ -73,7 +73,8 @@ _TEXT_ROWS = (
 
 
 def _print_text(args, data, res, out) -> None:
-    print(f"file                    {args.file}  column {args.column}  ({len(data)} samples, {data.sample_rate_hz:g} Hz)")
+    print(f"file                    {args.file}  column {args.column}  ({len(data)} samples, "
+          f"{data.sample_rate_hz:g} Hz)")
     print("tau [s]        adev [deg/h]")
     for t, a in zip(res.taus_s, res.adev / units.DEG_PER_H):
         print(f"  {t:<12.6g} {a:.6g}")

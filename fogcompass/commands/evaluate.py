@@ -58,8 +58,8 @@ def _check_spec(args, spec) -> None:
         raise CliError(f"--workers {args.workers} is more than {max_workers()} (4 per CPU of this machine, at least 8)")
     longest = max(args.durations)
     if longest * args.rate > 2**62:
-        raise CliError(f"--rate {args.rate:g} Hz x --durations up to {longest:g} s is {longest * args.rate:.3g} samples "
-                       "per run, not a countable record")
+        raise CliError(f"--rate {args.rate:g} Hz x --durations up to {longest:g} s is {longest * args.rate:.3g} "
+                       "samples per run, not a countable record")
     for d in args.durations:
         if round(d * args.rate) < 4:
             raise CliError(f"--durations {d:g} s at --rate {args.rate:g} Hz is {round(d * args.rate)} sample(s); an "

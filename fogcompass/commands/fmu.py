@@ -34,7 +34,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("system", metavar="SYSTEM.txt", help="system file")
     p.add_argument("--stop", type=positive_float, metavar="S", help="override the stop time [s]")
     p.add_argument("--step", type=positive_float, metavar="S", help="override the communication step [s]")
-    p.add_argument("-o", "--output", metavar="OUT.csv", help="write the recorded variables (default: print last values)")
+    p.add_argument("-o", "--output", metavar="OUT.csv",
+                   help="write the recorded variables (default: print last values)")
     p.set_defaults(func=run_cosim)
 
 

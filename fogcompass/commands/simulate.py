@@ -27,9 +27,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--duration", required=True, type=positive_float, metavar="S", help="record length [s]")
     p.add_argument("--rate", required=True, type=positive_float, metavar="HZ", help="sample rate [Hz]")
     p.add_argument("--latitude", required=True, type=latitude, metavar="DEG", help="site latitude [deg]")
-    p.add_argument("--heading", required=True, type=angle, metavar="DEG", help="true heading, clockwise from north [deg]")
+    p.add_argument("--heading", required=True, type=angle, metavar="DEG",
+                   help="true heading, clockwise from north [deg]")
     p.add_argument("--pitch", type=angle, default=0.0, metavar="DEG", help="true pitch, nose up [deg] (default 0)")
-    p.add_argument("--roll", type=angle, default=0.0, metavar="DEG", help="true roll, right wing down [deg] (default 0)")
+    p.add_argument("--roll", type=angle, default=0.0, metavar="DEG",
+                   help="true roll, right wing down [deg] (default 0)")
     p.add_argument("--seed", type=seed, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, metavar="FILE.csv", help="output CSV file")
     p.set_defaults(func=run)
