@@ -88,14 +88,14 @@ import warnings
 
 import numpy as np
 
-from fogcompass.model import units
+from fogcompass.model import estimators
 from fogcompass.model.covariance import NoiseCovariance
+from fogcompass.model.estimators import Method, WeightTerms, weight_terms
 from fogcompass.model.gls import gls_design
 from fogcompass.model.gyrocompass import (
     Alignment,
     Formula,
     GyrocompassConfig,
-    Method,
     MotionPolicy,
     MotionWarning,
     _GYRO_MOTION_FLOOR,
@@ -104,13 +104,12 @@ from fogcompass.model.gyrocompass import (
     MOTION_THRESHOLD,
     _heading,
     _heading_sigma,
-    _weight_terms,
+    estimator_design,
     heading_acos,
     level,
-    white_from_moments,
 )
-from fogcompass.model.kalman import FilterConfig, KalmanStream, Residual, process_noise_matrix, transition_matrix
-from fogcompass.model.kalman import Method as FilterMethod
+from fogcompass.model.identify import white_from_moments
+from fogcompass.model.kalman import FilterKind, KalmanStream, Residual, process_noise_matrix, transition_matrix
 from fogcompass.model.kalman_weights import _gain_step_kernel, filtered_mean_weights
 
 try:  # numba is a declared dependency; plain Python gives the same numbers without it
@@ -515,16 +514,17 @@ class GyrocompassStream:
             raise ValueError("white_from_data=True needs the whole record (the filters are set from its first "
                              "settling_s); GyrocompassStream takes the white level for them from the noise prior")
         method = config.method
+        self._info = info = estimators.get(method)
         prior = config.noise
-        if method in (Method.OKF, Method.SWAKF) and prior is None:
+        if info.filtered and prior is None:
             raise ValueError(f"method {method.value} needs a noise prior (config.noise) to set up its filter "
                              "from power-on; use align() on a whole record to identify it from the data")
         self.config = config
         self.sample_rate_hz = fs = float(sample_rate_hz)
         self.settle_n = int(round(config.settling_s * fs))
-        cov = NoiseCovariance.from_gyro_noise(prior, fs) if prior is not None else None
-        self._cov_low = (NoiseCovariance(fs, 0.0, 0.0, cov.gm_sigma, cov.gm_correlation_times_s, cov.rrw_step,
-                                         cov.turn_on_sigma) if cov is not None else NoiseCovariance(fs, 0.0, 0.0))
+        design = estimator_design(config, fs) if prior is not None else None
+        cov = design.noise if design is not None else None
+        self._cov_low = design.noise_low if design is not None else NoiseCovariance(fs, 0.0, 0.0)
         low = self._cov_low
         self._low_a = np.array([math.exp(-1.0 / (fs * t)) for t in low.gm_correlation_times_s])
         self._low_s2 = np.array([s * s for s in low.gm_sigma])
@@ -534,10 +534,8 @@ class GyrocompassStream:
         d = self._gls_a.size
         self._has_low = bool(low.gm_sigma) or low.rrw_step > 0 or low.turn_on_sigma > 0
         self._filter = None
-        if method in (Method.OKF, Method.SWAKF):
-            fcfg = FilterConfig.from_noise(max(prior.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, 1e-30), fs,
-                                           prior.ma1_theta, FilterMethod(method.value), start_s=config.settling_s,
-                                           window_s=config.swakf_window_s, **dict(config.filter_options))
+        if info.filtered:
+            fcfg = design.filter_config(info.estimator.kind)
             self._fcfg = fcfg
             self._setup_forward(fcfg, method)
             self._filter = KalmanStream(fcfg, channels=3)
@@ -685,7 +683,7 @@ class GyrocompassStream:
                 self._prefix[k] = self._ftotal
             self._ftotal = self._ftotal + res.filtered[t]
         fcfg = self._fcfg
-        if fcfg.method is FilterMethod.OKF:
+        if fcfg.method is FilterKind.OKF:
             r_used = np.full((1, m), fcfg.r)
         else:
             r_used = np.ascontiguousarray(res.R_hat.T)
@@ -694,7 +692,7 @@ class GyrocompassStream:
         par = self._fw_par
         _forward_kernel(n0, r_used, self._fw_f, self._fw_qd, fcfg.p0_scale * fcfg.r, fw["gains"], fw["pg"], gtmp,
                         gout, self._fw_phi, self._fw_oms, fcfg.residual is Residual.POSTERIOR, settle,
-                        fcfg.n_start, fcfg.n_window, fcfg.method is FilterMethod.SWAKF, self._fw_ring_from,
+                        fcfg.n_start, fcfg.n_window, fcfg.method is FilterKind.SWAKF, self._fw_ring_from,
                         self._fw_nq, par[0], par[1], par[2], par[3], par[4], fw["V"], fw["C"], fw["E"], T, y, te, ce,
                         co, vec)
 
@@ -710,7 +708,7 @@ class GyrocompassStream:
         return white_from_moments(s2, s11, n, blocks)
 
     def _rate(self, ax, n):
-        """Estimate, and the (a, b, c) terms of its variance s_e^2 ((1 + t^2) a + 2 t b) + c."""
+        """Estimate, and the :class:`~fogcompass.model.estimators.WeightTerms` (a, b, c) of its variance."""
         s = self._s
         method = self.config.method
         low = self._cov_low
@@ -721,7 +719,7 @@ class GyrocompassStream:
                 c = float(np.dot(self._low_s2, s["qf"][1])) / (n * n)
                 c += low.rrw_step**2 * (n + 1.0) * (2.0 * n + 1.0) / (6.0 * n)
                 c += low.turn_on_sigma**2
-            return rate, 1.0 / n, (n - 1) / n**2, c
+            return rate, WeightTerms(1.0 / n, (n - 1) / n**2, c)
         if method is Method.BEST:
             rate = s["x"][ax, 0]
             a = s["M"][0, 0]
@@ -731,15 +729,14 @@ class GyrocompassStream:
                 w_sum = s["y"][0]
                 c = s["P"][0, 0] - self._gls_r * a - (1.0 - w_sum) ** 2 * self._gls_p0[0]
                 c += low.turn_on_sigma**2 * w_sum * w_sum
-            return rate, a, b, c
-        start = self.settle_n if n > 2 * self.settle_n else n // 2
+            return rate, WeightTerms(a, b, c)
+        start = estimators.filtered_start(n, self.settle_n)
         before = self._prefix[start, ax] if start > 0 else 0.0
         rate = (self._ftotal[ax] - before) / (n - start)
         h = 0 if method is Method.OKF else ax
         if n <= 2 * self.settle_n:  # the averaging start moves with n: exact weights by the adjoint
             gains = self._fw["gains"][h, :n]
-            a, b, c = _weight_terms(filtered_mean_weights(self._fcfg, gains, start, n), low)
-            return rate, a, b, c
+            return rate, weight_terms(filtered_mean_weights(self._fcfg, gains, start, n), low)
         # the forward accumulators: Var(S) of S = sum_{k >= settle_n} x_hat_k[0] for each noise input
         isx = self._fw_ix + self._fcfg.order + 1
         var = self._fw["V"][h, :, isx, isx]
@@ -748,7 +745,7 @@ class GyrocompassStream:
         a = var[0] / length2
         b = (0.5 * var[1] - var[0]) / length2
         c = var[2] / length2 if var.shape[0] > 2 else 0.0
-        return rate, a, b, c
+        return rate, WeightTerms(a, b, c)
 
     def _static(self, n):
         """The motion test of :func:`~fogcompass.model.gyrocompass.detect_motion` on the accumulators."""
@@ -801,9 +798,8 @@ class GyrocompassStream:
         rate_var = np.empty(3)
         for ax in range(3):
             s_e, th = self._white(ax)
-            r, a, b, c = self._rate(ax, n)
-            rate[ax] = r
-            rate_var[ax] = s_e**2 * ((1.0 + th * th) * a + 2.0 * th * b) + c
+            rate[ax], terms = self._rate(ax, n)
+            rate_var[ax] = terms.variance(s_e, th)
         roll, pitch = level(f_mean)
         heading = _heading(cfg.formula, rate, f_mean, cfg.latitude)
         sigma = _heading_sigma(cfg.formula, rate, f_mean, cfg.latitude, rate_var, f_var)
@@ -817,7 +813,7 @@ class GyrocompassStream:
             if cfg.on_motion is MotionPolicy.WARN:
                 warnings.warn(msg, MotionWarning, stacklevel=2)
             notes = (msg,)
-        settled = n > 2 * self.settle_n if cfg.method in (Method.OKF, Method.SWAKF) else True
+        settled = n > 2 * self.settle_n if self._info.filtered else True
         aligned = bool(sigma <= cfg.requirement and settled and static and math.isfinite(heading))
         acos = None
         if cfg.formula is Formula.ACOS:

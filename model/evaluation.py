@@ -28,17 +28,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fogcompass.model import units
+from fogcompass.model import estimators, site, units
+from fogcompass.model.angles import wrap
 from fogcompass.model.covariance import NoiseCovariance
 from fogcompass.model.earth import EARTH_RATE, ideal_imu, normal_gravity
-from fogcompass.model.gyrocompass import (
-    Formula,
-    GyrocompassConfig,
-    _gls,
-    _heading_sigma,
-    _wrap,
-    alignment_curve,
-)
+from fogcompass.model.gyrocompass import Formula, GyrocompassConfig, _heading_sigma, alignment_curve
 from fogcompass.model.noise import ImuModel, ImuProfile, get_profile
 from fogcompass.model.parallel import max_workers, process_pool
 
@@ -71,6 +65,7 @@ class MonteCarloSpec:
         Alignment times after power-on [s].
     sample_rate_hz : float
     methods : tuple of str
+        Estimator names (default every one of :data:`fogcompass.model.estimators.REGISTRY`).
     formula : str
     pitch, roll : float [rad]
     seed : int
@@ -85,13 +80,13 @@ class MonteCarloSpec:
     headings: tuple
     runs: int
     durations_s: tuple = (60.0, 120.0, 180.0, 240.0, 300.0, 360.0, 420.0, 480.0, 540.0, 600.0)
-    sample_rate_hz: float = 100.0
-    methods: tuple = ("raw", "okf", "swakf", "best")
+    sample_rate_hz: float = site.SAMPLE_RATE_HZ
+    methods: tuple = estimators.names()
     formula: str = "atan2"
     pitch: float = 0.0
     roll: float = 0.0
     seed: int = 0
-    settling_s: float = 120.0
+    settling_s: float = site.SETTLING_S
     use_prior: bool = True
 
     def resolved_profile(self) -> ImuProfile:
@@ -173,7 +168,8 @@ def heading_bound(profile: ImuProfile, latitude: float, heading: float, pitch: f
     truth = ideal_imu(latitude, roll, pitch, heading)
     g = normal_gravity(latitude)
     out = np.empty(len(counts))
-    gls = [_gls(NoiseCovariance.from_gyro_noise(profile.gyro[ax], fs), int(counts.max())) for ax in range(3)]
+    n_max = int(counts.max())
+    gls = [estimators.gls_estimator(NoiseCovariance.from_gyro_noise(profile.gyro[ax], fs), n_max) for ax in range(3)]
     for i, n in enumerate(counts):
         gyro_var = np.array([gls[ax].variance(int(n)) for ax in range(3)])
         accel_var = np.array([(a.vrw_m_s_sqrt_h * units.M_S_PER_SQRT_H) ** 2 / (n / fs) + a.bias_sigma_m_s2**2
@@ -201,7 +197,7 @@ def _run_task(args):
                                 settling_s=spec.settling_s, noise=profile.gyro[0] if spec.use_prior else None,
                                 accel_bias_sigma=accel_sigma, on_motion="ignore")
         curve = alignment_curve(rec.gyro, rec.accel, fs, cfg, spec.durations_s)
-        errors[m_i] = _wrap(curve.heading - heading)
+        errors[m_i] = wrap(curve.heading - heading)
         sigmas[m_i] = curve.heading_sigma
     return errors, sigmas
 

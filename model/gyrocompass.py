@@ -5,18 +5,9 @@ Procedure (for an alignment time T after power-on, samples 0..n_T-1)
 1. Levelling: roll and pitch from the mean specific force,
    ``roll = atan2(-f_y, -f_z)``, ``pitch = atan2(f_x, sqrt(f_y^2 + f_z^2))``.
 2. Earth-rate components: the three gyro signals are reduced to three constant
-   estimates by one of four estimators (:class:`Method`):
-
-   ``raw``    the mean of samples 0..n_T-1;
-   ``okf``    the paper's procedure with the OKF: filter from power-on, then the
-              mean of the filtered signal after the settling time (default 120 s);
-   ``swakf``  the same with the SWAKF;
-   ``best``   the GLS (best linear unbiased) estimate of a constant in the
-              modelled noise, :mod:`fogcompass.model.gls`.
-
-   For T shorter than twice the settling time the filtered mean starts at T/2
-   (the paper's procedure is not defined there; such estimates are never
-   reported as aligned).
+   estimates by one of the estimators of :mod:`fogcompass.model.estimators`
+   (``raw``, ``okf``, ``swakf``, ``best``; :class:`Method`), prepared on the record and
+   evaluated at each alignment time.
 3. Heading (:class:`Formula`):
 
    ``atan2``  the gyro vector is levelled, ``w_L = Ry(pitch) Rx(roll) w_b``
@@ -34,8 +25,8 @@ Uncertainty
 -----------
 Every estimator is linear in the samples for given gains, ``sum_i w_i z_i``,
 so its error variance is ``w^T C w`` (:mod:`fogcompass.model.covariance`)
-with the weights of the estimator actually used (the OKF/SWAKF weights come
-from :mod:`fogcompass.model.kalman_weights`).  C combines what the data show
+with the weights of the estimator actually used (its weight terms,
+:meth:`fogcompass.model.estimators.Estimator.weight_terms`).  C combines what the data show
 and what they cannot show: the white level and MA(1) theta are estimated from
 the samples themselves (variance and lag-1 autocorrelation); bias
 instability, rate random walk and run-to-run bias -- invisible in a few
@@ -68,20 +59,18 @@ References
 from __future__ import annotations
 
 import enum
-import functools
 import math
 import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fogcompass.model import units
-from fogcompass.model.covariance import NoiseCovariance, quadratic_form
+from fogcompass.model import estimators, site, units
+from fogcompass.model.angles import wrap as _wrap
+from fogcompass.model.covariance import NoiseCovariance
 from fogcompass.model.earth import EARTH_RATE
-from fogcompass.model.gls import GlsEstimator
-from fogcompass.model.kalman import FilterConfig, kalman_filter
-from fogcompass.model.kalman import Method as FilterMethod
-from fogcompass.model.kalman_weights import filtered_mean_weights, gain_history
+from fogcompass.model.estimators import EstimatorDesign, Method
+from fogcompass.model.identify import THETA_LIMIT, white_from_moments
 from fogcompass.model.noise import GyroNoise
 
 __all__ = [
@@ -102,6 +91,7 @@ __all__ = [
     "align",
     "alignment_curve",
     "white_from_moments",
+    "estimator_design",
     "motion_segment_length",
     "MOTION_SEGMENTS",
     "THETA_LIMIT",
@@ -110,23 +100,12 @@ __all__ = [
 ]
 
 DEFAULT_MAX_LATITUDE_DEG = 80.0
-DEFAULT_SETTLING_S = 120.0
-DEFAULT_SWAKF_WINDOW_S = 10.0
-#: SINS500K static heading accuracy at the equator (x sec(lat)), the paper's ref. [10]
-SINS500K_ACCURACY = 0.3 * units.DEG
+DEFAULT_SETTLING_S = site.SETTLING_S
+DEFAULT_SWAKF_WINDOW_S = site.SWAKF_WINDOW_S
 #: segment-mean test: a scatter this many times the noise-predicted one means motion
 MOTION_THRESHOLD = 8.0
 _GYRO_MOTION_FLOOR = 1e-3 * units.DEG_PER_H
 _ACCEL_MOTION_FLOOR = 1e-5
-
-
-class Method(str, enum.Enum):
-    """Estimator of the Earth-rate components."""
-
-    RAW = "raw"
-    OKF = "okf"
-    SWAKF = "swakf"
-    BEST = "best"
 
 
 class Formula(str, enum.Enum):
@@ -156,8 +135,11 @@ def _enum(cls, name, value):
 
 
 def required_accuracy(latitude: float) -> float:
-    """Default heading requirement, 0.3 deg * sec(lat) [rad] (SINS500K; 19.29 arcmin at 21.03 deg)."""
-    return SINS500K_ACCURACY / math.cos(latitude)
+    """Default heading requirement, 0.3 deg * sec(lat) [rad] (SINS500K; 19.29 arcmin at 21.03 deg).
+
+    :func:`fogcompass.model.site.requirement`.
+    """
+    return site.requirement(latitude)
 
 
 def check_latitude(latitude: float, max_latitude_deg: float = DEFAULT_MAX_LATITUDE_DEG) -> None:
@@ -337,10 +319,6 @@ def _heading(formula: Formula, gyro, accel, latitude) -> float:
     return heading_acos(gyro, float(roll), float(pitch), latitude).heading
 
 
-def _wrap(angle):
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def _heading_sigma(formula, gyro, accel, latitude, gyro_var, accel_var) -> float:
     """Propagate the variances of the six means through the heading formula."""
     base = _heading(formula, gyro, accel, latitude)
@@ -437,90 +415,85 @@ def detect_motion(gyro, accel, sample_rate_hz: float, segments: int = MOTION_SEG
     return MotionCheck(static, ratios[0], ratios[1], msg)
 
 
-# --- estimators -----------------------------------------------------------------------------
-#: largest |theta| the white-level estimator returns (|ACF(1)| <= 0.49 for samples)
-THETA_LIMIT = 2.0 * 0.49 / (1.0 + math.sqrt(1.0 - 4.0 * 0.49 * 0.49))
+# --- the data's white level -----------------------------------------------------------------
+class _WhiteLevel:
+    """MA(1) white level and theta of the data at every sample count, from running sums per axis.
 
-
-def white_from_moments(s2: float, s11: float, n: int, blocks: int) -> tuple:
-    """MA(1) white level and theta from the second moments of block means.
-
-    For ``blocks`` consecutive block means ``z_b`` of ``m_b`` samples each (``n = sum m_b``)
-    of MA(1) noise ``s_e (e_k + theta e_{k-1})``, ``m_b^2 var(z_b) = s_e^2 ((1 + theta)^2
-    m_b - 2 theta)`` and ``m_b m_{b+1} cov(z_b, z_{b+1}) = s_e^2 theta``.  With
-    ``s2 = sum m_b^2 (z_b - z)^2`` and ``s11 = sum m_b m_{b+1} (z_b - z)(z_{b+1} - z)``
-    (z the overall mean) the moment equations give, with ``rho = s11 / s2`` and
-    ``kappa = blocks / n``: ``rho ((1 + theta)^2 - 2 theta kappa) = theta kappa``, the
-    quadratic ``theta^2 + beta theta + 1 = 0`` (``beta = 2 - 2 kappa - kappa / rho``)
-    whose invertible root is taken (clipped to :data:`THETA_LIMIT`), and
-    ``s_e^2 = s2 / ((1 + theta)^2 n - 2 theta blocks)``.  For blocks of one sample
-    (``blocks == n``) this is the usual estimator: ``theta / (1 + theta^2)`` equals the
-    lag-one autocorrelation ``rho``, clipped to +-0.49.
-
-    Returns
-    -------
-    (float, float)
-        s_e [unit of z] and theta; (0, 0) when ``s2 <= 0`` or ``n < 3``.
+    The sums are of ``z - z_0`` (a shift leaves variance and autocovariance unchanged and avoids
+    cancellation): ``S1 = sum z``, ``S2 = sum z^2``, ``S11 = sum_{k>=1} z_k z_{k-1}``.  With the
+    mean ``m = S1 / n`` the centred moments are ``S2 - 2 m S1 + n m^2`` and
+    ``S11 - m (2 S1 - z_0 - z_{n-1}) + (n - 1) m^2``, and
+    :func:`~fogcompass.model.identify.white_from_moments` with blocks of one sample gives
+    s_e and theta.
     """
-    if not s2 > 0 or n < 3:
-        return 0.0, 0.0
-    rho = s11 / s2
-    kappa = blocks / n
-    if rho == 0.0:
-        theta = 0.0
+
+    def __init__(self, gyro):
+        self._shifted = shifted = gyro - gyro[0]
+        self._c1 = np.cumsum(shifted, axis=0)
+        self._c2 = np.cumsum(shifted * shifted, axis=0)
+        self._c11 = np.concatenate([np.zeros((1, 3)), np.cumsum(shifted[1:] * shifted[:-1], axis=0)])
+
+    def at(self, n: int, axis: int) -> tuple:
+        """(s_e [rad/s], theta) of samples 0..n-1 of ``axis``."""
+        s1, s2, s11 = self._c1[n - 1, axis], self._c2[n - 1, axis], self._c11[n - 1, axis]
+        first, last = self._shifted[0, axis], self._shifted[n - 1, axis]
+        mean = s1 / n
+        big_s2 = s2 - 2.0 * mean * s1 + mean * mean * n
+        big_s11 = s11 - mean * (2.0 * s1 - first - last) + (n - 1) * mean * mean
+        return white_from_moments(big_s2, big_s11, n, n)
+
+
+def estimator_design(config: GyrocompassConfig, sample_rate_hz: float, white: tuple | None = None,
+                     capacity: int = 0) -> EstimatorDesign:
+    """The :class:`~fogcompass.model.estimators.EstimatorDesign` of ``config``.
+
+    With a noise prior (and ``white_from_data`` False) the prior designs everything; otherwise
+    ``white`` -- (s_e [rad/s], theta) of the first ``settling_s`` of data -- sets the white
+    level and theta (the prior, if any, then supplies only the low-frequency terms).
+
+    Parameters
+    ----------
+    config : GyrocompassConfig
+    sample_rate_hz : float
+        [Hz].
+    white : (float, float), optional
+        Needed when ``config.noise`` is None or ``config.white_from_data``.
+    capacity : int
+        Longest record [samples] the cached gains should cover.
+    """
+    fs = float(sample_rate_hz)
+    prior = config.noise
+    if prior is not None and not config.white_from_data:
+        cov = NoiseCovariance.from_gyro_noise(prior, fs)
+        arw, theta = prior.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, prior.ma1_theta
     else:
-        beta = 2.0 - 2.0 * kappa - kappa / rho
-        disc = beta * beta - 4.0
-        if disc < 0.0:
-            theta = math.copysign(THETA_LIMIT, rho)
+        if white is None:
+            raise ValueError("white must be the (s_e, theta) of the data when config.noise is None or "
+                             "config.white_from_data is set, got None")
+        s_e, th = white
+        if prior is not None:
+            cov = NoiseCovariance.from_gyro_noise(prior, fs, white_sigma=max(s_e, 1e-30), theta=th)
         else:
-            theta = -2.0 / (beta + math.copysign(math.sqrt(disc), beta))
-        theta = max(-THETA_LIMIT, min(THETA_LIMIT, theta))
-    return math.sqrt(s2 / ((1.0 + theta) ** 2 * n - 2.0 * theta * blocks)), theta
+            cov = NoiseCovariance(fs, max(s_e, 1e-30), th)
+        arw, theta = cov.white_density, cov.theta
+    return EstimatorDesign(fs, cov, arw, theta, config.settling_s, config.swakf_window_s,
+                           config.filter_options, int(capacity))
 
 
-def _white_from_sums(s1, s2, s11, n, first, last):
-    """MA(1) white level and theta from running sums of z (sum z, sum z^2, sum z_k z_{k-1}; z_0, z_{n-1}).
+class _Levelling:
+    """Mean specific force and the variance of that mean at every sample count (running sums)."""
 
-    ``sum_{k=1}^{n-1} (z_k - m)(z_{k-1} - m) = s11 - m (2 s1 - z_0 - z_{n-1}) + (n - 1) m^2``; the
-    caller passes sums of ``z - z_ref`` (a shift leaves variance and autocovariance unchanged and
-    avoids cancellation).  :func:`white_from_moments` with blocks of one sample.
-    """
-    mean = s1 / n
-    big_s2 = s2 - 2.0 * mean * s1 + mean * mean * n
-    big_s11 = s11 - mean * (2.0 * s1 - first - last) + (n - 1) * mean * mean
-    return white_from_moments(big_s2, big_s11, n, n)
+    def __init__(self, accel, bias_sigma: float):
+        self._sum = np.cumsum(accel, axis=0)
+        shifted = accel - accel[0]
+        self._c1 = np.cumsum(shifted, axis=0)
+        self._c2 = np.cumsum(shifted * shifted, axis=0)
+        self._bias_var = bias_sigma**2
 
-
-@functools.lru_cache(maxsize=64)
-def _uniform_low_variance(cov_low: NoiseCovariance, n: int) -> float:
-    return quadratic_form(np.full(n, 1.0 / n), cov_low)
-
-
-def _weight_terms(w, cov_low: NoiseCovariance):
-    """(sum w^2, sum w_k w_{k-1}, w^T C_low w): the variance is s_e^2 ((1+t^2) a + 2 t b) + c."""
-    return float(np.dot(w, w)), float(np.dot(w[1:], w[:-1])), quadratic_form(w, cov_low)
-
-
-@functools.lru_cache(maxsize=16)
-def _okf_weight_terms(config: FilterConfig, n_max: int, start: int, stop: int, cov_low: NoiseCovariance):
-    gains = _okf_gains(config, n_max)
-    return _weight_terms(filtered_mean_weights(config, gains, start, stop), cov_low)
-
-
-@functools.lru_cache(maxsize=8)
-def _okf_gains(config: FilterConfig, n: int):
-    return gain_history(config, np.full(n, config.r))
-
-
-@functools.lru_cache(maxsize=8)
-def _gls(cov: NoiseCovariance, n_max: int) -> GlsEstimator:
-    return GlsEstimator(cov, n_max)
-
-
-@functools.lru_cache(maxsize=64)
-def _gls_weight_terms(cov: NoiseCovariance, n_max: int, n: int, cov_low: NoiseCovariance):
-    return _weight_terms(_gls(cov, n_max).weights(n), cov_low)
+    def at(self, n: int) -> tuple:
+        """(mean [m/s^2], variance of the mean [(m/s^2)^2]) of samples 0..n-1, shape (3,) each."""
+        c1 = self._c1[n - 1]
+        return self._sum[n - 1] / n, np.maximum(self._c2[n - 1] - c1 * c1 / n, 0.0) / n / n + self._bias_var
 
 
 @dataclass(frozen=True)
@@ -641,55 +614,20 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
     gyro = gyro[:n_max]
     accel = accel[:n_max]
     notes = []
-
-    prior = config.noise
+    info = estimators.get(config.method)
     settle_n = int(round(config.settling_s * fs))
-    ident_n = max(4, min(settle_n, n_max))
-    # white level and theta from the data (per axis, running sums: value at every T)
-    shifted = gyro - gyro[0]
-    c1 = np.cumsum(shifted, axis=0)
-    c2 = np.cumsum(shifted * shifted, axis=0)
-    c11 = np.concatenate([np.zeros((1, 3)), np.cumsum(shifted[1:] * shifted[:-1], axis=0)])
-    c_raw = np.cumsum(gyro, axis=0)
 
-    def white_at(count, axis):
-        return _white_from_sums(c1[count - 1, axis], c2[count - 1, axis], c11[count - 1, axis], count,
-                                shifted[0, axis], shifted[count - 1, axis])
+    white = _WhiteLevel(gyro)
+    first_white = None
+    if config.noise is None or config.white_from_data:
+        first_white = white.at(max(4, min(settle_n, n_max)), 0)
+    if config.noise is None:
+        notes.append("no noise prior: sigma counts the white noise seen in the data only "
+                     "(bias instability and run-to-run bias not included)")
+    design = estimator_design(config, fs, first_white, max(n_max, int(capacity or 0)))
+    estimator = info.estimator.prepare(gyro, design)
+    levelling = _Levelling(accel, config.accel_bias_sigma)
 
-    cap = max(n_max, int(capacity or 0))
-    if prior is not None and not config.white_from_data:
-        cov_prior = NoiseCovariance.from_gyro_noise(prior, fs)
-    else:
-        s_e, th = white_at(ident_n, 0)
-        if prior is not None:
-            cov_prior = NoiseCovariance.from_gyro_noise(prior, fs, white_sigma=max(s_e, 1e-30), theta=th)
-        else:
-            cov_prior = NoiseCovariance(fs, max(s_e, 1e-30), th)
-            notes.append("no noise prior: sigma counts the white noise seen in the data only "
-                         "(bias instability and run-to-run bias not included)")
-    cov_low = NoiseCovariance(fs, 0.0, 0.0, cov_prior.gm_sigma, cov_prior.gm_correlation_times_s,
-                              cov_prior.rrw_step, cov_prior.turn_on_sigma)
-    method = config.method
-
-    filt = None
-    if method in (Method.OKF, Method.SWAKF):
-        if prior is not None and not config.white_from_data:
-            arw, theta = prior.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, prior.ma1_theta
-        else:
-            arw, theta = cov_prior.white_density, cov_prior.theta
-        fcfg = FilterConfig.from_noise(max(arw, 1e-30), fs, theta, FilterMethod(method.value),
-                                       start_s=config.settling_s, window_s=config.swakf_window_s,
-                                       **dict(config.filter_options))
-        filt = kalman_filter(gyro, fcfg)
-        cf = np.cumsum(filt.filtered, axis=0)
-    elif method is Method.BEST:
-        gls = _gls(cov_prior, cap)
-        gls_mean = gls.estimate(gyro).mean
-
-    ca = np.cumsum(accel, axis=0)
-    acc_shifted = accel - accel[0]
-    cy = np.cumsum(acc_shifted, axis=0)
-    cy2 = np.cumsum(acc_shifted * acc_shifted, axis=0)
     k = len(times)
     out_heading = np.empty(k)
     out_sigma = np.empty(k)
@@ -697,39 +635,18 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
     out_pitch = np.empty(k)
     out_rate = np.empty((k, 3))
     out_rate_sigma = np.empty((k, 3))
-    swakf_gains = [None, None, None]
     for t_i, n in enumerate(counts):
         n = int(n)
-        f_mean = ca[n - 1] / n
-        f_var = np.maximum(cy2[n - 1] - cy[n - 1] * cy[n - 1] / n, 0.0) / n / n + config.accel_bias_sigma**2
-        rate = np.empty(3)
-        rate_var = np.empty(3)
-        for ax in range(3):
-            s_e, th = white_at(n, ax)
-            if method is Method.RAW:
-                rate[ax] = c_raw[n - 1, ax] / n
-                terms = (1.0 / n, (n - 1) / n**2, _uniform_low_variance(cov_low, n))
-            elif method is Method.BEST:
-                rate[ax] = gls_mean[n - 1, ax]
-                terms = _gls_weight_terms(cov_prior, cap, n, cov_low)
-            else:
-                start = settle_n if n > 2 * settle_n else n // 2
-                rate[ax] = (cf[n - 1, ax] - (cf[start - 1, ax] if start > 0 else 0.0)) / (n - start)
-                if method is Method.OKF:
-                    terms = _okf_weight_terms(fcfg, cap, start, n, cov_low)
-                else:
-                    if swakf_gains[ax] is None:
-                        swakf_gains[ax] = gain_history(fcfg, filt.R_hat[:, ax])
-                    terms = _weight_terms(filtered_mean_weights(fcfg, swakf_gains[ax], start, n), cov_low)
-            a, b, c = terms
-            rate_var[ax] = s_e**2 * ((1.0 + th * th) * a + 2.0 * th * b) + c
+        f_mean, f_var = levelling.at(n)
+        out_roll[t_i], out_pitch[t_i] = level(f_mean)
+        rate = estimator.estimate(n)
+        rate_var = np.array([estimator.weight_terms(n, ax).variance(*white.at(n, ax)) for ax in range(3)])
         out_rate[t_i] = rate
         out_rate_sigma[t_i] = np.sqrt(rate_var)
-        roll, pitch = level(f_mean)
-        out_roll[t_i], out_pitch[t_i] = roll, pitch
         out_heading[t_i] = _heading(config.formula, rate, f_mean, config.latitude)
         out_sigma[t_i] = _heading_sigma(config.formula, rate, f_mean, config.latitude, rate_var, f_var)
 
+    cov_low = design.noise_low
     allowance = 0.0
     if cov_low.gm_sigma or cov_low.rrw_step:
         allowance = math.sqrt(sum(s * s for s in cov_low.gm_sigma) + cov_low.rrw_step**2 * n_max)
@@ -740,14 +657,12 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
         if config.on_motion is MotionPolicy.WARN:
             warnings.warn(motion.message, MotionWarning, stacklevel=2)
         notes.append(motion.message)
-    settled = np.ones(k, dtype=bool)
-    if method in (Method.OKF, Method.SWAKF):
-        settled = counts > 2 * settle_n
+    settled = counts > 2 * settle_n if info.filtered else np.ones(k, dtype=bool)
     aligned = (out_sigma <= config.requirement) & settled & motion.static & np.isfinite(out_heading)
     first = np.flatnonzero(aligned)
     t_aligned = float(times[first[0]]) if first.size else math.nan
     return AlignmentCurve(times, out_heading, out_sigma, out_roll, out_pitch, out_rate, out_rate_sigma,
-                          aligned, motion.static, method.value, config.formula.value, config.requirement,
+                          aligned, motion.static, config.method.value, config.formula.value, config.requirement,
                           t_aligned, tuple(notes))
 
 

@@ -7,7 +7,9 @@ This is section 2.1 of the paper as plain functions on arrays:
    Fig. 1 (:func:`confidence_band`);
 2. :func:`suggest_model` applies the paper's Table 1 (ACF/PACF "sharp cut-off"
    versus "gradual decay") with a stated statistical meaning of both phrases;
-3. :func:`ma1_theta_from_r1` inverts eq. 3 for the invertible MA(1) root and
+3. :func:`ma1_theta_from_r1` inverts eq. 3 for the invertible MA(1) root,
+   :func:`white_from_moments` gives the white level and theta from the second moments of
+   block means (the gyrocompass's estimate from its running sums), and
    :func:`ar_inf_coefficients` truncates the AR(inf) form of eq. 2 (Table 2);
 4. :func:`identify_series` chains all of it for one series.
 
@@ -65,6 +67,8 @@ __all__ = [
     "confidence_band",
     "suggest_model",
     "ma1_theta_from_r1",
+    "white_from_moments",
+    "THETA_LIMIT",
     "ar_inf_coefficients",
     "identify_series",
 ]
@@ -666,6 +670,66 @@ def ma1_theta_from_r1(r1: float, convention: str | MaConvention = "paper") -> fl
         raise ValueError(f"|r1| must be < 0.5 for a real MA(1) theta, got r1={r1:.6g}")
     theta = 2.0 * r1 / (1.0 + math.sqrt(1.0 - 4.0 * r1 * r1))
     return -theta if conv is MaConvention.BOX_JENKINS else theta
+
+
+#: largest |ACF(1)| the white-level estimator takes (an MA(1) has |ACF(1)| < 0.5)
+_R1_LIMIT = 0.49
+#: largest |theta| :func:`white_from_moments` returns: the MA(1) theta of ACF(1) = +-0.49
+THETA_LIMIT = ma1_theta_from_r1(_R1_LIMIT)
+
+
+def white_from_moments(s2: float, s11: float, n: int, blocks: int) -> tuple:
+    """MA(1) white level and theta from the second moments of block means.
+
+    For ``blocks`` consecutive block means ``z_b`` of ``m_b`` samples each (``n = sum m_b``)
+    of MA(1) noise ``s_e (e_k + theta e_{k-1})``, ``m_b^2 var(z_b) = s_e^2 ((1 + theta)^2
+    m_b - 2 theta)`` and ``m_b m_{b+1} cov(z_b, z_{b+1}) = s_e^2 theta``.  With
+    ``s2 = sum m_b^2 (z_b - z)^2`` and ``s11 = sum m_b m_{b+1} (z_b - z)(z_{b+1} - z)``
+    (z the overall mean) the moment equations give, with ``rho = s11 / s2`` and
+    ``kappa = blocks / n``: ``rho ((1 + theta)^2 - 2 theta kappa) = theta kappa``, the
+    quadratic ``theta^2 + beta theta + 1 = 0`` (``beta = 2 - 2 kappa - kappa / rho``)
+    whose invertible root is taken (clipped to :data:`THETA_LIMIT`), and
+    ``s_e^2 = s2 / ((1 + theta)^2 n - 2 theta blocks)``.  For blocks of one sample
+    (``blocks == n``) this is the usual estimator: ``theta / (1 + theta^2)`` equals the
+    lag-one autocorrelation ``rho``, clipped to +-0.49 -- :func:`ma1_theta_from_r1` of
+    the clipped ``rho`` in exact arithmetic.
+
+    Parameters
+    ----------
+    s2, s11 : float
+        The weighted second moments above [unit of z squared].
+    n : int
+        Samples behind the block means.
+    blocks : int
+        Number of block means, ``1 <= blocks <= n``.
+
+    Returns
+    -------
+    (float, float)
+        s_e [unit of z] and theta; (0, 0) when ``s2 <= 0`` or ``n < 3``.
+
+    Notes
+    -----
+    The root is not computed by :func:`ma1_theta_from_r1` when ``blocks == n``: the two
+    evaluation orders differ in the last bit for about 40 % of the inputs (measured on
+    random ``rho``), and the Gyrocompass FMU (both builds) and the scenario results are held
+    to this function's bits.  Only :data:`THETA_LIMIT` is shared.
+    """
+    if not s2 > 0 or n < 3:
+        return 0.0, 0.0
+    rho = s11 / s2
+    kappa = blocks / n
+    if rho == 0.0:
+        theta = 0.0
+    else:
+        beta = 2.0 - 2.0 * kappa - kappa / rho
+        disc = beta * beta - 4.0
+        if disc < 0.0:
+            theta = math.copysign(THETA_LIMIT, rho)
+        else:
+            theta = -2.0 / (beta + math.copysign(math.sqrt(disc), beta))
+        theta = max(-THETA_LIMIT, min(THETA_LIMIT, theta))
+    return math.sqrt(s2 / ((1.0 + theta) ** 2 * n - 2.0 * theta * blocks)), theta
 
 
 def ar_inf_coefficients(theta: float, order: int = 5, mean: float = 0.0) -> ArCoefficients:

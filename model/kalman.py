@@ -144,7 +144,7 @@ __all__ = [
     "VARIANCE_RANGE",
     "MAX_ORDER",
     "MEMORY_BUDGET_BYTES",
-    "Method",
+    "FilterKind",
     "Residual",
     "ProcessNoise",
     "QScaling",
@@ -178,8 +178,8 @@ MEMORY_BUDGET_BYTES = 2 * 1024**3
 _OKF, _SWAKF, _SAGE_HUSA = 0, 1, 2
 
 
-class Method(str, enum.Enum):
-    """Which filter :class:`KalmanStream` runs."""
+class FilterKind(str, enum.Enum):
+    """Which filter :class:`KalmanStream` runs (the kind of filter, not the gyrocompass estimator)."""
 
     #: plain Kalman filter with constant R (the paper's "OKF")
     OKF = "okf"
@@ -383,7 +383,7 @@ class FilterConfig:
     q : float
         Process-noise variance ``sigma^2``, (rad/s)^2, ``>= 0`` and at most
         ``VARIANCE_RANGE[1]``.
-    method : Method or str, optional
+    method : FilterKind or str, optional
         ``"okf"``, ``"swakf"`` (default) or ``"sage-husa"``.
     n_start : int, optional
         Step index from which r_hat/R_hat are used, ``0 <= n_start <= MAX_STEP``.
@@ -410,7 +410,7 @@ class FilterConfig:
     phi: tuple
     r: float
     q: float
-    method: Method = Method.SWAKF
+    method: FilterKind = FilterKind.SWAKF
     n_start: int = 12000
     n_window: int = 1000
     residual: Residual = Residual.POSTERIOR
@@ -438,7 +438,7 @@ class FilterConfig:
         set_(self, "phi", tuple(float(v) for v in phi))
         set_(self, "r", _check_variance("r", _check_real("r", self.r, minimum=0.0), lower=True))
         set_(self, "q", _check_variance("q", _check_real("q", self.q, minimum=0.0, strict=False)))
-        set_(self, "method", _enum(Method, "method", self.method))
+        set_(self, "method", _enum(FilterKind, "method", self.method))
         set_(self, "n_start", _check_step("n_start", _check_int("n_start", self.n_start, 0)))
         set_(self, "n_window", _check_int("n_window", self.n_window, 2))
         if self.n_window * 8 > MEMORY_BUDGET_BYTES:
@@ -470,7 +470,7 @@ class FilterConfig:
 
     @classmethod
     def from_noise(cls, arw_rad_sqrt_s: float, sample_rate_hz: float, theta: float,
-                   method: str | Method = Method.SWAKF, *, start_s: float = 120.0,
+                   method: str | FilterKind = FilterKind.SWAKF, *, start_s: float = 120.0,
                    window_s: float = 10.0, order: int = 5,
                    q_scaling: str | QScaling = QScaling.ALLAN_1S, q: float | None = None,
                    r: float | None = None, **kwargs) -> "FilterConfig":
@@ -489,7 +489,7 @@ class FilterConfig:
             Sample rate fs, Hz, ``> 0``.
         theta : float
             MA(1) coefficient, eq. 1 sign, ``|theta| < 1``.
-        method : Method or str, optional
+        method : FilterKind or str, optional
             Default ``"swakf"``.
         start_s : float, optional
             Time after which the window estimates are used, s, ``>= 0``.
@@ -843,8 +843,8 @@ class KalmanStream:
                              f"{MEMORY_BUDGET_BYTES / 2**30:g} GiB budget")
         self._phi = tuple(float(v) for v in config.phi)
         self._qd = tuple(float(v) for v in _q_diagonal(config))
-        self._method = {Method.OKF: _OKF, Method.SWAKF: _SWAKF,
-                        Method.SAGE_HUSA: _SAGE_HUSA}[config.method]
+        self._method = {FilterKind.OKF: _OKF, FilterKind.SWAKF: _SWAKF,
+                        FilterKind.SAGE_HUSA: _SAGE_HUSA}[config.method]
         self._g = np.zeros(n)
         self._step = 0
         self._x = np.zeros((self._channels, n))

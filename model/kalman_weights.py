@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fogcompass.model.kalman import FilterConfig, Method, Residual, process_noise_matrix, transition_matrix
+from fogcompass.model.kalman import FilterConfig, FilterKind, Residual, process_noise_matrix, transition_matrix
 
 try:  # numba is a declared dependency; plain Python gives the same numbers without it
     import numba
@@ -224,14 +224,14 @@ def filtered_mean_weights(config: FilterConfig, gains, start: int, stop: int) ->
     numpy.ndarray, shape (stop,)
         Sample weights (they sum to 1 up to the settling of ``c``).
     """
-    if config.method not in (Method.OKF, Method.SWAKF):
+    if config.method not in (FilterKind.OKF, FilterKind.SWAKF):
         raise ValueError(f"filtered_mean_weights supports method okf or swakf, got {config.method.value!r}")
     gains = np.ascontiguousarray(gains, dtype=float)
     if not (isinstance(start, (int, np.integer)) and isinstance(stop, (int, np.integer))
             and 0 <= start < stop <= gains.shape[0]):
         raise ValueError(f"need integers 0 <= start < stop <= {gains.shape[0]}, got start={start!r}, stop={stop!r}")
     k = np.arange(stop)
-    if config.method is Method.SWAKF:
+    if config.method is FilterKind.SWAKF:
         window_on = (k >= config.n_start) & (k >= config.n_window)
     else:
         window_on = np.zeros(stop, dtype=bool)

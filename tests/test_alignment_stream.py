@@ -9,7 +9,8 @@ import pytest
 
 from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.covariance import NoiseCovariance
-from fogcompass.model.gyrocompass import GyrocompassConfig, _weight_terms, align, alignment_curve, white_from_moments
+from fogcompass.model.estimators import weight_terms
+from fogcompass.model.gyrocompass import GyrocompassConfig, align, alignment_curve, white_from_moments
 from fogcompass.model.kalman import kalman_filter
 from fogcompass.model.kalman_weights import filtered_mean_weights, gain_history
 from fogcompass.model.noise import get_profile, simulate_static
@@ -183,8 +184,8 @@ def test_forward_sigma_terms_equal_the_adjoint_weights(method, profile, residual
         for ax in range(3):
             r_used = np.full(n, fcfg.r) if method == "okf" else r_hat[:n, ax]
             w = filtered_mean_weights(fcfg, gain_history(fcfg, r_used), settle, n)
-            want = _weight_terms(w, cov_low)
-            got = stream._rate(ax, n)[1:]
+            want = weight_terms(w, cov_low)
+            got = stream._rate(ax, n)[1]
             np.testing.assert_allclose(got, want, rtol=1e-9, atol=0.0, err_msg=f"n = {n}, axis {ax}")
 
 

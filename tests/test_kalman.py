@@ -21,9 +21,9 @@ from fogcompass.model import kalman
 from fogcompass.model.identify import ar_inf_coefficients
 from fogcompass.model.kalman import (
     FilterConfig,
+    FilterKind,
     FilterResult,
     KalmanStream,
-    Method,
     ProcessNoise,
     QScaling,
     Residual,
@@ -78,7 +78,7 @@ def textbook_filter(z, cfg):
             x = F @ x
             P = F @ P @ F.T + Q
         x_prior0 = float(x[0, 0])
-        if cfg.method is Method.SWAKF and k >= cfg.n_start and k >= cfg.n_window:
+        if cfg.method is FilterKind.SWAKF and k >= cfg.n_start and k >= cfg.n_window:
             N = cfg.n_window
             window = [residuals[k - j] for j in range(1, N + 1)]  # e_{k-1} .. e_{k-N}
             r_hat = 0.0
@@ -90,7 +90,7 @@ def textbook_filter(z, cfg):
                 R_hat += (e - r_hat) * (e - r_hat)
             R_hat /= N
             R_hat = max(R_hat, floor)
-        elif cfg.method is Method.SAGE_HUSA and k >= cfg.n_start:
+        elif cfg.method is FilterKind.SAGE_HUSA and k >= cfg.n_start:
             b = cfg.forgetting
             d = (1.0 - b) / (1.0 - b ** (j_sh + 1))
             j_sh += 1
@@ -280,7 +280,7 @@ def test_noise_helpers():
 def test_from_noise_builds_the_paper_config():
     arw, fs, th = 0.01 * DEG_PER_SQRT_H, 100.0, 0.0576
     cfg = FilterConfig.from_noise(arw, fs, th)
-    assert cfg.method is Method.SWAKF
+    assert cfg.method is FilterKind.SWAKF
     assert cfg.phi == PHI5
     assert cfg.r == default_measurement_variance(arw, fs, th)
     assert cfg.q == pytest.approx(arw**2, rel=1e-15)
@@ -288,7 +288,7 @@ def test_from_noise_builds_the_paper_config():
     assert cfg.residual is Residual.POSTERIOR and cfg.process_noise is ProcessNoise.PAPER
     per = FilterConfig.from_noise(arw, fs, th, "okf", q_scaling="per_sample", start_s=60,
                                   window_s=2.5, order=3, residual="prior", process_noise="gqg")
-    assert per.method is Method.OKF and per.order == 3
+    assert per.method is FilterKind.OKF and per.order == 3
     assert per.q == pytest.approx(arw**2 * fs, rel=1e-15)
     assert (per.n_start, per.n_window) == (6000, 250)
     assert per.residual is Residual.PRIOR and per.process_noise is ProcessNoise.GQG
@@ -574,8 +574,8 @@ def test_invalid_config(kwargs, message):
 
 
 def test_enums_and_strings_accepted():
-    cfg = unit_config(method=Method.OKF, residual="prior", process_noise=ProcessNoise.GQG)
-    assert cfg.method is Method.OKF and cfg.residual is Residual.PRIOR
+    cfg = unit_config(method=FilterKind.OKF, residual="prior", process_noise=ProcessNoise.GQG)
+    assert cfg.method is FilterKind.OKF and cfg.residual is Residual.PRIOR
     assert cfg == unit_config(method="okf", residual=Residual.PRIOR, process_noise="gqg")
     assert isinstance(cfg.phi, tuple) and cfg.order == 5
     with pytest.raises(Exception):
