@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
+from fogcompass.model import estimators
 from fogcompass.model.noise import profile_names
 
 __all__ = ["Var", "UNITS", "CONTRACTS", "PLATFORM", "FOG_IMU", "SWAKF", "GYROCOMPASS", "check_parameters",
@@ -159,8 +160,8 @@ SWAKF = (
 
 GYROCOMPASS = (
     Var("latitude_deg", "real", "parameter", 21.0278, "site latitude (|lat| <= 80 deg)", "deg", -90.0, 90.0),
-    Var("method", "string", "parameter", "best", "Earth-rate estimator: raw | okf | swakf | best",
-        choices=("raw", "okf", "swakf", "best")),
+    Var("method", "string", "parameter", "best", "Earth-rate estimator: " + " | ".join(estimators.names(fmu=True)),
+        choices=estimators.names(fmu=True)),
     Var("formula", "string", "parameter", "atan2", "heading formula: atan2 | acos (paper eq. 9)",
         choices=("atan2", "acos")),
     Var("required_accuracy_deg", "real", "parameter", 0.0, "heading requirement; 0: 0.3 deg * sec(latitude)", "deg",

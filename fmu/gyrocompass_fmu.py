@@ -32,18 +32,20 @@ import numpy as np
 
 from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import SAMPLE_CLOCK_SLACK, FogcompassSlave, require, state_number
-from fogcompass.model import units
+from fogcompass.model import estimators, units
 from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.gyrocompass import GyrocompassConfig, check_latitude
 from fogcompass.model.noise import get_profile
+from fogcompass.model.signals import IMU_NAMES
 
-_IN = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
+_IN = IMU_NAMES
 
 
 class Gyrocompass(FogcompassSlave):
     """Static gyrocompass: heading, its sigma and the 'aligned' decision."""
 
-    description = "fogcompass Gyrocompass: levelling, raw/okf/swakf/best Earth-rate estimates, atan2 or eq. 9 heading"
+    description = (f"fogcompass Gyrocompass: levelling, {'/'.join(estimators.names(fmu=True))} Earth-rate estimates, "
+                   "atan2 or eq. 9 heading")
     VARIABLES = contract.GYROCOMPASS
 
     def __init__(self, **kwargs):
@@ -119,7 +121,7 @@ def _stream(p):
     """(GyrocompassConfig, GyrocompassStream) of parameters ``p``."""
     check_latitude(math.radians(p.latitude_deg))
     prior = None if p.profile == "none" else get_profile(p.profile).gyro[0]
-    require(not (prior is None and p.method in ("okf", "swakf")),
+    require(not (prior is None and estimators.get(p.method).filtered),
             f"method = {p.method!r} needs a noise prior to set up its filter: profile = 'none'")
     config = GyrocompassConfig(
         latitude=math.radians(p.latitude_deg), method=p.method, formula=p.formula,

@@ -711,9 +711,11 @@ def white_from_moments(s2: float, s11: float, n: int, blocks: int) -> tuple:
     Notes
     -----
     The root is not computed by :func:`ma1_theta_from_r1` when ``blocks == n``: the two
-    evaluation orders differ in the last bit for about 40 % of the inputs (measured on
-    random ``rho``), and the Gyrocompass FMU (both builds) and the scenario results are held
-    to this function's bits.  Only :data:`THETA_LIMIT` is shared.
+    evaluation orders agree only to rounding (they differ in the last bits for about 40 %
+    of random ``rho``, most near the clip), and the gyrocompass, its stream (both FMU
+    builds) and the scenario results are held to this function's bits.  Only
+    :data:`THETA_LIMIT` is shared: it is :func:`ma1_theta_from_r1` at ACF(1) = 0.49,
+    bit for bit the constant the gyrocompass used.
     """
     if not s2 > 0 or n < 3:
         return 0.0, 0.0

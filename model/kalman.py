@@ -1,123 +1,29 @@
 """AR(p)-model Kalman filters for one gyro channel: OKF, SWAKF and Sage-Husa.
 
-This is section 2.2 of the paper (eqs. 4-8 and the SWAKF flowchart, Fig. 3).
-The state of the AR(p) form of the noise model (eq. 2, ``p = 5`` in the paper) is
+Section 2.2 of the paper (eqs. 4-8, the SWAKF flowchart of Fig. 3).  The state is the AR(p)
+form of the noise model (eq. 2, ``p = 5`` in the paper), ``x_k = [y_k, .., y_{k-p+1}, c]``,
+with the companion transition of eq. 4 and the measurement ``z_k = H x_k + v_k`` of eqs. 5-6.
+:class:`FilterKind` picks the filter: ``okf`` (constant R), ``swakf`` (from ``n_start`` on, the
+Sage window of the last ``n_window`` residuals gives ``r_hat`` and ``R_hat``, eq. 8) or
+``sage-husa`` (forgetting factor, the paper's ref. [6] baseline).  Where the paper is ambiguous
+each reading is a parameter: the residual of eq. 8 (:class:`Residual`), the Q scaling
+(:class:`QScaling`), G versus Q (:class:`ProcessNoise`), the initial state and the OKF's R.
 
-    ``x_k = [y_k, y_{k-1}, ..., y_{k-p+1}, c]``     (size ``p + 1``)
+:class:`KalmanStream` runs one numba-compiled kernel (plain Python without numba, the same
+numbers) over blocks of samples for several channels; :func:`kalman_filter` runs it on a whole
+record, so batch and streaming agree bit for bit.  The filters are unit-agnostic; inside
+:mod:`fogcompass.model` rates are rad/s and variances (rad/s)^2.
 
-with the companion transition of eq. 4 (first row ``[phi_1 .. phi_p, 1]``, the
-shift ``F[i, i-1] = 1`` for ``i = 1..p-1``, ``F[p, p] = 1`` keeping ``c``), the
-measurement ``z_k = y_k = H x_k + v_k`` with ``H = [1, 0, ..., 0]`` (eq. 5) and
-``v_k = r_k + w_k`` (eq. 6).
-
-* **OKF** -- the plain Kalman filter with a constant measurement variance R.
-* **SWAKF** -- identical, except that from step ``n_start`` on (and once the
-  window is full) the Sage sliding window of the last ``N = n_window`` residuals
-  ``e_j`` of steps ``k-N .. k-1`` (eq. 8: ``j = 1..N``, step k itself is not in
-  it) gives ``r_hat_k = mean(e)`` and ``R_hat_k = mean((e - r_hat_k)^2)``
-  (population form, ``1/N``).  ``r_hat_k`` is removed in the update
-  (innovation ``z_k - H x_prior - r_hat_k``) and ``R_hat_k`` is the measurement
-  variance, floored at ``r_floor`` (default ``1e-6 * R``) so that a window of
-  (near-)identical residuals cannot give a zero or negative variance.
-* **SAGE_HUSA** -- the classical Sage-Husa adaptive filter (the paper's ref. [6]
-  baseline) with forgetting factor ``b``: from step ``n_start`` on,
-  ``d_j = (1 - b) / (1 - b^(j+1))`` (``j`` counts the adaptive steps from 0),
-  ``eps_k = z_k - H x_prior - r_{k-1}``,
-  ``R_k = (1 - d) R_{k-1} + d (eps_k^2 - H P_prior H^T)`` (floored),
-  ``r_k = (1 - d) r_{k-1} + d (z_k - H x_prior)``; ``r_{k-1}`` is removed in
-  the update and ``R_k`` used in it.  Starting values ``r = 0``, ``R = R0``.
-
-Readings taken where the paper is ambiguous (each one is a parameter)
-----------------------------------------------------------------------
-1. *Residual of eq. 8* (:class:`Residual`).  Default ``"posterior"``:
-   ``e_j = z_j - H x_hat_j`` with the *filtered* (posterior) estimate, because
-   that is what eq. 8 and the sentence before it say ("replacing the true
-   state x_k with its filtered estimate").  ``"prior"`` uses the innovation
-   ``z_j - H x_prior_j`` as Sage-Husa estimators do.  Neither subtracts
-   ``r_hat``: eq. 8 is written on the raw ``z - H x``.
-2. *Q scaling* (:class:`QScaling`, used by :meth:`FilterConfig.from_noise`).
-   The paper sets ``sigma`` to "the ARW determined from the Allan variance".
-   Default ``"allan_1s"``: sigma is the Allan deviation at tau = 1 s, i.e. the
-   ARW density N [rad/sqrt(s)] times sqrt(1 Hz), so ``Q = N^2 * 1 s^-1`` in
-   (rad/s)^2.  This is the reading under which the paper's Table 3 input figure
-   is an Allan deviation at 1 s, and it makes ``Q/R = 1/(fs * 1 s)`` for white
-   noise -- with it the OKF's gain on the raw sample is about ``1/(1 + fs)``,
-   which reproduces the paper's ~99 % ARW reduction at 100 Hz.  ``"per_sample"``
-   takes ``sigma = N sqrt(fs)``, the per-sample standard deviation of white
-   noise of density N (then ``Q ~ R`` and the filter barely smooths).  A
-   variance ``q`` passed directly overrides both.
-3. *G versus Q* (:class:`ProcessNoise`).  Eq. 4 drives only ``y_k`` through
-   ``G = diag(1, 0, ..)`` yet Q is given as ``diag(sigma^2 x5, 0)``.  Default
-   ``"paper"``: Q is used as written, ``P_prior = F P F^T + diag(q x p, 0)``.
-   ``"gqg"`` uses ``G Q G^T = diag(q, 0, .., 0)``, the form eq. 4 implies.
-4. *Sign of theta versus ACF(1)*: the filter takes ``phi`` as given; build it
-   with :func:`fogcompass.model.identify.ar_inf_coefficients` from a theta in
-   the paper's eq. 1 sign convention (see that module).
-5. *Initial state and covariance* (not given in the paper).  At the first
-   sample ``z_0``: ``x_0 = [z_0 x p, z_0 (1 - sum(phi))]`` (eq. 2's
-   ``c = mu (1 - sum phi)`` with ``mu ~ z_0``), ``P_0 = p0_scale * R0 * I``;
-   the first *update* is at ``k = 0`` with ``z_0`` (no prediction before it),
-   every later step is predict-then-update.
-6. *OKF's constant R* is a parameter; :func:`default_measurement_variance`
-   gives ``N^2 fs (1 + theta^2) / (1 + theta)^2``, the per-sample variance of
-   the MA(1)-coloured white noise whose Allan ARW is N in the noise model of
-   :mod:`fogcompass.model.noise` (``sigma_e = N sqrt(fs) / (1 + theta)``).
-7. *Start of the window*: the residuals are collected from ``k = 0``; r_hat and
-   R_hat are used at step k when ``k >= n_start`` and ``k >= n_window`` (the
-   window then holds exactly steps ``k-N .. k-1``).  Before that the SWAKF is
-   the OKF (``r_hat = 0``, ``R = R0``).
-
-Behaviour worth knowing (measured, not assumed)
------------------------------------------------
-* ``c`` has no process noise, so its estimate is a growing-memory mean of the
-  record; with the allan_1s Q at 100 Hz the OKF's gain on the raw sample
-  settles at ``K_0 ~ 0.011 ~ 1/(1 + fs)`` and the output is essentially the
-  running mean plus 1.1 % of the raw sample (no finite time constant).
-* After ``n_start`` the SWAKF's ``r_hat`` absorbs every slow change of the
-  input, real rate changes included, so its output stays near the level it
-  had when the window became active.
-* With posterior residuals the window sees ``(1 - K_0)``-shrunk residuals; if
-  ``H P_prior H^T`` is not small against R (e.g. ``q_scaling="per_sample"``)
-  R_hat collapses to the floor and the SWAKF passes the raw signal through.
-
-Units
------
-The filters are unit-agnostic as long as ``z``, ``R``, ``Q`` and ``c`` share one
-rate unit; inside :mod:`fogcompass.model` that is rad/s (variances in
-(rad/s)^2).
-
-Implementation
---------------
-One kernel (:func:`_advance`, compiled with numba when it is importable,
-``HAVE_NUMBA``; otherwise the same function runs as plain Python, slow but with
-identical numbers) advances a block for all channels.  It exploits the
-structure: ``F P F^T`` is a shift of P plus one computed row/column
-(``u = P f``, ``f^T P f``), P is kept symmetric, ``H`` picks element 0 so
-``K = P[:, 0] / S`` and ``P <- P - P[:, 0] P[0, :] / S`` (the standard form;
-it equals filterpy's Joseph form to rounding).  The window update is O(1) per
-step with running sums of ``e`` and ``e^2`` over a circular buffer, and
-``R_hat = mean(e^2) - r_hat^2`` (equal to eq. 8's population form); the sums
-are recomputed exactly from the buffer every ``n_window`` steps, scheduled by
-the absolute step index so results do not depend on how the input is split
-into blocks.  :func:`kalman_filter` runs :class:`KalmanStream`, so batch and
-streaming give the same numbers bit for bit.
+Theory and the readings taken: docs/kalman.md
 
 References
 ----------
-.. [1] N. T. Yen, N. S. Long, V. D. Ket, "An enhanced random noise suppression
-   method for fiber optic gyroscopes to improve gyrocompass performance",
-   J. Mil. Sci. Technol. 105 (2025) 52-59, doi:10.54939/1859-1043.j.mst.105.2025.52-59;
-   section 2.2, eqs. 4-8, Fig. 3, Table 3.
-.. [2] S. Gao, W. Wei, Y. Zhong, A. Subic, "Sage windowing and random weighting
-   adaptive filtering method for kinematic model error", IEEE Trans. Aerosp.
-   Electron. Syst. 51(2) (2015) 1488-1500, doi:10.1109/TAES.2015.130656
-   (the paper's ref. [9], Sage windowing).
-.. [3] J. Sun, X. Xu, Y. Liu, T. Zhang, Y. Li, "FOG random drift signal
-   denoising based on the improved AR model and modified Sage-Husa adaptive
-   Kalman filter", Sensors 16(7) (2016) 1073, doi:10.3390/s16071073 (the
-   paper's ref. [6], Sage-Husa baseline).
-.. [4] A. P. Sage, G. W. Husa, "Adaptive filtering with unknown prior
-   statistics", Proc. Joint Automatic Control Conf. (1969) 760-769.
+.. [1] N. T. Yen, N. S. Long, V. D. Ket, J. Mil. Sci. Technol. 105 (2025) 52-59,
+   doi:10.54939/1859-1043.j.mst.105.2025.52-59; section 2.2, eqs. 4-8, Fig. 3, Table 3.
+.. [2] S. Gao, W. Wei, Y. Zhong, A. Subic, IEEE Trans. Aerosp. Electron. Syst. 51(2) (2015)
+   1488-1500 (Sage windowing, the paper's ref. [9]).
+.. [3] J. Sun et al., Sensors 16(7) (2016) 1073 (Sage-Husa baseline, the paper's ref. [6]).
+.. [4] A. P. Sage, G. W. Husa, Proc. Joint Automatic Control Conf. (1969) 760-769.
 """
 
 from __future__ import annotations

@@ -1,108 +1,33 @@
 """Alignment on a swaying base: inertial-frame (gravity-in-inertial-space) coarse alignment.
 
-On a moored ship the IMU rolls, pitches and yaws by degrees at periods of
-seconds.  The mean body rate over a window T is the net attitude change over
-T divided by T -- up to ``2 A / T``, 24 deg/h for A = 2 deg and T = 10 min,
-against the 14 deg/h horizontal Earth rate at 21 deg N -- plus rectified
-products of the oscillations, so static gyrocompassing
-(:mod:`fogcompass.model.gyrocompass`) fails.  The inertial-frame method
-removes the sway instead of averaging it:
+On a moored ship the sway's net attitude change over the window (up to ``2 A / T``) swamps
+the horizontal Earth rate, so static gyrocompassing (:mod:`fogcompass.model.gyrocompass`)
+fails.  The inertial-frame method removes the sway instead of averaging it: with
+``C_b^n(t) = C_i0^n(t) C_b0^i0 C_b^b0(t)``, ``C_b^b0`` integrated from the gyros (coning- and
+sculling-compensated strapdown) and ``C_i0^n`` known from the Earth rate, the constant
+``C_b0^i0`` is the solution of Wahba's problem between the integrated specific force in the
+initial body frame and the analytically known integrated gravity in the initial inertial frame
+(SVD, Markley 1988), optionally with an unknown constant velocity offset (Kabsch form; an
+extension of the cited method).  The heading reported is that of ``C_b^n`` at the end of the
+window.  White gyro noise gives ``sigma_psi = k N / (U cos(lat) sqrt(T))`` with
+``k = sqrt(10 / 7)`` (:data:`WHITE_NOISE_FACTOR`; ``sqrt(760 / 567)`` without the offset,
+:data:`WHITE_NOISE_FACTOR_NO_OFFSET`); a gyro bias leaves the static bias floor;
+``|lat| > 80 deg`` is refused.
 
-Frames
-    ``b0`` the body frame at the start t = 0, frozen in inertial space;
-    ``i0`` the navigation (NED) frame at t = 0, frozen in inertial space;
-    ``n(t)`` the NED frame at time t, which turns relative to ``i0`` with the
-    Earth, ``C_n(t)^i0 = R(u, U t)`` (rotation by U t about the Earth axis,
-    ``u = [cos(lat), 0, -sin(lat)]`` in NED).
-Decomposition
-    ``C_b^n(t) = C_i0^n(t) C_b0^i0 C_b^b0(t)``.  ``C_b^b0(t)`` is integrated
-    from the gyros (which measure the rate relative to inertial space); only the
-    constant ``C_b0^i0`` is unknown.
-Observation
-    The specific force of a base that does not translate (or oscillates about
-    a fixed point) is ``f^n = [0, 0, -g]``; in ``i0`` it is
-    ``f^i0(t) = R(u, U t) [0, 0, -g]``, known analytically; measured in ``b0``
-    it is ``f^b0(t) = C_b^b0(t) f^b(t)``.  Both are integrated to
-    velocity-like vectors ``v^i0(t) = int_0^t f^i0``, ``v^b0(t) = int_0^t f^b0``
-    (the integration averages accelerometer noise and zero-mean heave/surge),
-    and ``v^i0(t_k) = C_b0^i0 v^b0(t_k)`` at every vector time ``t_k``.
-Solution
-    Wahba's problem ``min_C sum_k |v^i0_k - C v^b0_k|^2`` over all vectors, solved
-    by the SVD (Markley 1988): ``B = sum_k v^i0_k (v^b0_k)^T = U S V^T``,
-    ``C_b0^i0 = U diag(1, 1, det U det V) V^T``.  The heading reported is that
-    of ``C_b^n`` at the end of the window (where navigation would start); the
-    initial attitude ``C_b^n(0) = C_b0^i0`` is returned as well.
-Velocity offset (``velocity_offset=True``, the default; an extension of the
-    cited method)
-    A heaving or surging base has a velocity at t = 0 that the integrals do
-    not know: ``v^b0`` carries ``-v(0)`` for ever, a constant whose heading
-    effect falls only as 1/T^2 (for a 0.26 m/s surge velocity: degrees after
-    3 min).  The fit ``min_{C, c} sum_k |v^i0_k - C v^b0_k - c|^2`` with an
-    unknown constant c removes it: subtract each set's mean vector, then the
-    SVD (the Kabsch form of Wahba's problem).  Oscillating velocities are left
-    as a bounded, zero-mean residual.
-
-Strapdown integration (per sample interval, gyro and accelerometer samples
-taken as the mean rate and specific force over the interval, as the noise
-model and the FogImu FMU produce them): attitude quaternion with the rotation
-vector ``phi_k = dtheta_k + dtheta_{k-1} x dtheta_k / 12`` (two-sample coning
-correction), velocity increment ``C_k (dv_k + dtheta_k x dv_k / 2 +
-(dtheta_{k-1} x dv_k + dv_{k-1} x dtheta_k) / 12)`` (rotation and sculling
-compensation); Savage (1998), Titterton & Weston (2004) ch. 11.
-
-Error model and limits (small-angle, level base at heading psi)
----------------------------------------------------------------
-The heading is carried by the east-going drift of the gravity direction in
-inertial space, ``v^i0_E(t) = g U cos(lat) t^2 / 2``; an error ``dpsi`` turns it
-into a north component, so errors that add a north component to ``v^b0``
-become heading errors:
-
-* constant gyro bias, east component ``e_E``: ``dpsi = -e_E / (U cos lat)``,
-  the single-position bias floor of static gyrocompassing (not removed);
-* white gyro noise of ARW N: the attitude error is a random walk and the
-  north error of ``v^b0`` its integral ``g N I(t)``; the fit solves it jointly
-  for a tilt (regressor t), the heading (regressor ``t^2 / 2``) and, with the
-  velocity offset, a constant, vectors spread uniformly on [0, T].  Least
-  squares with the integrated-Brownian-motion covariance ``s^2 (3 t - s) / 6``
-  (s <= t) gives ``sigma_psi = k N / (U cos(lat) sqrt(T))`` with
-  ``k = sqrt(10 / 7) = 1.195`` with the offset (:data:`WHITE_NOISE_FACTOR`) and
-  ``k = sqrt(760 / 567) = 1.158`` without (:data:`WHITE_NOISE_FACTOR_NO_OFFSET`),
-  against k = 1 for the static white-noise bound;
-* accelerometer bias ``a_E``: ``dpsi = a_E tan(lat) / g`` as in static
-  alignment (levelling error projected on the Earth rate);
-* linear motion of the base (heave, surge, sway of the hull): the initial
-  velocity is removed by the velocity offset (without it, a constant error
-  whose effect falls as 1/T^2); the oscillating part is a bounded velocity
-  error V (amplitude a / omega), heading error of order
-  ``V / (g U cos(lat) T^2 / 2)`` and falling as 1/T^2; a non-zero mean
-  acceleration is indistinguishable from a tilt;
-* not modelled: lever-arm accelerations, gyro scale-factor and misalignment
-  errors times the sway rates (their rectified parts add a bias), vibration
-  above the Nyquist rate, quantisation of the integrated increments; the
-  horizontal Earth rate ``U cos(lat)`` vanishes at the poles
-  (``|lat| > 80 deg`` is refused, as in the static gyrocompass).
+Theory, the error model and its limits: docs/swaying.md
 
 References
 ----------
-.. [1] D. Gu, N. El-Sheimy, T. Hassan, Z. Syed, "Coarse alignment for marine
-   SINS using gravity in the inertial frame as a reference", Proc. IEEE/ION
-   PLANS 2008, 961-965 (the inertial-frame alignment used here).
-.. [2] Y. Qin, G. Yan, D. Gu, J. Zheng, "A clever way of SINS coarse alignment
-   despite rocking ship", J. Northwestern Polytechnical Univ. 23(5) (2005)
+.. [1] D. Gu, N. El-Sheimy, T. Hassan, Z. Syed, Proc. IEEE/ION PLANS 2008, 961-965
+   (the inertial-frame alignment used here).
+.. [2] Y. Qin, G. Yan, D. Gu, J. Zheng, J. Northwestern Polytechnical Univ. 23(5) (2005)
    681-684 (the original two-vector form).
-.. [3] Y. Wu, X. Pan, "Velocity/position integration formula part I:
-   application to in-flight coarse alignment", IEEE Trans. Aerosp. Electron.
-   Syst. 49(2) (2013) 1006-1023 (many integrated vectors, attitude
-   determination over all of them).
-.. [4] F. L. Markley, "Attitude determination using vector observations and
-   the singular value decomposition", J. Astronaut. Sci. 36(3) (1988) 245-258;
-   G. Wahba, "A least squares estimate of satellite attitude", SIAM Review
-   7(3) (1965) 409.
-.. [5] P. G. Savage, "Strapdown inertial navigation integration algorithm
-   design, part 1: attitude algorithms; part 2: velocity and position
-   algorithms", J. Guid. Control Dyn. 21(1) (1998) 19-28 and 21(2) (1998)
-   208-221; D. H. Titterton, J. L. Weston, "Strapdown Inertial Navigation
-   Technology", 2nd ed., IET (2004), ch. 11.
+.. [3] Y. Wu, X. Pan, IEEE Trans. Aerosp. Electron. Syst. 49(2) (2013) 1006-1023.
+.. [4] F. L. Markley, J. Astronaut. Sci. 36(3) (1988) 245-258; G. Wahba, SIAM Review 7(3)
+   (1965) 409.
+.. [5] P. G. Savage, J. Guid. Control Dyn. 21(1) (1998) 19-28 and 21(2) (1998) 208-221;
+   D. H. Titterton, J. L. Weston, "Strapdown Inertial Navigation Technology", 2nd ed.,
+   IET (2004), ch. 11.
 """
 
 from __future__ import annotations

@@ -170,3 +170,17 @@ def test_alignment_time_and_aligned_flag():
     assert 300.0 < curve.alignment_time_s <= 600.0
     assert curve.heading_sigma[4] / units.ARCMIN == pytest.approx(19.9, rel=0.05)
     assert curve.heading_sigma[-1] / units.ARCMIN == pytest.approx(16.9, rel=0.05)
+
+
+def test_white_from_moments_is_the_ma1_root_of_identify():
+    """Blocks of one sample: theta is identify's MA(1) root of the clipped lag-one ACF (to rounding), same limit."""
+    from fogcompass.model.gyrocompass import THETA_LIMIT, white_from_moments
+    from fogcompass.model.identify import ma1_theta_from_r1
+
+    assert THETA_LIMIT == ma1_theta_from_r1(0.49)
+    rng = np.random.default_rng(7)
+    for rho in np.concatenate([rng.uniform(-0.6, 0.6, 500), rng.normal(0.0, 0.05, 500), [0.0]]):
+        n = int(rng.integers(3, 10**6))
+        s_e, theta = white_from_moments(2.5, float(rho) * 2.5, n, n)
+        assert theta == pytest.approx(ma1_theta_from_r1(max(-0.49, min(0.49, float(rho)))), rel=1e-14, abs=0.0)
+        assert s_e**2 * ((1.0 + theta) ** 2 * n - 2.0 * theta * n) == pytest.approx(2.5, rel=1e-12)
