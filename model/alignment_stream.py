@@ -69,7 +69,7 @@ effective weights to O(m / n), slightly conservative.  The white level comes fro
 block means with the variance of an MA(1) block mean, ``s_e^2 ((1 + theta)^2 m - 2
 theta) / m^2``, and the lag-one covariance of neighbouring blocks, ``s_e^2 theta /
 (m_b m_{b+1})``; with blocks of one sample these are the sample estimator of
-:func:`~fogcompass.model.gyrocompass.white_from_moments`.  The motion test's noise level
+:func:`~fogcompass.model.identify.white_from_moments`.  The motion test's noise level
 comes from differences of neighbouring block means, normalised by
 ``sqrt(1 / m_b + 1 / m_{b-1})``.
 

@@ -637,14 +637,17 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
     out_rate_sigma = np.empty((k, 3))
     for t_i, n in enumerate(counts):
         n = int(n)
+        # level
         f_mean, f_var = levelling.at(n)
         out_roll[t_i], out_pitch[t_i] = level(f_mean)
+        # estimate
         rate = estimator.estimate(n)
-        rate_var = np.array([estimator.weight_terms(n, ax).variance(*white.at(n, ax)) for ax in range(3)])
-        out_rate[t_i] = rate
-        out_rate_sigma[t_i] = np.sqrt(rate_var)
+        # heading
         out_heading[t_i] = _heading(config.formula, rate, f_mean, config.latitude)
+        # sigma: the estimate's weight terms with the data's white level, through the heading formula
+        rate_var = np.array([estimator.weight_terms(n, ax).variance(*white.at(n, ax)) for ax in range(3)])
         out_sigma[t_i] = _heading_sigma(config.formula, rate, f_mean, config.latitude, rate_var, f_var)
+        out_rate[t_i], out_rate_sigma[t_i] = rate, np.sqrt(rate_var)
 
     cov_low = design.noise_low
     allowance = 0.0

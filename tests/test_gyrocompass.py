@@ -6,7 +6,7 @@ import warnings
 import numpy as np
 import pytest
 
-from fogcompass.model import noise, units
+from fogcompass.model import estimators, noise, units
 from fogcompass.model.covariance import NoiseCovariance, quadratic_form
 from fogcompass.model.earth import EARTH_RATE, ideal_imu
 from fogcompass.model.gls import GlsEstimator
@@ -22,7 +22,7 @@ from fogcompass.model.gyrocompass import (
 )
 
 LAT = math.radians(21.0278)
-METHODS = ["raw", "okf", "swakf", "best"]
+METHODS = list(estimators.names())
 
 
 def _err_deg(a, b):
