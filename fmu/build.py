@@ -28,17 +28,19 @@ The Python build (``binary="shim"`` or ``"pythonfmu"``), the executable referenc
 
 from __future__ import annotations
 
+import fnmatch
+import hashlib
 import importlib
+import importlib.resources
 import os
 import shutil
 import tempfile
 import zipfile
 from pathlib import Path
 
-import fogcompass
 from fogcompass.fmu.model_description import complete
 
-__all__ = ["FMU_NAMES", "build_fmus", "build_fmu", "BuildError"]
+__all__ = ["FMU_NAMES", "BINARIES", "build_fmus", "build_fmu", "bundled_sources", "sources_digest", "BuildError"]
 
 #: FMU name -> slave module (file in this package)
 SLAVES = {
@@ -48,6 +50,8 @@ SLAVES = {
     "Gyrocompass": "gyrocompass_fmu",
 }
 FMU_NAMES = tuple(SLAVES)
+#: the FMU binaries :func:`build_fmu` makes
+BINARIES = ("native", "shim", "pythonfmu")
 _HERE = Path(__file__).resolve().parent
 
 
@@ -55,27 +59,96 @@ class BuildError(RuntimeError):
     """An FMU could not be built; the message says why."""
 
 
-def _stage_package(dest: Path) -> Path:
-    """Copy the code an FMU needs into ``dest/fogcompass``."""
-    root = dest / "fogcompass"
-    (root / "model").mkdir(parents=True)
-    (root / "fmu").mkdir()
-    pkg = Path(fogcompass.__file__).resolve().parent
-    shutil.copy2(pkg / "__init__.py", root / "__init__.py")
-    model_dir = Path(importlib.import_module("fogcompass.model").__file__).resolve().parent
-    for f in sorted(model_dir.glob("*.py")):
-        shutil.copy2(f, root / "model" / f.name)
-    (root / "fmu" / "__init__.py").write_text('"""fogcompass FMU support code (bundled)."""\n', encoding="utf-8")
-    shutil.copy2(_HERE / "slavebase.py", root / "fmu" / "slavebase.py")
-    shutil.copy2(_HERE / "contract.py", root / "fmu" / "contract.py")
-    shutil.copy2(_HERE / "state_format.py", root / "fmu" / "state_format.py")
+#: what the Python build copies under ``resources/fogcompass``: (package, file patterns), in copy order; the
+#: bundled ``fogcompass/fmu/__init__.py`` is written, not copied
+_PYTHON_BUNDLE = (
+    ("fogcompass", ("__init__.py",)),
+    ("fogcompass.model", ("*.py",)),
+    ("fogcompass.fmu", ("slavebase.py", "contract.py", "state_format.py")),
     # the hardware adapter (FogImu's serial:/replay: sources) with its built-in frame profiles
-    hw_dir = Path(importlib.import_module("fogcompass.hw").__file__).resolve().parent
-    (root / "hw" / "profiles").mkdir(parents=True)
-    for f in sorted(hw_dir.glob("*.py")):
-        shutil.copy2(f, root / "hw" / f.name)
-    for f in sorted((hw_dir / "profiles").glob("*.toml")):
-        shutil.copy2(f, root / "hw" / "profiles" / f.name)
+    ("fogcompass.hw", ("*.py", "profiles/*.toml")),
+)
+#: what else decides the content of an FMU, by binary: the model description writer and this build (Python),
+#: the shim installer and its C source (shim), the native generator and C core (native; its tables and
+#: variable header come from ``fogcompass.model`` and the contract)
+_BUILD_SOURCES = {
+    "pythonfmu": (("fogcompass.fmu", ("build.py", "model_description.py")),),
+    "shim": (("fogcompass.fmu", ("build.py", "model_description.py")),
+             ("fogcompass.fmu.shim", ("*.py", "*.c", "*.h"))),
+    "native": (("fogcompass", ("__init__.py",)),
+               ("fogcompass.model", ("*.py",)),
+               ("fogcompass.fmu", ("build.py", "contract.py", "model_description.py")),
+               ("fogcompass.fmu.native", ("*.py", "src/*.c", "src/*.h"))),
+}
+_BUNDLED_FMU_INIT = '"""fogcompass FMU support code (bundled)."""\n'
+
+
+def _package_files(package: str, patterns) -> list:
+    """The files of ``package`` (read through :mod:`importlib.resources`) matching ``patterns``.
+
+    A pattern is ``NAME_GLOB`` or ``FOLDER/NAME_GLOB`` (one folder level); returns ``(relative path,
+    Traversable)`` pairs, sorted by path within each pattern.
+    """
+    root = importlib.resources.files(package)
+    out = []
+    for pattern in patterns:
+        folder, _, name_glob = pattern.rpartition("/")
+        base = root.joinpath(folder) if folder else root
+        found = sorted((f.name, f) for f in base.iterdir() if f.is_file() and fnmatch.fnmatchcase(f.name, name_glob))
+        out += [(f"{folder}/{n}" if folder else n, f) for n, f in found]
+    return out
+
+
+def bundled_sources(name: str, binary: str = "native") -> list:
+    """The package sources that decide the content of FMU ``name`` built with ``binary``.
+
+    For the Python builds: what :func:`build_fmu` copies into the FMU (the ``fogcompass.model``
+    code, the slave support modules, ``fogcompass.hw``), the slave module, and the code that
+    writes the model description (plus the shim's, for ``shim``); for ``native``: the C core,
+    the generator and the modules its tables, variable header and model description are made
+    from.
+
+    Returns
+    -------
+    list of (str, str)
+        ``(package, path inside the package)``, in a fixed order.
+
+    Raises
+    ------
+    BuildError
+        For an unknown FMU name or binary.
+    """
+    if name not in SLAVES:
+        raise BuildError(f"unknown FMU {name!r}; expected one of {', '.join(FMU_NAMES)}")
+    if binary not in BINARIES:
+        raise BuildError(f"binary must be one of {', '.join(BINARIES)}, got {binary!r}")
+    groups = _BUILD_SOURCES[binary] if binary == "native" else (
+        _PYTHON_BUNDLE + (("fogcompass.fmu", (f"{SLAVES[name]}.py",)),) + _BUILD_SOURCES[binary])
+    return [(pkg, rel) for pkg, patterns in groups for rel, _ in _package_files(pkg, patterns)]
+
+
+def sources_digest(name: str, binary: str = "native") -> str:
+    """SHA-256 (hex) of the names and contents of :func:`bundled_sources`: it changes whenever one of them does."""
+    h = hashlib.sha256()
+    for pkg, rel in bundled_sources(name, binary):
+        data = importlib.resources.files(pkg).joinpath(rel).read_bytes()
+        for part in (pkg.encode(), rel.encode(), str(len(data)).encode(), data):
+            h.update(part)
+            h.update(b"\0")
+    return h.hexdigest()
+
+
+def _stage_package(dest: Path) -> Path:
+    """Copy the code an FMU needs (:data:`_PYTHON_BUNDLE`) into ``dest/fogcompass``."""
+    root = dest / "fogcompass"
+    for pkg, patterns in _PYTHON_BUNDLE:
+        folder = root.joinpath(*pkg.split(".")[1:])
+        for rel, src in _package_files(pkg, patterns):
+            target = folder / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with importlib.resources.as_file(src) as path:
+                shutil.copy2(path, target)
+    (root / "fmu" / "__init__.py").write_text(_BUNDLED_FMU_INIT, encoding="utf-8")
     return root
 
 
@@ -96,8 +169,6 @@ def _rewrite_zip(fmu: Path, replace: dict) -> None:
                 zout.writestr(name, data)
     tmp.replace(fmu)
 
-
-BINARIES = ("native", "shim", "pythonfmu")
 
 
 def build_fmu(name: str, output_dir, binary: str = "native", platforms=None, report: list | None = None) -> Path:

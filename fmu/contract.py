@@ -21,23 +21,29 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
+from fogcompass.model import signals, units
 from fogcompass.model.noise import profile_names
 
 __all__ = ["Var", "UNITS", "CONTRACTS", "PLATFORM", "FOG_IMU", "SWAKF", "GYROCOMPASS", "check_parameters",
            "format_value"]
 
-#: unit name -> (quantity, base-unit exponents {kg,m,s,A,K,mol,cd,rad}, factor); None: no SI base form
-UNITS = {
-    "deg": ("Angle", {"rad": 1}, math.pi / 180.0),
-    "deg/s": ("AngularVelocity", {"rad": 1, "s": -1}, math.pi / 180.0),
-    "deg/h": ("AngularVelocity", {"rad": 1, "s": -1}, math.pi / 180.0 / 3600.0),
-    "m/s2": ("Acceleration", {"m": 1, "s": -2}, 1.0),
-    "m": ("Length", {"m": 1}, 1.0),
-    "s": ("Time", {"s": 1}, 1.0),
-    "Hz": ("Frequency", {"s": -1}, 1.0),
-    "deg/sqrt(h)": ("AngleRandomWalk", None, None),
-    "deg/h/sqrt(h)": ("RateRandomWalk", None, None),
-}
+#: the units a variable may carry: :data:`fogcompass.model.units.UNITS`, unit name ->
+#: :class:`~fogcompass.model.units.Unit` (quantity, SI factor, base-unit exponents; base None: no SI base form)
+UNITS = units.UNITS
+#: the platform attitude ports (names and units from :mod:`fogcompass.model.signals`)
+_ROLL, _PITCH, _HEADING = signals.ATTITUDE
+
+
+def _ports(sigs, causality: str, descriptions, starts=None) -> tuple:
+    """Real port variables named and united by the signals ``sigs`` (:mod:`fogcompass.model.signals`).
+
+    ``descriptions``: one text per signal (this FMU's wording); ``starts``: one start value per signal
+    (default 0.0 each).
+    """
+    sigs = tuple(sigs)
+    starts = (0.0,) * len(sigs) if starts is None else tuple(starts)
+    return tuple(Var(s.name, "real", causality, start, text, s.unit)
+                 for s, text, start in zip(sigs, tuple(descriptions), starts, strict=True))
 
 
 class Var(NamedTuple):
@@ -79,13 +85,12 @@ PLATFORM = (
     Var("sway_roll_period_s", "real", "parameter", 8.0, "sway roll period", "s", 1e-3, 1e6),
     Var("sway_pitch_period_s", "real", "parameter", 6.0, "sway pitch period", "s", 1e-3, 1e6),
     Var("sway_yaw_period_s", "real", "parameter", 15.0, "sway yaw period", "s", 1e-3, 1e6),
-    Var("roll_deg", "real", "output", 0.0, "roll, right wing down; start = mean roll", "deg", -180.0, 180.0, True),
-    Var("pitch_deg", "real", "output", 0.0, "pitch, nose up; start = mean pitch", "deg", -90.0, 90.0, True),
-    Var("heading_deg", "real", "output", 0.0, "heading from true north, clockwise; start = mean/first heading",
-        "deg", -360.0, 720.0, True),
-    Var("rate_x_deg_s", "real", "output", 0.0, "body rate about x (forward) relative to NED", "deg/s"),
-    Var("rate_y_deg_s", "real", "output", 0.0, "body rate about y (right) relative to NED", "deg/s"),
-    Var("rate_z_deg_s", "real", "output", 0.0, "body rate about z (down) relative to NED", "deg/s"),
+    Var(_ROLL.name, "real", "output", 0.0, "roll, right wing down; start = mean roll", _ROLL.unit, -180.0, 180.0, True),
+    Var(_PITCH.name, "real", "output", 0.0, "pitch, nose up; start = mean pitch", _PITCH.unit, -90.0, 90.0, True),
+    Var(_HEADING.name, "real", "output", 0.0, "heading from true north, clockwise; start = mean/first heading",
+        _HEADING.unit, -360.0, 720.0, True),
+    *_ports(signals.BODY_RATE, "output",
+            (f"body rate about {a} ({d}) relative to NED" for a, d in zip("xyz", ("forward", "right", "down")))),
 )
 
 FOG_IMU = (
@@ -106,28 +111,20 @@ FOG_IMU = (
         "deg/h", -1.0, 1e5),
     Var("override_theta", "boolean", "parameter", False, "use ma1_theta instead of the profile's"),
     Var("ma1_theta", "real", "parameter", 0.0576, "MA(1) theta (paper eq. 1) when override_theta", None, -0.999, 0.999),
-    Var("roll_deg", "real", "input", 0.0, "platform roll", "deg"),
-    Var("pitch_deg", "real", "input", 0.0, "platform pitch", "deg"),
-    Var("heading_deg", "real", "input", 0.0, "platform heading", "deg"),
-    Var("rate_x_deg_s", "real", "input", 0.0, "platform body rate x", "deg/s"),
-    Var("rate_y_deg_s", "real", "input", 0.0, "platform body rate y", "deg/s"),
-    Var("rate_z_deg_s", "real", "input", 0.0, "platform body rate z", "deg/s"),
-    Var("gyro_x_deg_h", "real", "output", 0.0, "gyro x, mean of the samples of the last step", "deg/h"),
-    Var("gyro_y_deg_h", "real", "output", 0.0, "gyro y, mean of the samples of the last step", "deg/h"),
-    Var("gyro_z_deg_h", "real", "output", 0.0, "gyro z, mean of the samples of the last step", "deg/h"),
-    Var("accel_x_m_s2", "real", "output", 0.0, "specific force x, mean of the samples of the last step", "m/s2"),
-    Var("accel_y_m_s2", "real", "output", 0.0, "specific force y, mean of the samples of the last step", "m/s2"),
-    Var("accel_z_m_s2", "real", "output", 0.0, "specific force z, mean of the samples of the last step", "m/s2"),
+    *_ports(signals.PLATFORM, "input", ("platform roll", "platform pitch", "platform heading",
+                                        *(f"platform body rate {a}" for a in "xyz"))),
+    *_ports(signals.GYRO, "output", (f"gyro {a}, mean of the samples of the last step" for a in "xyz")),
+    *_ports(signals.ACCEL, "output", (f"specific force {a}, mean of the samples of the last step" for a in "xyz")),
     Var("sensor_ok", "boolean", "output", True, "all samples of the step valid"),
     Var("frames_dropped", "integer", "output", 0, "frames lost since power-on (live sources)"),
-    Var("samples_in_step", "integer", "output", 0, "samples in the last step (0: none, outputs held)"),
+    Var(signals.SAMPLES_IN_STEP.name, "integer", "output", 0, "samples in the last step (0: none, outputs held)"),
     Var("time_since_power_on_s", "real", "output", 0.0, "end of the last sample interval", "s"),
 )
 
 _SAMPLE_RATE = Var("sample_rate_hz", "real", "parameter", 100.0,
                    "the IMU's sample rate: the sample clock of the estimators (FogImu.sample_rate_hz)", "Hz",
                    1e-6, 1e6)
-_SAMPLES_IN = Var("samples_in_step", "integer", "input", 1,
+_SAMPLES_IN = Var(signals.SAMPLES_IN_STEP.name, "integer", "input", 1,
                   "samples behind the inputs (connect FogImu.samples_in_step); 0: no new data, the step is skipped",
                   None, 0, 2147483647)
 
@@ -143,9 +140,7 @@ SWAKF = (
     Var("residual", "string", "parameter", "posterior", "eq. 8 residual: posterior | prior",
         choices=("posterior", "prior")),
     _SAMPLE_RATE,
-    Var("gyro_x_deg_h", "real", "input", 0.0, "raw gyro x (mean of the step's samples)", "deg/h"),
-    Var("gyro_y_deg_h", "real", "input", 0.0, "raw gyro y (mean of the step's samples)", "deg/h"),
-    Var("gyro_z_deg_h", "real", "input", 0.0, "raw gyro z (mean of the step's samples)", "deg/h"),
+    *_ports(signals.GYRO, "input", (f"raw gyro {a} (mean of the step's samples)" for a in "xyz")),
     _SAMPLES_IN,
     Var("filtered_x_deg_h", "real", "output", 0.0, "filtered gyro x, mean over the step's samples", "deg/h"),
     Var("filtered_y_deg_h", "real", "output", 0.0, "filtered gyro y, mean over the step's samples", "deg/h"),
@@ -171,12 +166,9 @@ GYROCOMPASS = (
         choices=_NOISE_PROFILES + ("none",)),
     Var("update_interval_s", "real", "parameter", 1.0, "heading/sigma recomputation interval", "s", 0.0, 1e7),
     _SAMPLE_RATE,
-    Var("gyro_x_deg_h", "real", "input", 0.0, "gyro x (mean of the step's samples)", "deg/h"),
-    Var("gyro_y_deg_h", "real", "input", 0.0, "gyro y (mean of the step's samples)", "deg/h"),
-    Var("gyro_z_deg_h", "real", "input", 0.0, "gyro z (mean of the step's samples)", "deg/h"),
-    Var("accel_x_m_s2", "real", "input", 0.0, "specific force x (mean of the step's samples)", "m/s2"),
-    Var("accel_y_m_s2", "real", "input", 0.0, "specific force y (mean of the step's samples)", "m/s2"),
-    Var("accel_z_m_s2", "real", "input", -9.78, "specific force z (mean of the step's samples)", "m/s2"),
+    *_ports(signals.GYRO, "input", (f"gyro {a} (mean of the step's samples)" for a in "xyz")),
+    *_ports(signals.ACCEL, "input", (f"specific force {a} (mean of the step's samples)" for a in "xyz"),
+            (0.0, 0.0, -9.78)),
     _SAMPLES_IN,
     Var("heading_deg", "real", "output", 0.0, "heading, clockwise from true north, 0..360", "deg", 0.0, 360.0),
     Var("heading_sigma_deg", "real", "output", 180.0, "estimated 1-sigma of the heading (180: no estimate yet)", "deg",

@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES, SAMPLES_IN_STEP
+
 __all__ = ["SystemSpec", "CosimError", "CosimResult", "CoSimulation", "run_system", "chain_spec"]
 
 
@@ -485,10 +487,11 @@ def run_system(spec: SystemSpec, timing: bool = False) -> CosimResult:
         return sim.run(timing=timing)
 
 
+#: the chain's connections: the platform signals into the FogImu, the IMU signals and their sample count into the
+#: Gyrocompass (names from :mod:`fogcompass.model.signals`)
 CHAIN_CONNECTIONS = (
-    [("platform", n, "imu", n) for n in ("roll_deg", "pitch_deg", "heading_deg", "rate_x_deg_s", "rate_y_deg_s", "rate_z_deg_s")]
-    + [("imu", n, "compass", n) for n in ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h",
-                                          "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2", "samples_in_step")]
+    [("platform", n, "imu", n) for n in PLATFORM_NAMES]
+    + [("imu", n, "compass", n) for n in IMU_NAMES + (SAMPLES_IN_STEP.name,)]
 )
 
 

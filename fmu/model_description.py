@@ -52,17 +52,17 @@ def _unit_elements(table):
     used = sorted({v.unit for v in table if v.unit})
     units_el = ET.Element("UnitDefinitions")
     for u in used:
-        _quantity, base, factor = UNITS[u]
+        unit = UNITS[u]
         ue = ET.SubElement(units_el, "Unit", name=u)
-        if base is not None:
-            attrs = {k: str(val) for k, val in base.items()}
-            if factor != 1.0:
-                attrs["factor"] = repr(factor)
+        if unit.base is not None:
+            attrs = {k: str(val) for k, val in unit.base.items()}
+            if unit.factor != 1.0:
+                attrs["factor"] = repr(unit.factor)
             ET.SubElement(ue, "BaseUnit", attrs)
     types_el = ET.Element("TypeDefinitions")
     for u in used:
         st = ET.SubElement(types_el, "SimpleType", name=unit_type(u))
-        ET.SubElement(st, "Real", quantity=UNITS[u][0], unit=u)
+        ET.SubElement(st, "Real", quantity=UNITS[u].quantity, unit=u)
     return units_el, types_el
 
 

@@ -23,8 +23,9 @@ from fogcompass.fmu.slavebase import (SAMPLE_CLOCK_SLACK, FogcompassSlave, accum
                                       state_number)
 from fogcompass.model import units
 from fogcompass.model.kalman import FilterConfig, KalmanStream
+from fogcompass.model.signals import GYRO_NAMES
 
-_IN = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h")
+_IN = GYRO_NAMES
 
 
 class Swakf(FogcompassSlave):

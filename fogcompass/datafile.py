@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.model import units
+from fogcompass.model import signals, units
 
 __all__ = [
     "DataFileError",
@@ -38,19 +38,13 @@ __all__ = [
     "column_scale_to_si",
 ]
 
-#: Column names of an IMU record, in file order.
-IMU_COLUMNS = (
-    "time_s",
-    "gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h",
-    "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2",
-)
+#: Column names of an IMU record, in file order (the signal contract's :data:`fogcompass.model.signals.IMU_COLUMNS`).
+IMU_COLUMNS = signals.IMU_COLUMNS
 
+#: the units a rate column may be in
+_RATE_UNITS = ("deg/h", "deg/s", "rad/s")
 #: Unit suffixes a rate column may carry, with the factor to rad/s.
-_RATE_SUFFIXES = {
-    "_deg_h": units.DEG_PER_H,
-    "_deg_s": units.DEG_PER_S,
-    "_rad_s": 1.0,
-}
+_RATE_SUFFIXES = {signals.UNIT_SUFFIX[u]: units.UNITS[u].factor for u in _RATE_UNITS}
 
 
 #: memory :func:`read_csv` may use for the cells of one file [bytes], checked while reading

@@ -135,9 +135,10 @@ class Context:
     def fmus(self, python: bool = False) -> Path:
         """The FMUs, built once per run into ``out_dir/fmu`` (reused if up to date): the native build, or
         with ``python`` the Python build (``out_dir/fmu-python``; the FogImu's serial/replay sources)."""
-        from fogcompass.demo import ensure_fmus
+        from fogcompass.fmu.build import FMU_NAMES
+        from fogcompass.fmu.cache import ensure_fmus
 
-        names = ("Platform", "FogImu", "Swakf", "Gyrocompass")
+        names = FMU_NAMES
         root = Path(self.fmu_root or self.out_dir)
         if python:
             if self._python_fmu_dir is None:
