@@ -35,6 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fogcompass.model import site
+from fogcompass.model.angles import wrap_deg
+
 HEADING_DEG = 30.0
 MARKS = 25
 
@@ -44,7 +47,7 @@ def _chain(host, fmu_dir, tmp, method, step, hours):
     from fogcompass.fmu.native.host import host_script
 
     stop = hours * 3600.0
-    spec = chain_spec(fmu_dir, heading_deg=HEADING_DEG, sample_rate_hz=100.0, step=step, stop=stop, seed=3,
+    spec = chain_spec(fmu_dir, heading_deg=HEADING_DEG, sample_rate_hz=site.SAMPLE_RATE_HZ, step=step, stop=stop, seed=3,
                       method=method, compass={"update_interval_s": 1.0})
     spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg")]
     marks = np.linspace(0.0, stop, MARKS)[1:]
@@ -74,13 +77,9 @@ def _chain(host, fmu_dir, tmp, method, step, hours):
     seg = np.diff(wall)[first:]
     q = max(1, len(seg) // 4)  # the last quarter of the segments over the first (one segment is noisy)
     ratio = float(np.mean(seg[-q:]) / np.mean(seg[:q]))
-    err = _wrap_deg(result["compass.heading_deg"] - HEADING_DEG) * 60.0
+    err = wrap_deg(result["compass.heading_deg"] - HEADING_DEG) * 60.0
     return {"growth": growth, "ratio": ratio, "error_arcmin": err, "sigma_arcmin": result["compass.heading_sigma_deg"] * 60,
             "rss_mb": (float(rss_mb[0]), float(rss_mb[-1])), "wall_s": float(wall[-1]), "hours": hours}
-
-
-def _wrap_deg(x):
-    return (x + 180.0) % 360.0 - 180.0
 
 
 def _stream(method, days):
@@ -88,8 +87,8 @@ def _stream(method, days):
     from fogcompass.model.gyrocompass import GyrocompassConfig
     from fogcompass.model.noise import get_profile, simulate_static_chunks
 
-    fs, lat = 100.0, math.radians(21.0278)
-    prof = get_profile("imu500")
+    fs, lat = site.SAMPLE_RATE_HZ, site.latitude()
+    prof = get_profile(site.NOISE_PROFILE)
     cfg = GyrocompassConfig(latitude=lat, method=method, noise=prof.gyro[0], on_motion="ignore")
     stream = GyrocompassStream(cfg, fs)
 
@@ -116,7 +115,7 @@ def _stream(method, days):
     ratio = float(np.mean(per_chunk[-k:]) / np.mean(per_chunk[1:1 + k])) if len(per_chunk) > 2 else float("nan")
     per_chunk = np.array(per_chunk) * chunk
     res = stream.result()
-    err = _wrap_deg(math.degrees(res.heading) - HEADING_DEG) * 60.0
+    err = wrap_deg(math.degrees(res.heading) - HEADING_DEG) * 60.0
     return {"bytes": (start_bytes, held()), "ratio": ratio, "error_arcmin": err,
             "sigma_arcmin": math.degrees(res.heading_sigma) * 60.0, "stream_s": float(np.sum(per_chunk)),
             "days": days}

@@ -8,7 +8,7 @@ the FogImu FMU with ``source = replay:<file>?rate=<Hz>`` -> Gyrocompass FMU, and
 same chain is run with ``source = simulated`` and the same seed.  The two must
 agree to the float32 quantisation of the frame fields.  Positions 10 deg apart,
 3-minute windows from power-on (independent power-ons, as in ``turntable_36``),
-21.0278 deg N, imu500 noise, method ``best`` (atan2).
+the paper's test site (:mod:`fogcompass.model.site`), imu500 noise, method ``best`` (atan2).
 
 The frames are written as the emulator (``fogcompass emulate``) writes them --
 the same :class:`~fogcompass.model.noise.ImuModel` stream, delta angle = rate /
@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fogcompass.model import site
+from fogcompass.model.angles import wrap_deg
 from fogcompass.scenarios.runner import ScenarioResult
 
 NAME = "hardware_replay"
@@ -31,13 +33,13 @@ TITLE = "Hardware replay: the turntable through recorded serial frames, against 
 DESCRIPTION = ("36 positions written as kvh1750-a frames into recordings, replayed through FogImu (source replay:) "
                "-> Gyrocompass, compared with the simulated source for the same seed")
 
-LATITUDE_DEG = 21.0278
-RATE_HZ = 100.0
+#: the frame profile of the recorded serial frames (:mod:`fogcompass.hw.profiles`)
 PROFILE = "kvh1750-a"
 
 
-def write_recording(path: Path, heading_deg: float, seed: int, duration_s: float, rate_hz: float = RATE_HZ,
-                    noise_profile: str = "imu500", latitude_deg: float = LATITUDE_DEG, chunk: int = 64) -> dict:
+def write_recording(path: Path, heading_deg: float, seed: int, duration_s: float,
+                    rate_hz: float = site.SAMPLE_RATE_HZ, noise_profile: str = site.NOISE_PROFILE,
+                    latitude_deg: float = site.LATITUDE_DEG, chunk: int = 64) -> dict:
     """Frames of a static IMU (the emulator's stream) into a recording; returns counts."""
     from fogcompass.hw.profiles import encode_frame, load_profile
     from fogcompass.hw.recorder import Recorder
@@ -69,10 +71,10 @@ def _position_task(args):
     counts = write_recording(path, heading, seed, duration)
     records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("imu", "sensor_ok"),
                ("imu", "frames_dropped"), ("imu", "samples_in_step")]
-    common = dict(heading_deg=heading, seed=seed, sample_rate_hz=RATE_HZ, method=method, step=1.0, stop=duration,
-                  latitude_deg=LATITUDE_DEG, records=records)
+    common = dict(heading_deg=heading, seed=seed, sample_rate_hz=site.SAMPLE_RATE_HZ, method=method, step=1.0,
+                  stop=duration, latitude_deg=site.LATITUDE_DEG, records=records)
     sim = run_system(chain_spec(fmu_dir, **common))
-    rep = run_system(chain_spec(fmu_dir, imu={"source": f"replay:{path}?rate={RATE_HZ:g}"}, **common))
+    rep = run_system(chain_spec(fmu_dir, imu={"source": f"replay:{path}?rate={site.SAMPLE_RATE_HZ:g}"}, **common))
     return {
         "position": k, "heading_deg": heading, "seed": seed,
         "simulated_deg": float(sim["compass.heading_deg"][-1]), "replay_deg": float(rep["compass.heading_deg"][-1]),
@@ -81,10 +83,6 @@ def _position_task(args):
         "replay_frames_dropped": int(rep["imu.frames_dropped"][-1]),
         "replay_samples": int(np.sum(rep["imu.samples_in_step"])), "frames_written": counts["frames"],
     }
-
-
-def _wrap(x):
-    return (np.asarray(x) + 180.0) % 360.0 - 180.0
 
 
 def run(ctx) -> ScenarioResult:
@@ -102,9 +100,9 @@ def run(ctx) -> ScenarioResult:
     sim = np.array([r["simulated_deg"] for r in rows])
     rep = np.array([r["replay_deg"] for r in rows])
     sigma = np.array([r["sigma_deg"] for r in rows])
-    diff = _wrap(rep - sim)
-    rel_sim = _wrap((sim - sim[0]) - (heading - heading[0]))
-    rel_rep = _wrap((rep - rep[0]) - (heading - heading[0]))
+    diff = wrap_deg(rep - sim)
+    rel_sim = wrap_deg((sim - sim[0]) - (heading - heading[0]))
+    rel_rep = wrap_deg((rep - rep[0]) - (heading - heading[0]))
     max_rel_sim = float(np.max(np.abs(rel_sim[1:]))) * 60.0
     max_rel_rep = float(np.max(np.abs(rel_rep[1:]))) * 60.0
     dropped = int(sum(r["replay_frames_dropped"] for r in rows))
@@ -113,8 +111,8 @@ def run(ctx) -> ScenarioResult:
 
     fig, axes = P.new_figure(1, 2, (13, 4.8))
     ax = axes[0]
-    ax.plot(heading, _wrap(sim - heading) * 60.0, "o-", label="simulated source", color="C0")
-    ax.plot(heading, _wrap(rep - heading) * 60.0, "x--", label="replay source (recorded frames)", color="C3")
+    ax.plot(heading, wrap_deg(sim - heading) * 60.0, "o-", label="simulated source", color="C0")
+    ax.plot(heading, wrap_deg(rep - heading) * 60.0, "x--", label="replay source (recorded frames)", color="C3")
     ax.fill_between(heading, -sigma * 60.0, sigma * 60.0, color="C0", alpha=0.12, label="±1σ reported")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("true heading [deg]")
@@ -131,7 +129,8 @@ def run(ctx) -> ScenarioResult:
     fig_path = P.save(fig, ctx.out_dir / "replay_vs_simulated.png")
 
     results = {
-        "positions": n_pos, "duration_s": duration, "rate_hz": RATE_HZ, "frame_profile": PROFILE, "method": method,
+        "positions": n_pos, "duration_s": duration, "rate_hz": site.SAMPLE_RATE_HZ, "frame_profile": PROFILE,
+        "method": method,
         "max_abs_difference_deg": float(np.max(np.abs(diff))),
         "max_relative_error_simulated_arcmin": max_rel_sim, "max_relative_error_replay_arcmin": max_rel_rep,
         "frames_dropped": dropped, "sensor_ok_everywhere": all_ok, "every_frame_used": samples_ok,
@@ -149,9 +148,9 @@ def run(ctx) -> ScenarioResult:
 ## What was run
 
 {n_pos} turntable positions {step:g} deg apart, each a separate power-on with its own seed; {duration:g} s of
-imu500 data at {RATE_HZ:g} Hz, 21.0278 deg N.  For each position the IMU stream was written as `{PROFILE}`
+{site.NOISE_PROFILE} data at {site.SAMPLE_RATE_HZ:g} Hz, {site.LATITUDE_DEG} deg N.  For each position the IMU stream was written as `{PROFILE}`
 frames into a recording (`recordings/position_KK.fcrec`, the `fogcompass record` format) and played through
-Platform -> FogImu (`source = replay:<file>?rate={RATE_HZ:g}`) -> Gyrocompass (method `{method}`, atan2,
+Platform -> FogImu (`source = replay:<file>?rate={site.SAMPLE_RATE_HZ:g}`) -> Gyrocompass (method `{method}`, atan2,
 1 s communication step); the same chain ran with `source = simulated` and the same seed.
 
 ## Result

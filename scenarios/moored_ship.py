@@ -34,10 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.model import units
+from fogcompass.model import estimators, signals, site, units
+from fogcompass.model.angles import wrap, wrap_deg
 from fogcompass.model.earth import EARTH_RATE, dcm_body_to_nav, ideal_imu
 from fogcompass.model.evaluation import heading_bound
-from fogcompass.model.gyrocompass import GyrocompassConfig, alignment_curve, heading_atan2, level, required_accuracy
+from fogcompass.model.gyrocompass import GyrocompassConfig, alignment_curve, heading_atan2, level
 from fogcompass.model.noise import ImuModel, get_profile
 from fogcompass.model.platform import PlatformConfig, platform_motion
 from fogcompass.model.swaying import WHITE_NOISE_FACTOR, WHITE_NOISE_FACTOR_NO_OFFSET, inertial_alignment_curve
@@ -48,10 +49,7 @@ TITLE = "The paper's next step: gyrocompassing on a swaying base (moored ship)"
 DESCRIPTION = ("imu500 on a swaying base (light/moderate sea states): the static methods degrade, the inertial-frame "
                "(gravity in inertial space) alignment recovers the heading; model-level sweep, FMU chain, chain-step study.")
 
-PAPER_LATITUDE_DEG = 21.0278
-PROFILE = "imu500"
-RATE_HZ = 100.0
-METHODS = ("raw", "okf", "swakf", "best")
+METHODS = estimators.names()
 #: name -> (amplitudes roll, pitch, yaw [deg], periods [s], heave (amplitude m, period s), surge (m, s))
 SEA_STATES = {
     "static": ((0.0, 0.0, 0.0), (8.0, 6.0, 15.0), None, None),
@@ -72,13 +70,6 @@ STUDY_STATE = "moderate"
 CURVE_EVERY_S = 1.0
 
 
-def _lat() -> float:
-    return math.radians(PAPER_LATITUDE_DEG)
-
-
-def _wrap(x):
-    return (np.asarray(x) + math.pi) % (2.0 * math.pi) - math.pi
-
 
 def sway_config(state: str, heading_deg: float, phase=(0.0, 0.0, 0.0)) -> PlatformConfig:
     amp, per, _, _ = SEA_STATES[state]
@@ -91,10 +82,10 @@ def simulate_sway(profile, state: str, heading_deg: float, duration_s: float, rn
                   heave_phase=(0.0, 0.0)):
     """Full-rate IMU record on the swaying base (samples at mid-interval times); returns (record, config)."""
     cfg = sway_config(state, heading_deg, phase)
-    n = int(round(duration_s * RATE_HZ))
-    t = (np.arange(n) + 0.5) / RATE_HZ
+    n = int(round(duration_s * site.SAMPLE_RATE_HZ))
+    t = (np.arange(n) + 0.5) / site.SAMPLE_RATE_HZ
     m = platform_motion(cfg, t)
-    truth = ideal_imu(_lat(), m.roll, m.pitch, m.heading, m.body_rate)
+    truth = ideal_imu(site.latitude(), m.roll, m.pitch, m.heading, m.body_rate)
     accel = truth.accel
     _, _, heave, surge = SEA_STATES[state]
     if heave is not None or surge is not None:
@@ -109,52 +100,52 @@ def simulate_sway(profile, state: str, heading_deg: float, duration_s: float, rn
             a_n[:, 1] += a * math.sin(cfg.heading)
         c_nb = np.swapaxes(dcm_body_to_nav(m.roll, m.pitch, m.heading), -1, -2)
         accel = accel + np.einsum("nij,nj->ni", c_nb, a_n)
-    rec = ImuModel(profile, RATE_HZ, rng).generate(truth.gyro, accel)
+    rec = ImuModel(profile, site.SAMPLE_RATE_HZ, rng).generate(truth.gyro, accel)
     return rec, cfg
 
 
 # --- (a) model-level sweep ----------------------------------------------------------------------------
 def _sweep_task(args):
     seed_seq, state, heading_deg, t_list = args
-    prof = get_profile(PROFILE)
+    prof = get_profile(site.NOISE_PROFILE)
     rng = np.random.default_rng(seed_seq)
     phase = rng.uniform(0.0, 2.0 * math.pi, 3)
     hphase = rng.uniform(0.0, 2.0 * math.pi, 2)
     rec, cfg = simulate_sway(prof, state, heading_deg, max(t_list), rng, phase, hphase)
-    lat = _lat()
+    lat = site.latitude()
     psi = math.radians(heading_deg)
     static_err = np.empty((len(METHODS), len(t_list)))
     flagged = np.empty(len(METHODS), dtype=bool)
     for i, m in enumerate(METHODS):
         gc = GyrocompassConfig(latitude=lat, method=m, noise=prof.gyro[0], on_motion="ignore")
-        curve = alignment_curve(rec.gyro, rec.accel, RATE_HZ, gc, t_list)
-        static_err[i] = _wrap(curve.heading - psi)
+        curve = alignment_curve(rec.gyro, rec.accel, site.SAMPLE_RATE_HZ, gc, t_list)
+        static_err[i] = wrap(curve.heading - psi)
         flagged[i] = not curve.static
-    sway = inertial_alignment_curve(rec.gyro, rec.accel, RATE_HZ, lat, t_list)
-    published = inertial_alignment_curve(rec.gyro, rec.accel, RATE_HZ, lat, t_list, velocity_offset=False)
+    sway = inertial_alignment_curve(rec.gyro, rec.accel, site.SAMPLE_RATE_HZ, lat, t_list)
+    published = inertial_alignment_curve(rec.gyro, rec.accel, site.SAMPLE_RATE_HZ, lat, t_list, velocity_offset=False)
     truth_end = platform_motion(cfg, np.asarray(t_list))
-    sway_err = _wrap(sway.heading - truth_end.heading)
-    sway_err_initial = _wrap(sway.initial_heading - platform_motion(cfg, [0.0]).heading[0])
+    sway_err = wrap(sway.heading - truth_end.heading)
+    sway_err_initial = wrap(sway.initial_heading - platform_motion(cfg, [0.0]).heading[0])
     return {"static": static_err, "flagged": flagged, "sway": sway_err, "sway_initial": sway_err_initial,
-            "sway_published": _wrap(published.heading - truth_end.heading), "sway_residual_rms": sway.residual_rms}
+            "sway_published": wrap(published.heading - truth_end.heading), "sway_residual_rms": sway.residual_rms}
 
 
 def _curve_task(args):
     """One record: static raw/best heading and the swaying-base heading every second (for the figure)."""
     seed_seq, state, heading_deg, duration_s = args
-    prof = get_profile(PROFILE)
+    prof = get_profile(site.NOISE_PROFILE)
     rng = np.random.default_rng(seed_seq)
     phase = rng.uniform(0.0, 2.0 * math.pi, 3)
     rec, cfg = simulate_sway(prof, state, heading_deg, duration_s, rng, phase)
-    lat = _lat()
+    lat = site.latitude()
     times = np.arange(10.0, duration_s + 1e-9, CURVE_EVERY_S)
     psi = math.radians(heading_deg)
     out = {"times_s": times}
     for m in ("raw", "best"):
         gc = GyrocompassConfig(latitude=lat, method=m, noise=prof.gyro[0], on_motion="ignore")
-        out[m] = _wrap(alignment_curve(rec.gyro, rec.accel, RATE_HZ, gc, times).heading - psi)
-    sway = inertial_alignment_curve(rec.gyro, rec.accel, RATE_HZ, lat, times)
-    out["sway"] = _wrap(sway.heading - platform_motion(cfg, times).heading)
+        out[m] = wrap(alignment_curve(rec.gyro, rec.accel, site.SAMPLE_RATE_HZ, gc, times).heading - psi)
+    sway = inertial_alignment_curve(rec.gyro, rec.accel, site.SAMPLE_RATE_HZ, lat, times)
+    out["sway"] = wrap(sway.heading - platform_motion(cfg, times).heading)
     return out
 
 
@@ -172,13 +163,13 @@ def _fmu_static_task(args):
     params = [("platform", "mode", "sway"), ("platform", "heading_deg", FMU_HEADING_DEG)]
     for ax, a, p in zip(("roll", "pitch", "yaw"), amp, per):
         params += [("platform", f"sway_{ax}_amplitude_deg", a), ("platform", f"sway_{ax}_period_s", p)]
-    params += [("imu", "profile", PROFILE), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
-               ("imu", "latitude_deg", PAPER_LATITUDE_DEG)]
+    params += [("imu", "profile", site.NOISE_PROFILE), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
+               ("imu", "latitude_deg", site.LATITUDE_DEG)]
     # the first estimate needs 4 samples (t = 4 steps); updating every T - 4 steps puts the last update at T
     first = 4 * FMU_STEP_S
     for m in METHODS:
-        params += [(f"gc_{m}", "method", m), (f"gc_{m}", "profile", PROFILE),
-                   (f"gc_{m}", "latitude_deg", PAPER_LATITUDE_DEG),
+        params += [(f"gc_{m}", "method", m), (f"gc_{m}", "profile", site.NOISE_PROFILE),
+                   (f"gc_{m}", "latitude_deg", site.LATITUDE_DEG),
                    (f"gc_{m}", "update_interval_s", float(t_end) - first)]
     spec.parameters = params
     spec.connections = [c for c in CHAIN_CONNECTIONS if c[2] == "imu"]
@@ -190,7 +181,7 @@ def _fmu_static_task(args):
     res = run_system(spec)
     out = {"state": state, "seed": int(seed), "T_s": float(t_end)}
     for m in METHODS:
-        out[m] = {"error_arcmin": float(((res[f"gc_{m}.heading_deg"][-1] - FMU_HEADING_DEG + 180.0) % 360.0 - 180.0) * 60.0),
+        out[m] = {"error_arcmin": float(wrap_deg(res[f"gc_{m}.heading_deg"][-1] - FMU_HEADING_DEG) * 60.0),
                   "sigma_arcmin": float(res[f"gc_{m}.heading_sigma_deg"][-1] * 60.0),
                   "static": bool(res[f"gc_{m}.static"][-1]), "aligned": bool(res[f"gc_{m}.aligned"][-1]),
                   "samples": int(res[f"gc_{m}.samples"][-1])}
@@ -209,29 +200,29 @@ def _study_task(args):
     params = [("platform", "mode", "sway"), ("platform", "heading_deg", FMU_HEADING_DEG)]
     for ax, a, p in zip(("roll", "pitch", "yaw"), amp, per):
         params += [("platform", f"sway_{ax}_amplitude_deg", a), ("platform", f"sway_{ax}_period_s", p)]
-    params += [("imu", "profile", profile), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
-               ("imu", "latitude_deg", PAPER_LATITUDE_DEG)]
+    params += [("imu", "profile", profile), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
+               ("imu", "latitude_deg", site.LATITUDE_DEG)]
     spec.parameters = params
     spec.connections = [c for c in CHAIN_CONNECTIONS if c[2] == "imu"]
-    spec.records = [("imu", f"gyro_{a}_deg_h") for a in "xyz"] + [("imu", f"accel_{a}_m_s2") for a in "xyz"]
+    spec.records = [("imu", n) for n in signals.IMU_NAMES]
     spec.validate()
     res = run_system(spec)
-    gyro = np.stack([res[f"imu.gyro_{a}_deg_h"][1:] for a in "xyz"], axis=1) * units.DEG_PER_H
-    accel = np.stack([res[f"imu.accel_{a}_m_s2"][1:] for a in "xyz"], axis=1)
+    gyro = np.stack([res[f"imu.{n}"][1:] for n in signals.GYRO_NAMES], axis=1) * units.DEG_PER_H
+    accel = np.stack([res[f"imu.{n}"][1:] for n in signals.ACCEL_NAMES], axis=1)
     fs = 1.0 / step
-    lat = _lat()
+    lat = site.latitude()
     cfg = sway_config(state, FMU_HEADING_DEG)
     truth_end = platform_motion(cfg, np.asarray(t_list)).heading
     psi = math.radians(FMU_HEADING_DEG)
     counts = [int(round(t * fs)) for t in t_list]
-    raw_fmu = np.array([_wrap(float(heading_atan2(gyro[:n].mean(0), *level(accel[:n].mean(0)))) - psi) for n in counts])
-    sway_fmu = _wrap(inertial_alignment_curve(gyro, accel, fs, lat, t_list).heading - truth_end)
+    raw_fmu = np.array([wrap(float(heading_atan2(gyro[:n].mean(0), *level(accel[:n].mean(0)))) - psi) for n in counts])
+    sway_fmu = wrap(inertial_alignment_curve(gyro, accel, fs, lat, t_list).heading - truth_end)
     # model-level twin: same seed, same (phase 0) motion, full-rate samples
     rec, _ = simulate_sway(get_profile(profile), state, FMU_HEADING_DEG, max(t_list), int(seed))
-    n100 = [int(round(t * RATE_HZ)) for t in t_list]
-    raw_model = np.array([_wrap(float(heading_atan2(rec.gyro[:n].mean(0), *level(rec.accel[:n].mean(0)))) - psi)
+    n100 = [int(round(t * site.SAMPLE_RATE_HZ)) for t in t_list]
+    raw_model = np.array([wrap(float(heading_atan2(rec.gyro[:n].mean(0), *level(rec.accel[:n].mean(0)))) - psi)
                           for n in n100])
-    sway_model = _wrap(inertial_alignment_curve(rec.gyro, rec.accel, RATE_HZ, lat, t_list).heading - truth_end)
+    sway_model = wrap(inertial_alignment_curve(rec.gyro, rec.accel, site.SAMPLE_RATE_HZ, lat, t_list).heading - truth_end)
     return {"profile": profile, "seed": int(seed), "step_s": float(step), "state": state,
             "raw_fmu_arcmin": raw_fmu / units.ARCMIN, "raw_model_arcmin": raw_model / units.ARCMIN,
             "sway_fmu_arcmin": sway_fmu / units.ARCMIN, "sway_model_arcmin": sway_model / units.ARCMIN}
@@ -266,7 +257,7 @@ def _plot_rms(summary, t_list, bound, path):
     fig, axes, leg = _legend_row_figure(len(states), (3.6 * len(states), 5.6))
     t_min = np.asarray(t_list) / 60.0
     plain = FuncFormatter(lambda v, _: f"{v:g}")
-    req = required_accuracy(_lat()) / units.ARCMIN
+    req = site.requirement(site.latitude()) / units.ARCMIN
     for ax, state in zip(axes, states):
         s = summary[state]
         for m in METHODS:
@@ -277,7 +268,7 @@ def _plot_rms(summary, t_list, bound, path):
         ax.plot(t_min, [x["rms_arcmin"] for x in s["sway_published"]], "s--", color="0.3", lw=1.2, ms=4,
                 mfc="none", label="swaying-base, no velocity offset (as published)")
         ax.plot(t_min, bound / units.ARCMIN, "--", color="0.4", lw=1.2, label="static GLS bound (no motion)")
-        P.requirement_line(ax, req, "0.3° sec φ = 19.28′", color="r", lw=0.9)
+        P.requirement_line(ax, req, f"{site.REQUIREMENT_AT_EQUATOR_DEG:g}° sec φ = {req:.2f}′", color="r", lw=0.9)
         ax.set_yscale("log")
         ax.yaxis.set_major_formatter(plain)
         ax.set_ylim(5.0, 1.5e4)
@@ -304,7 +295,7 @@ def _plot_curves(curves, path):
     n = len(curves)
     fig, axes = P.new_figure(n, 2, figsize=(12.0, 3.1 * n), sharex=True)
     axes = np.atleast_2d(axes)
-    req = required_accuracy(_lat()) / units.ARCMIN
+    req = site.requirement(site.latitude()) / units.ARCMIN
     for row, (state, c) in zip(axes, curves.items()):
         t = c["times_s"] / 60.0
         ax = row[0]
@@ -323,7 +314,7 @@ def _plot_curves(curves, path):
         if state == "static":
             ax.plot(t, c["best"] / units.ARCMIN, color=P.method_color("best"), lw=0.9, ls="--", label="static best (GLS)")
         ax.plot(t, c["sway"] / units.ARCMIN, color="k", lw=1.6, label="swaying-base method")
-        ax.axhspan(-req, req, color="g", alpha=0.10, label="±0.3° sec φ = ±19.28′")
+        ax.axhspan(-req, req, color="g", alpha=0.10, label=f"±{site.REQUIREMENT_AT_EQUATOR_DEG:g}° sec φ = ±{req:.2f}′")
         ax.axhline(0.0, color="0.5", lw=0.6)
         ax.set_ylim(-150, 150)
         ax.set_ylabel("heading error [arcmin]")
@@ -339,8 +330,8 @@ def _plot_curves(curves, path):
 
 # --- the scenario ------------------------------------------------------------------------------------
 def run(ctx) -> ScenarioResult:
-    prof = get_profile(PROFILE)
-    lat = _lat()
+    prof = get_profile(site.NOISE_PROFILE)
+    lat = site.latitude()
     t_list = T_QUICK_S if ctx.quick else T_S
     headings = HEADINGS_QUICK_DEG if ctx.quick else HEADINGS_DEG
     runs = ctx.n_seeds(10, 2)
@@ -369,7 +360,7 @@ def run(ctx) -> ScenarioResult:
             "sway_residual_rms_m_s": [float(np.mean([o["sway_residual_rms"][j] for o in chunk]))
                                       for j in range(len(t_list))],
         }
-    bound = np.sqrt(np.mean([heading_bound(prof, lat, math.radians(h), 0.0, 0.0, RATE_HZ, t_list) ** 2
+    bound = np.sqrt(np.mean([heading_bound(prof, lat, math.radians(h), 0.0, 0.0, site.SAMPLE_RATE_HZ, t_list) ** 2
                              for h in headings], axis=0))
     white = prof.gyro[0].arw_deg_sqrt_h * units.DEG_PER_SQRT_H / (EARTH_RATE * math.cos(lat) * np.sqrt(np.asarray(t_list)))
 
@@ -389,14 +380,14 @@ def run(ctx) -> ScenarioResult:
     steps = STUDY_STEPS_QUICK_S if ctx.quick else STUDY_STEPS_S
     stasks = [(fmu_dir, "ideal", 0, step, t_list, STUDY_STATE) for step in steps]
     if not ctx.quick:
-        stasks.append((fmu_dir, PROFILE, 300, 0.01, t_list, STUDY_STATE))
+        stasks.append((fmu_dir, site.NOISE_PROFILE, 300, 0.01, t_list, STUDY_STATE))
     study = ctx.map(_study_task, stasks, label="moored_ship chain steps")
 
     figs = [_plot_rms(summary, t_list, bound, ctx.out_dir / "moored_ship_rms.png"),
             _plot_curves(curves, ctx.out_dir / "moored_ship_error_vs_time.png")]
 
     results = {
-        "setup": {"profile": PROFILE, "sample_rate_hz": RATE_HZ, "latitude_deg": PAPER_LATITUDE_DEG,
+        "setup": {"profile": site.NOISE_PROFILE, "sample_rate_hz": site.SAMPLE_RATE_HZ, "latitude_deg": site.LATITUDE_DEG,
                   "sea_states": {k: {"amplitude_deg": v[0], "period_s": v[1], "heave_m_s": v[2], "surge_m_s": v[3]}
                                  for k, v in SEA_STATES.items()},
                   "durations_s": list(t_list), "headings_deg": list(headings), "seeds_per_heading": runs,
@@ -453,13 +444,13 @@ def run(ctx) -> ScenarioResult:
 def _report(summary, t_list, headings, runs, bound, white, fmu, study, fmu_seeds) -> str:
     from fogcompass.scenarios._plotting import markdown_table
 
-    req = required_accuracy(_lat()) / units.ARCMIN
+    req = site.requirement(site.latitude()) / units.ARCMIN
     tt = ", ".join(f"{t / 60:g}" for t in t_list)
     lines = [
         "## What was done",
         "",
         "The paper's conclusion names gyrocompassing 'in dynamic conditions' as the next phase. Here the imu500 "
-        "(the paper's noise, 100 Hz, 21.0278° N) sits on a moored ship. Sea states (illustrative, not measured; "
+        f"(the paper's noise, 100 Hz, {site.LATITUDE_DEG}° N) sits on a moored ship. Sea states (illustrative, not measured; "
         "'light' is the Platform FMU's default sway):",
         "",
         markdown_table(["sea state", "roll [deg / s]", "pitch [deg / s]", "yaw [deg / s]", "heave, surge [m / s]"],

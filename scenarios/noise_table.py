@@ -1,6 +1,6 @@
 """The paper's Table 3 and Fig. 5: Allan read-offs of the raw, OKF and SWAKF outputs, and what they mean.
 
-Three parts, on the ``imu500`` profile at the paper's test site (21.0278 deg N, 100 Hz):
+Three parts, on the ``imu500`` profile at the paper's test site (:mod:`fogcompass.model.site`, 100 Hz):
 
 (a) **Table 3 / Fig. 5 (statistics sweep, model level).**  Independent static records (one per
     seed, x gyro, true heading 0 deg so the x gyro sees the full horizontal Earth rate) long
@@ -28,8 +28,9 @@ import math
 
 import numpy as np
 
-from fogcompass.model import units
+from fogcompass.model import estimators, signals, site, units
 from fogcompass.model.allan import BIAS_INSTABILITY_FACTOR, overlapping_adev, read_noise_terms
+from fogcompass.model.angles import wrap
 from fogcompass.model.earth import EARTH_RATE, ideal_imu
 from fogcompass.model.evaluation import heading_bound
 from fogcompass.model.gyrocompass import GyrocompassConfig, alignment_curve
@@ -39,21 +40,17 @@ from fogcompass.scenarios.runner import ScenarioResult
 
 NAME = "noise_table"
 TITLE = "The paper's Table 3 and Fig. 5: Allan read-offs of the raw, OKF and SWAKF outputs"
-DESCRIPTION = ("imu500 at 100 Hz: ARW and bias instability of the raw, OKF and SWAKF outputs from their Allan "
+DESCRIPTION = (f"{site.NOISE_PROFILE} at {site.SAMPLE_RATE_HZ:g} Hz: ARW and bias instability of the raw, OKF and SWAKF outputs from their Allan "
                "curves beside Table 3 (both unit readings), and the truth-referenced heading error of the same filters.")
 
-PAPER_LATITUDE_DEG = 21.0278
-PROFILE = "imu500"
-RATE_HZ = 100.0
-SETTLING_S = 120.0
-SWAKF_WINDOW_S = 10.0
 RECORD_S_FULL = 6 * 3600.0
 RECORD_S_QUICK = 40 * 60.0
 BLOCK_S = 1800.0
-SIGNALS = ("raw", "okf", "swakf")
-SIGNAL_CODES = {"raw": 0, "okf": 1, "swakf": 2}
+#: the raw signal and the outputs of the filter-then-average estimators' filters
+SIGNALS = (estimators.Method.RAW.value, *estimators.names(filtered=True))
+SIGNAL_CODES = {s: i for i, s in enumerate(SIGNALS)}
 PAPER_ROWS = {"raw": "input", "okf": "after_okf", "swakf": "after_swakf"}
-HEADING_METHODS = ("raw", "okf", "swakf", "best")
+HEADING_METHODS = estimators.names()
 HEADING_DURATIONS_S = (180.0, 600.0)
 HEADINGS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 HEADINGS_QUICK_DEG = (0.0, 90.0, 180.0, 270.0)
@@ -64,14 +61,11 @@ FMU_CHECK_START_S = 10.0
 FMU_CHECK_WINDOW_S = 2.0
 
 
-def _lat() -> float:
-    return math.radians(PAPER_LATITUDE_DEG)
 
-
-def filter_config(method: str, sample_rate_hz: float = RATE_HZ, start_s: float = SETTLING_S,
-                  window_s: float = SWAKF_WINDOW_S) -> FilterConfig:
+def filter_config(method: str, sample_rate_hz: float = site.SAMPLE_RATE_HZ, start_s: float = site.SETTLING_S,
+                  window_s: float = site.SWAKF_WINDOW_S) -> FilterConfig:
     """The OKF/SWAKF of this scenario: the profile's ARW and theta, as the gyrocompass builds them."""
-    g = get_profile(PROFILE).gyro[0]
+    g = get_profile(site.NOISE_PROFILE).gyro[0]
     return FilterConfig.from_noise(g.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, sample_rate_hz, g.ma1_theta, method,
                                    start_s=start_s, window_s=window_s)
 
@@ -79,7 +73,7 @@ def filter_config(method: str, sample_rate_hz: float = RATE_HZ, start_s: float =
 # --- (a) Allan read-offs -------------------------------------------------------------------------
 def _readoff(signal_deg_h: np.ndarray) -> dict:
     """Allan curve and IEEE Std 952 read-offs of one signal [deg/h]."""
-    res = overlapping_adev(signal_deg_h, RATE_HZ, taus="log-dense")
+    res = overlapping_adev(signal_deg_h, site.SAMPLE_RATE_HZ, taus="log-dense")
     terms = read_noise_terms(res)
     i1 = int(np.argmin(np.abs(res.taus_s - 1.0)))
     k = int(np.argmin(np.where(res.edf >= 10.0, res.adev, np.inf)))
@@ -98,13 +92,13 @@ def _readoff(signal_deg_h: np.ndarray) -> dict:
 def _record_task(args):
     """One static record: raw, OKF and SWAKF x-gyro outputs and their Allan read-offs."""
     seed_seq, record_s, keep_plot = args
-    prof = get_profile(PROFILE)
+    prof = get_profile(site.NOISE_PROFILE)
     rng = np.random.default_rng(seed_seq)
-    model = ImuModel(prof, RATE_HZ, rng)
-    truth = ideal_imu(_lat(), 0.0, 0.0, 0.0)
-    n = int(round(record_s * RATE_HZ))
-    block = int(round(BLOCK_S * RATE_HZ))
-    streams = {m: KalmanStream(filter_config(m)) for m in ("okf", "swakf")}
+    model = ImuModel(prof, site.SAMPLE_RATE_HZ, rng)
+    truth = ideal_imu(site.latitude(), 0.0, 0.0, 0.0)
+    n = int(round(record_s * site.SAMPLE_RATE_HZ))
+    block = int(round(BLOCK_S * site.SAMPLE_RATE_HZ))
+    streams = {m: KalmanStream(filter_config(m)) for m in estimators.names(filtered=True)}
     sig = {s: np.empty(n) for s in SIGNALS}
     done = 0
     while done < n:
@@ -115,12 +109,12 @@ def _record_task(args):
         for name, stream in streams.items():
             sig[name][done:done + m] = stream.process(z).filtered[:, 0]
         done += m
-    start = int(round(SETTLING_S * RATE_HZ))
+    start = int(round(site.SETTLING_S * site.SAMPLE_RATE_HZ))
     out = {"truth_deg_h": float(truth.gyro[0] / units.DEG_PER_H)}
     for s in SIGNALS:
         out[s] = _readoff(sig[s][start:] / units.DEG_PER_H)
     if keep_plot:
-        span = min(n, int(round(PLOT_SPAN_S * RATE_HZ)))
+        span = min(n, int(round(PLOT_SPAN_S * site.SAMPLE_RATE_HZ)))
         out["plot"] = {s: (sig[s][:span] / units.DEG_PER_H).astype(np.float32) for s in SIGNALS}
     return out
 
@@ -128,19 +122,19 @@ def _record_task(args):
 # --- (b) heading error of the same filters ----------------------------------------------------
 def _heading_task(args):
     seed_seq, heading_deg = args
-    prof = get_profile(PROFILE)
+    prof = get_profile(site.NOISE_PROFILE)
     rng = np.random.default_rng(seed_seq)
-    lat = _lat()
+    lat = site.latitude()
     psi = math.radians(heading_deg)
-    n = int(round(max(HEADING_DURATIONS_S) * RATE_HZ))
+    n = int(round(max(HEADING_DURATIONS_S) * site.SAMPLE_RATE_HZ))
     truth = ideal_imu(lat, 0.0, 0.0, psi)
-    rec = ImuModel(prof, RATE_HZ, rng).generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
+    rec = ImuModel(prof, site.SAMPLE_RATE_HZ, rng).generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
     errs = np.empty((len(HEADING_METHODS), len(HEADING_DURATIONS_S)))
     for i, m in enumerate(HEADING_METHODS):
-        cfg = GyrocompassConfig(latitude=lat, method=m, noise=prof.gyro[0], settling_s=SETTLING_S,
-                                swakf_window_s=SWAKF_WINDOW_S, on_motion="ignore")
-        curve = alignment_curve(rec.gyro, rec.accel, RATE_HZ, cfg, HEADING_DURATIONS_S)
-        errs[i] = (curve.heading - psi + math.pi) % (2.0 * math.pi) - math.pi
+        cfg = GyrocompassConfig(latitude=lat, method=m, noise=prof.gyro[0], settling_s=site.SETTLING_S,
+                                swakf_window_s=site.SWAKF_WINDOW_S, on_motion="ignore")
+        curve = alignment_curve(rec.gyro, rec.accel, site.SAMPLE_RATE_HZ, cfg, HEADING_DURATIONS_S)
+        errs[i] = wrap(curve.heading - psi)
     return errs
 
 
@@ -156,36 +150,35 @@ def fmu_filter_check(fmu_dir, seconds: float, seed: int = 7) -> dict:
     from fogcompass.fmu.cosim import SystemSpec, run_system
 
     d = Path(fmu_dir)
-    step = 1.0 / RATE_HZ
+    step = 1.0 / site.SAMPLE_RATE_HZ
     spec = SystemSpec(fmus={"imu": d / "FogImu.fmu", "okf": d / "Swakf.fmu", "swakf": d / "Swakf.fmu"},
                       step=step, stop=float(seconds))
-    g = get_profile(PROFILE).gyro[0]
-    spec.parameters = [("imu", "profile", PROFILE), ("imu", "seed", seed), ("imu", "sample_rate_hz", RATE_HZ),
-                       ("imu", "latitude_deg", PAPER_LATITUDE_DEG)]
-    for alias in ("okf", "swakf"):
+    g = get_profile(site.NOISE_PROFILE).gyro[0]
+    spec.parameters = [("imu", "profile", site.NOISE_PROFILE), ("imu", "seed", seed), ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
+                       ("imu", "latitude_deg", site.LATITUDE_DEG)]
+    for alias in estimators.names(filtered=True):
         spec.parameters += [(alias, "method", alias), (alias, "arw_deg_sqrt_h", g.arw_deg_sqrt_h),
                             (alias, "ma1_theta", g.ma1_theta), (alias, "start_s", FMU_CHECK_START_S),
                             (alias, "window_s", FMU_CHECK_WINDOW_S)]
-        spec.connections += [("imu", f"gyro_{a}_deg_h", alias, f"gyro_{a}_deg_h") for a in "xyz"]
-        spec.connections.append(("imu", "samples_in_step", alias, "samples_in_step"))
-    spec.records = ([("imu", f"gyro_{a}_deg_h") for a in "xyz"] + [("imu", "samples_in_step")]
-                    + [(alias, f"filtered_{a}_deg_h") for alias in ("okf", "swakf") for a in "xyz"])
+        spec.connections += [("imu", n, alias, n) for n in signals.GYRO_NAMES + (signals.SAMPLES_IN_STEP.name,)]
+    spec.records = ([("imu", n) for n in signals.GYRO_NAMES] + [("imu", signals.SAMPLES_IN_STEP.name)]
+                    + [(alias, f"filtered_{a}_deg_h") for alias in estimators.names(filtered=True) for a in "xyz"])
     spec.validate()
     res = run_system(spec)
-    fmu_gyro = np.stack([res[f"imu.gyro_{a}_deg_h"][1:] for a in "xyz"], axis=1)
+    fmu_gyro = np.stack([res[f"imu.{n}"][1:] for n in signals.GYRO_NAMES], axis=1)
     n = fmu_gyro.shape[0]
-    truth = ideal_imu(_lat(), 0.0, 0.0, 0.0)
-    model = ImuModel(get_profile(PROFILE), RATE_HZ, int(seed))
+    truth = ideal_imu(site.latitude(), 0.0, 0.0, 0.0)
+    model = ImuModel(get_profile(site.NOISE_PROFILE), site.SAMPLE_RATE_HZ, int(seed))
     rec = model.generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
     out = {"seconds": float(seconds), "samples": int(n), "step_s": step,
            "samples_per_step_max": int(np.max(res["imu.samples_in_step"][1:])),
            "imu_vs_model_max_abs_deg_h": float(np.max(np.abs(fmu_gyro - rec.gyro / units.DEG_PER_H)))}
-    for alias in ("okf", "swakf"):
-        cfg = filter_config(alias, RATE_HZ, FMU_CHECK_START_S, FMU_CHECK_WINDOW_S)
+    for alias in estimators.names(filtered=True):
+        cfg = filter_config(alias, site.SAMPLE_RATE_HZ, FMU_CHECK_START_S, FMU_CHECK_WINDOW_S)
         model_f = kalman_filter(fmu_gyro * units.DEG_PER_H, cfg).filtered / units.DEG_PER_H
         fmu_f = np.stack([res[f"{alias}.filtered_{a}_deg_h"][1:] for a in "xyz"], axis=1)
         out[f"{alias}_fmu_vs_model_max_abs_deg_h"] = float(np.max(np.abs(fmu_f - model_f)))
-        out[f"{alias}_output_std_deg_h"] = float(np.std(fmu_f[int(FMU_CHECK_START_S * RATE_HZ):, 0]))
+        out[f"{alias}_output_std_deg_h"] = float(np.std(fmu_f[int(FMU_CHECK_START_S * site.SAMPLE_RATE_HZ):, 0]))
     return out
 
 
@@ -225,7 +218,7 @@ def _plot_fig5(first, curves, stats, paper, truth_deg_h, path, record_s, n_recor
     colors = {"raw": "0.55", "okf": P.method_color("okf"), "swakf": P.method_color("swakf")}
     sig = first["plot"]
     n = sig["raw"].size
-    t_min = np.arange(n) / RATE_HZ / 60.0
+    t_min = np.arange(n) / site.SAMPLE_RATE_HZ / 60.0
     ax = axes[0]
     ax.plot(t_min, sig["raw"], color=colors["raw"], lw=0.3, label="raw x gyro, 100 Hz samples")
     ax.plot(t_min, sig["okf"], color=colors["okf"], lw=1.2, label="after OKF")
@@ -236,16 +229,16 @@ def _plot_fig5(first, curves, stats, paper, truth_deg_h, path, record_s, n_recor
     ax.legend(fontsize=8, loc="upper right", ncol=2)
     ax.grid(alpha=0.3)
     ax = axes[1]
-    per_s = int(RATE_HZ)
+    per_s = int(site.SAMPLE_RATE_HZ)
     m1 = n // per_s
     t1 = (np.arange(m1) + 1.0) / 60.0
     raw_1min = np.convolve(sig["raw"].astype(float), np.ones(60 * per_s) / (60.0 * per_s), mode="valid")
     ax.plot(t_min[60 * per_s - 1:], raw_1min, color="0.45", lw=1.0, label="raw, trailing 60-s mean")
-    for s in ("okf", "swakf"):
+    for s in estimators.names(filtered=True):
         one_s = sig[s][:m1 * per_s].astype(float).reshape(m1, per_s).mean(axis=1)
         ax.plot(t1, one_s, color=colors[s], lw=1.4, label=f"after {s.upper()}, 1-s means")
     ax.axhline(truth_deg_h, color="k", lw=0.8, ls="--", label="truth")
-    ax.axvline(SETTLING_S / 60.0, color="k", lw=0.8, ls=":", label="N_start = 2 min (SWAKF window on)")
+    ax.axvline(site.SETTLING_S / 60.0, color="k", lw=0.8, ls=":", label="N_start = 2 min (SWAKF window on)")
     ax.set_ylim(truth_deg_h - 0.6, truth_deg_h + 0.6)
     ax.set_xlabel("time after power-on [min]")
     ax.set_ylabel("rate [deg/h]")
@@ -281,9 +274,9 @@ def _plot_fig5(first, curves, stats, paper, truth_deg_h, path, record_s, n_recor
 
 # --- the scenario ------------------------------------------------------------------------------------
 def run(ctx) -> ScenarioResult:
-    prof = get_profile(PROFILE)
+    prof = get_profile(site.NOISE_PROFILE)
     g = prof.gyro[0]
-    lat = _lat()
+    lat = site.latitude()
     paper = ctx.paper["table3_allan"]
     record_s = RECORD_S_QUICK if ctx.quick else RECORD_S_FULL
     n_rec = ctx.n_seeds(8, 2)
@@ -307,7 +300,7 @@ def run(ctx) -> ScenarioResult:
     runs = ctx.n_seeds(50, 2)
     htasks = [(ctx.task_seed(2, h, r), headings[h]) for h in range(len(headings)) for r in range(runs)]
     herr = np.array(ctx.map(_heading_task, htasks, label="noise_table headings"))  # (runs, methods, durations)
-    bound = np.sqrt(np.mean([heading_bound(prof, lat, math.radians(h), 0.0, 0.0, RATE_HZ, HEADING_DURATIONS_S) ** 2
+    bound = np.sqrt(np.mean([heading_bound(prof, lat, math.radians(h), 0.0, 0.0, site.SAMPLE_RATE_HZ, HEADING_DURATIONS_S) ** 2
                              for h in headings], axis=0))
     white = g.arw_deg_sqrt_h * units.DEG_PER_SQRT_H / (EARTH_RATE * math.cos(lat) * np.sqrt(HEADING_DURATIONS_S))
     hstats = {}
@@ -326,9 +319,9 @@ def run(ctx) -> ScenarioResult:
 
     # results
     results = {
-        "setup": {"profile": PROFILE, "sample_rate_hz": RATE_HZ, "latitude_deg": PAPER_LATITUDE_DEG,
-                  "records": n_rec, "record_s": record_s, "settling_excluded_s": SETTLING_S,
-                  "swakf_window_s": SWAKF_WINDOW_S, "axis": "x gyro, true heading 0 deg",
+        "setup": {"profile": site.NOISE_PROFILE, "sample_rate_hz": site.SAMPLE_RATE_HZ, "latitude_deg": site.LATITUDE_DEG,
+                  "records": n_rec, "record_s": record_s, "settling_excluded_s": site.SETTLING_S,
+                  "swakf_window_s": site.SWAKF_WINDOW_S, "axis": "x gyro, true heading 0 deg",
                   "profile_arw_deg_sqrt_h": g.arw_deg_sqrt_h, "profile_bias_instability_deg_h": g.bias_instability_deg_h,
                   "profile_ma1_theta": g.ma1_theta, "heading_runs": len(htasks), "heading_headings_deg": list(headings)},
         "table3": {s: {k: v for k, v in stats[s].items()} for s in SIGNALS},
@@ -388,7 +381,7 @@ def _report(stats, paper, hstats, bound, white, fmu, setup, headings, runs) -> s
         f"*Statistics sweep at the model level* (no FMU): {setup['records']} independent static records of the "
         f"`imu500` profile (ARW N = {setup['profile_arw_deg_sqrt_h']:.5f} deg/√h, MA(1) θ = {setup['profile_ma1_theta']}, "
         f"bias instability B = {setup['profile_bias_instability_deg_h']} deg/h, RRW for the 20-min Allan minimum), "
-        f"{rec_h:.3g} h each at {RATE_HZ:g} Hz, x gyro at true heading 0° (21.0278° N). Each record is filtered "
+        f"{rec_h:.3g} h each at {site.SAMPLE_RATE_HZ:g} Hz, x gyro at true heading 0° ({site.LATITUDE_DEG}° N). Each record is filtered "
         "from power-on by the OKF and the SWAKF at the 100 Hz sample rate with the gyrocompass's own config "
         "(`FilterConfig.from_noise`: the profile's ARW and θ, Q by the `allan_1s` reading, N_start = 2 min, "
         "Sage window 10 s); the first 2 min are dropped from all three signals, then the overlapping Allan "
@@ -425,7 +418,7 @@ def _report(stats, paper, hstats, bound, white, fmu, setup, headings, runs) -> s
     lines.append(markdown_table(header, rows))
     raw = stats["raw"]
     red = []
-    for s in ("okf", "swakf"):
+    for s in estimators.names(filtered=True):
         p_arw = 100 * (1 - paper[PAPER_ROWS[s]]["arw"] / paper["input"]["arw"])
         p_bi = 100 * (1 - paper[PAPER_ROWS[s]]["bias_instability_deg_h"] / paper["input"]["bias_instability_deg_h"])
         o_arw = 100 * (1 - stats[s]["adev_1s_deg_h"]["mean"] / raw["adev_1s_deg_h"]["mean"])

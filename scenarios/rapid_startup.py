@@ -1,6 +1,6 @@
 """Rapid start-up: the paper's Fig. 6 procedure and the heading error against time after power-on.
 
-Three parts, all on the ``imu500`` profile at the paper's test site (21.0278 deg N, 100 Hz):
+Three parts, all on the ``imu500`` profile at the paper's test site (:mod:`fogcompass.model.site`, 100 Hz):
 
 (a) **Fig. 6 procedure** (the paper's section 3.2).  Independent 20-minute static records
     (one per seed; each record's three gyro axes are three independent FOG signals), filtered
@@ -27,47 +27,31 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.model import units
+from fogcompass.model import estimators, site, units
+from fogcompass.model.angles import wrap_deg
 from fogcompass.model.earth import EARTH_RATE, ideal_imu
 from fogcompass.scenarios import _plotting as P
 from fogcompass.scenarios.runner import Progress, ScenarioResult
 
 NAME = "rapid_startup"
 TITLE = "Rapid start-up: the paper's Fig. 6 procedure and heading error against time after power-on"
-DESCRIPTION = ("imu500 at 21.0278 deg N, 100 Hz: Fig. 6 bias-of-the-mean statistic (self- and truth-referenced), "
-               "heading error vs time by Monte Carlo against the GLS bound, and the FMU chain per method.")
+DESCRIPTION = (f"{site.NOISE_PROFILE} at {site.LATITUDE_DEG} deg N, {site.SAMPLE_RATE_HZ:g} Hz: Fig. 6 bias-of-the-mean "
+               "statistic (self- and truth-referenced), heading error vs time by Monte Carlo against the GLS bound, and the FMU chain per method.")
 
-PAPER_LATITUDE_DEG = 21.0278
-PROFILE = "imu500"
-RATE_HZ = 100.0
-METHODS = ("raw", "okf", "swakf", "best")
-FIG6_METHODS = ("raw", "okf", "swakf")
+METHODS = estimators.names()
+#: the paper's Fig. 6 signals: the raw one and the filter-then-average estimators
+FIG6_METHODS = (estimators.Method.RAW.value, *estimators.names(filtered=True))
 FIG6_RECORD_S = 1200.0
 FIG6_DATASETS = 500
 FIG6_DURATIONS_MIN = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
-SETTLING_S = 120.0
-SWAKF_WINDOW_S = 10.0
 MC_DURATIONS_S = tuple(60.0 * k for k in range(1, 11))
 MC_HEADINGS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 MC_HEADINGS_QUICK_DEG = (0.0, 90.0, 180.0, 270.0)
 CHAIN_DURATION_S = 600.0
 #: one IMU sample per communication step: the estimators see every sample
-CHAIN_STEP_S = 1.0 / 100.0
+CHAIN_STEP_S = 1.0 / site.SAMPLE_RATE_HZ
 DEMO_SEED = 2025
 DEMO_HEADING_DEG = 30.0
-
-
-def _lat() -> float:
-    return math.radians(PAPER_LATITUDE_DEG)
-
-
-def requirement_deg(latitude_deg: float = PAPER_LATITUDE_DEG) -> float:
-    """The SINS500K heading specification 0.3 deg * sec(lat) [deg] (19.29 arcmin at 21.0278 deg N)."""
-    return 0.3 / math.cos(math.radians(latitude_deg))
-
-
-def _wrap_deg(x):
-    return (np.asarray(x, dtype=float) + 180.0) % 360.0 - 180.0
 
 
 # =============================================================================================
@@ -95,7 +79,7 @@ class ChainRun:
 
     def error_deg(self, method: str) -> np.ndarray:
         """Heading error against the platform's true heading, wrapped to +-180 deg."""
-        return _wrap_deg(self.heading_deg[method] - self.true_heading_deg)
+        return wrap_deg(self.heading_deg[method] - self.true_heading_deg)
 
     def at(self, method: str, t_s: float) -> tuple:
         """(heading, error, sigma) [deg] at the first communication point >= t_s."""
@@ -108,7 +92,7 @@ def _chain_task(args):
     from fogcompass.fmu.cosim import chain_spec, run_system
 
     fmu_dir, seed, heading_deg, duration_s, rate_hz, profile, method = args
-    spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=PAPER_LATITUDE_DEG, profile=profile, seed=seed,
+    spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=site.LATITUDE_DEG, profile=profile, seed=seed,
                       sample_rate_hz=rate_hz, method=method, step=1.0 / rate_hz, stop=duration_s)
     res = run_system(spec)
     t_al = float(res["compass.alignment_time_s"][-1])
@@ -116,8 +100,8 @@ def _chain_task(args):
             math.nan if t_al < 0 else t_al)
 
 
-def run_fmu_chains(fmu_dir, cases, duration_s: float = CHAIN_DURATION_S, rate_hz: float = RATE_HZ,
-                   profile: str = PROFILE, methods=METHODS, mapper=None) -> list:
+def run_fmu_chains(fmu_dir, cases, duration_s: float = CHAIN_DURATION_S, rate_hz: float = site.SAMPLE_RATE_HZ,
+                   profile: str = site.NOISE_PROFILE, methods=METHODS, mapper=None) -> list:
     """Run the FMU chain for every ``(seed, true_heading_deg)`` case and every method.
 
     Each run is Platform (static at the heading) -> FogImu (``profile``, ``seed``, ``rate_hz``)
@@ -152,12 +136,12 @@ def run_fmu_chains(fmu_dir, cases, duration_s: float = CHAIN_DURATION_S, rate_hz
     return runs
 
 
-def plot_chain_errors(runs, path, latitude_deg: float = PAPER_LATITUDE_DEG) -> Path:
+def plot_chain_errors(runs, path, latitude_deg: float = site.LATITUDE_DEG) -> Path:
     """Heading error traces of FMU-chain runs (band: +-1 reported sigma).
 
     One run: every method in one panel.  Several runs: one panel per method, one trace per run.
     """
-    req = requirement_deg(latitude_deg) * 60.0
+    req = site.requirement_deg(latitude_deg) * 60.0
     methods = runs[0].methods
     single = len(runs) == 1
     if single:
@@ -204,21 +188,21 @@ def _fig6_task(args):
     from fogcompass.model.noise import get_profile, simulate_static
 
     seq, durations_min, n_datasets = args
-    profile = get_profile(PROFILE)
-    lat = _lat()
-    fs = RATE_HZ
+    profile = get_profile(site.NOISE_PROFILE)
+    lat = site.latitude()
+    fs = site.SAMPLE_RATE_HZ
     noise_ss, start_ss = seq.spawn(2)
     rec = simulate_static(profile, FIG6_RECORD_S, fs, lat, 0.0, rng=np.random.default_rng(noise_ss))
     truth = ideal_imu(lat, 0.0, 0.0, 0.0).gyro
     g = profile.gyro[0]
     signals = {"raw": rec.gyro}
-    for m in ("okf", "swakf"):
+    for m in estimators.names(filtered=True):
         cfg = FilterConfig.from_noise(g.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, fs, g.ma1_theta, m,
-                                      start_s=SETTLING_S, window_s=SWAKF_WINDOW_S)
+                                      start_s=site.SETTLING_S, window_s=site.SWAKF_WINDOW_S)
         signals[m] = kalman_filter(rec.gyro, cfg).filtered
     rng = np.random.default_rng(start_ss)
     n = rec.gyro.shape[0]
-    settle_n = int(round(SETTLING_S * fs))
+    settle_n = int(round(site.SETTLING_S * fs))
     shape = (len(FIG6_METHODS), len(durations_min), n_datasets, 3)
     dev = np.empty(shape)
     tdev = np.empty(shape)
@@ -242,8 +226,8 @@ def _fig6_expected(durations_min) -> dict:
     from fogcompass.model.gls import GlsEstimator
     from fogcompass.model.noise import get_profile
 
-    g = get_profile(PROFILE).gyro[0]
-    fs = RATE_HZ
+    g = get_profile(site.NOISE_PROFILE).gyro[0]
+    fs = site.SAMPLE_RATE_HZ
     n = int(round(FIG6_RECORD_S * fs))
     cov = NoiseCovariance.from_gyro_noise(g, fs)
     gls = GlsEstimator(cov, n)
@@ -257,7 +241,7 @@ def _fig6_expected(durations_min) -> dict:
             var.append(quadratic_form(w, cov))
         expected.append(math.sqrt(float(np.mean(var))) / units.DEG_PER_H)
         gls_sigma.append(math.sqrt(gls.variance(n_t)) / units.DEG_PER_H)
-        gls_settled.append(math.sqrt(gls.variance(n_t + int(round(SETTLING_S * fs)))) / units.DEG_PER_H)
+        gls_settled.append(math.sqrt(gls.variance(n_t + int(round(site.SETTLING_S * fs)))) / units.DEG_PER_H)
         white.append(g.arw_deg_sqrt_h * units.DEG_PER_SQRT_H / math.sqrt(t_min * 60.0) / units.DEG_PER_H)
     return {"expected_raw_dev_rms_deg_h": expected, "gls_sigma_deg_h": gls_sigma,
             "gls_sigma_settling_plus_t_deg_h": gls_settled, "white_sigma_deg_h": white}
@@ -321,9 +305,10 @@ def _run_heading_mc(ctx):
     runs = ctx.n_seeds(100, 3)
     headings = MC_HEADINGS_QUICK_DEG if ctx.quick else MC_HEADINGS_DEG
     base = int(ctx.task_seed(2).generate_state(1)[0])
-    spec = MonteCarloSpec(profile=PROFILE, latitude=_lat(), headings=tuple(math.radians(h) for h in headings),
-                          runs=runs, durations_s=MC_DURATIONS_S, sample_rate_hz=RATE_HZ, methods=METHODS,
-                          formula="atan2", seed=base, settling_s=SETTLING_S)
+    spec = MonteCarloSpec(profile=site.NOISE_PROFILE, latitude=site.latitude(),
+                          headings=tuple(math.radians(h) for h in headings),
+                          runs=runs, durations_s=MC_DURATIONS_S, sample_rate_hz=site.SAMPLE_RATE_HZ, methods=METHODS,
+                          formula="atan2", seed=base, settling_s=site.SETTLING_S)
     progress = Progress("heading Monte Carlo", len(headings) * runs)
     res = run_monte_carlo(spec, workers=ctx.workers, progress=lambda done, total: progress.update())
     d = np.asarray(MC_DURATIONS_S)
@@ -381,7 +366,7 @@ def _plot_fig6(f6, paper, path) -> Path:
     ax.plot(d, f6["gls_sigma_settling_plus_t_deg_h"], "-.", color="k", lw=1.0,
             label="GLS σ(120 s + T): filtered datasets have seen ≥ this")
     P.paper_points(ax, [reach["raw"], reach["okf"], reach["swakf"]], [pv, pv, pv], label="paper's points (as left)")
-    P.requirement_line(ax, EARTH_RATE * 0.3 * units.DEG / units.DEG_PER_H,
+    P.requirement_line(ax, EARTH_RATE * site.REQUIREMENT_AT_EQUATOR_DEG * units.DEG / units.DEG_PER_H,
                        label="U·0.3° = 0.0788 °/h (gives 0.3° sec φ heading error)", color="0.3")
     ax.set_yscale("log")
     ax.set_xlabel("averaging duration [min]")
@@ -389,8 +374,8 @@ def _plot_fig6(f6, paper, path) -> Path:
     ax.set_title("Truth-referenced counterpart (same datasets)", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
-    fig.suptitle(f"Fig. 6 procedure: {f6['records']} records × 3 axes of 20 min, {PROFILE} at {PAPER_LATITUDE_DEG}° N, "
-                 f"{RATE_HZ:g} Hz; {f6['datasets']} datasets per duration", fontsize=11)
+    fig.suptitle(f"Fig. 6 procedure: {f6['records']} records × 3 axes of 20 min, {site.NOISE_PROFILE} at "
+                 f"{site.LATITUDE_DEG}° N, {site.SAMPLE_RATE_HZ:g} Hz; {f6['datasets']} datasets per duration", fontsize=11)
     return P.save(fig, path)
 
 
@@ -438,20 +423,20 @@ def _minutes(x) -> str:
 def _report(f6, mc, chains, chain_info, paper, quick) -> str:
     pv = paper["fig6_bias_of_mean"]["raw_mean_over_10_min_deg_h"]
     req = mc["requirement_arcmin"]
-    horiz = EARTH_RATE * math.cos(_lat()) / units.DEG_PER_H
+    horiz = EARTH_RATE * math.cos(site.latitude()) / units.DEG_PER_H
     d = f6["durations_min"]
     lines = []
     lines.append("## Setup and readings\n")
     lines.append(
-        f"- Profile `{PROFILE}` (the paper's Table 3 input row; its ARW 0.8523 is read as the Allan deviation at "
-        f"τ = 1 s in deg/h, i.e. 0.8523 deg/h/√Hz = 0.0142 deg/√h; the literal deg/√h reading would be 60× larger "
-        f"and inconsistent with the paper's 20-min Allan minimum), latitude {PAPER_LATITUDE_DEG}° N, "
-        f"{RATE_HZ:g} Hz, level, static. Earth rate U = 15.04107 deg/h (the paper rounds it to 15.0412); "
+        f"- Profile `{site.NOISE_PROFILE}` (the paper's Table 3 input row; its ARW 0.8523 is read as the Allan "
+        f"deviation at τ = 1 s in deg/h, i.e. 0.8523 deg/h/√Hz = 0.0142 deg/√h; the literal deg/√h reading would be 60× larger "
+        f"and inconsistent with the paper's 20-min Allan minimum), latitude {site.LATITUDE_DEG}° N, "
+        f"{site.SAMPLE_RATE_HZ:g} Hz, level, static. Earth rate U = 15.04107 deg/h (the paper rounds it to 15.0412); "
         f"horizontal component U cos φ = {horiz:.4f} deg/h.")
     lines.append(
         f"- Filters exactly as `fogcompass.model.kalman` implements eqs. 4-8: `FilterConfig.from_noise(ARW, 100 Hz, "
         f"theta=0.0576)` (AR(5) from theta, R from the ARW, Q = ARW²·1 s⁻¹ — the `allan_1s` reading), SWAKF "
-        f"N_start = {SETTLING_S:g} s (the paper's 2-min settling), Sage window {SWAKF_WINDOW_S:g} s, posterior residuals.")
+        f"N_start = {site.SETTLING_S:g} s (the paper's 2-min settling), Sage window {site.SWAKF_WINDOW_S:g} s, posterior residuals.")
     lines.append(
         "- Fig. 6 unit reading: the paper's y axis and its 0.0795 figure are in deg/h (a rate). Its \"bias "
         "instability of the mean\" is not defined beyond \"comparing these means to a reference value\"; both "
@@ -550,8 +535,8 @@ def _report(f6, mc, chains, chain_info, paper, quick) -> str:
     # ---------------------------------------------------------------- (b)
     lines.append("## (b) Heading error against time after power-on\n")
     lines.append(
-        f"How obtained: `run_monte_carlo` (truth-referenced), {PROFILE}, {PAPER_LATITUDE_DEG}° N, {RATE_HZ:g} Hz, "
-        f"level, atan2 formula, true headings {', '.join(f'{h:g}' for h in mc['headings_deg'])}° × "
+        f"How obtained: `run_monte_carlo` (truth-referenced), {site.NOISE_PROFILE}, {site.LATITUDE_DEG}° N, "
+        f"{site.SAMPLE_RATE_HZ:g} Hz, level, atan2 formula, true headings {', '.join(f'{h:g}' for h in mc['headings_deg'])}° × "
         f"{mc['runs_per_heading']} seeds = {mc['runs']} runs (base seed {mc['base_seed']}), alignment times 1..10 min "
         f"from power-on on the same record; okf/swakf: filter from power-on, mean of the filtered signal from 120 s "
         f"to T (from T/2 for T < 240 s); best: GLS of a constant in the modelled noise; σ: the gyrocompass' own "
@@ -621,9 +606,9 @@ def _report(f6, mc, chains, chain_info, paper, quick) -> str:
     lines.append("## (c) FMU chain Platform → FogImu → Gyrocompass\n")
     lines.append(
         f"How obtained: `fogcompass.fmu.cosim.chain_spec` + `run_system` (fmpy), FMUs from `{chain_info['fmu_dir']}`, "
-        f"{len(chains)} case(s) (FogImu seed, true heading), {PROFILE}, {RATE_HZ:g} Hz samples, one sample per "
-        f"communication step ({1.0 / RATE_HZ:g} s), {CHAIN_DURATION_S / 60:g} min from power-on, one run per method on "
-        f"the same FogImu seed. The Gyrocompass runs on the sensor's sample clock, so every estimator -- the paper's "
+        f"{len(chains)} case(s) (FogImu seed, true heading), {site.NOISE_PROFILE}, {site.SAMPLE_RATE_HZ:g} Hz samples, "
+        f"one sample per communication step ({1.0 / site.SAMPLE_RATE_HZ:g} s), {CHAIN_DURATION_S / 60:g} min from "
+        f"power-on, one run per method on the same FogImu seed. The Gyrocompass runs on the sensor's sample clock, so every estimator -- the paper's "
         f"OKF and SWAKF included -- filters the 100 Hz samples, exactly as `fogcompass align` does on the same "
         f"samples. `fogcompass demo` runs the first case ({DEMO_SEED} + 1000·seed, {DEMO_HEADING_DEG:g}°) with the "
         f"same code.\n")
@@ -715,9 +700,10 @@ def run(ctx) -> ScenarioResult:
     tables["fmu_chain_summary"] = col
 
     results = {
-        "setup": {"profile": PROFILE, "latitude_deg": PAPER_LATITUDE_DEG, "sample_rate_hz": RATE_HZ,
-                  "settling_s": SETTLING_S, "swakf_window_s": SWAKF_WINDOW_S, "methods": list(METHODS),
-                  "method_index_order": list(METHODS), "requirement_arcmin": requirement_deg() * 60.0},
+        "setup": {"profile": site.NOISE_PROFILE, "latitude_deg": site.LATITUDE_DEG,
+                  "sample_rate_hz": site.SAMPLE_RATE_HZ,
+                  "settling_s": site.SETTLING_S, "swakf_window_s": site.SWAKF_WINDOW_S, "methods": list(METHODS),
+                  "method_index_order": list(METHODS), "requirement_arcmin": site.requirement_deg() * 60.0},
         "fig6": f6,
         "heading_vs_time": mc,
         "fmu_chain": {"duration_s": CHAIN_DURATION_S, "step_s": CHAIN_STEP_S,

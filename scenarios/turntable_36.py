@@ -1,6 +1,6 @@
 """Turntable test of the paper's Fig. 7: 36 azimuth positions 10 deg apart, 3 minutes each.
 
-The paper (section 3.3) levels a turntable at 21.0278 deg N, turns it through 36 positions
+The paper (section 3.3) levels a turntable at its test site (:mod:`fogcompass.model.site`), turns it through 36 positions
 10 deg apart, computes the azimuth at each position from "a 3-minute data collection window
 after powering on" with three methods (raw mean, OKF, SWAKF), and reports the maximum over the
 positions of |(psi_k - psi_0) - k * 10 deg|: 56.3 / 38.6 / 18.2 arcmin.
@@ -31,39 +31,29 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.model import units
+from fogcompass.model import estimators, site, units
+from fogcompass.model.angles import wrap
 from fogcompass.model.earth import ideal_imu
 from fogcompass.scenarios import _plotting as P
 from fogcompass.scenarios.runner import ScenarioResult
 
 NAME = "turntable_36"
 TITLE = "Turntable test (the paper's Fig. 7): 36 positions, 3 minutes each"
-DESCRIPTION = ("imu500 at 21.0278 deg N: max azimuth error over 36 positions 10 deg apart after 3 min, raw/okf/swakf/"
+DESCRIPTION = (f"{site.NOISE_PROFILE} at {site.LATITUDE_DEG} deg N: max azimuth error over 36 positions 10 deg apart after 3 min, raw/okf/swakf/"
                "best, atan2 and eq. 9, distribution over seeds against the GLS bound, one seed through the FMU chain.")
 
-PAPER_LATITUDE_DEG = 21.0278
-PROFILE = "imu500"
-RATE_HZ = 100.0
 WINDOW_S = 180.0
 STEP_DEG = 10.0
 POSITIONS = 36
-SETTLING_S = 120.0
-SWAKF_WINDOW_S = 10.0
-METHODS = ("raw", "okf", "swakf", "best")
-EXT_METHODS = METHODS + ("okf_settled", "swakf_settled")
+METHODS = estimators.names()
+#: plus the filter-then-average estimators averaged over the settled part only (120 s..T)
+EXT_METHODS = METHODS + tuple(f"{m}_settled" for m in estimators.names(filtered=True))
 FORMULAS = ("atan2", "acos")
 READINGS = ("independent", "continuous")
 FMU_QUICK_POSITIONS = (0, 6, 12, 18, 24, 30)
 BOUND_DRAWS = 4000
 PAPER_KEYS = {"raw": "raw_average", "okf": "okf", "swakf": "swakf"}
 
-
-def _lat() -> float:
-    return math.radians(PAPER_LATITUDE_DEG)
-
-
-def _wrap(x):
-    return (np.asarray(x, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def position_seed(base: int, seed_index: int, position: int) -> int:
@@ -80,14 +70,14 @@ def _gyrocompass_config(method: str, formula: str):
     from fogcompass.model.gyrocompass import GyrocompassConfig
     from fogcompass.model.noise import get_profile
 
-    return GyrocompassConfig(latitude=_lat(), method=method, formula=formula, settling_s=SETTLING_S,
-                             swakf_window_s=SWAKF_WINDOW_S, noise=get_profile(PROFILE).gyro[0], on_motion="ignore")
+    return GyrocompassConfig(latitude=site.latitude(), method=method, formula=formula, settling_s=site.SETTLING_S,
+                             swakf_window_s=site.SWAKF_WINDOW_S, noise=get_profile(site.NOISE_PROFILE).gyro[0], on_motion="ignore")
 
 
 # =============================================================================================
 # model level: the estimators at 100 Hz, all positions at once
 # =============================================================================================
-def estimate_headings(gyro, accel, fs: float = RATE_HZ) -> np.ndarray:
+def estimate_headings(gyro, accel, fs: float = site.SAMPLE_RATE_HZ) -> np.ndarray:
     """Headings [rad] of every estimator and formula for P static records of n samples.
 
     The estimators are those of :func:`fogcompass.model.gyrocompass.alignment_curve` at T = n/fs
@@ -108,16 +98,16 @@ def estimate_headings(gyro, accel, fs: float = RATE_HZ) -> np.ndarray:
     from fogcompass.model.kalman import FilterConfig, kalman_filter
     from fogcompass.model.noise import get_profile
 
-    g = get_profile(PROFILE).gyro[0]
+    g = get_profile(site.NOISE_PROFILE).gyro[0]
     n_pos, n, _ = gyro.shape
     z = gyro.transpose(1, 0, 2).reshape(n, n_pos * 3)  # channels: position-major, axis-minor
     rates = {"raw": z.mean(axis=0)}
     rates["best"] = GlsEstimator(NoiseCovariance.from_gyro_noise(g, fs), n).estimate(z).mean[-1]
-    settle_n = int(round(SETTLING_S * fs))
+    settle_n = int(round(site.SETTLING_S * fs))
     start = settle_n if n > 2 * settle_n else n // 2
-    for m in ("okf", "swakf"):
+    for m in estimators.names(filtered=True):
         cfg = FilterConfig.from_noise(g.arw_deg_sqrt_h * units.DEG_PER_SQRT_H, fs, g.ma1_theta, m,
-                                      start_s=SETTLING_S, window_s=SWAKF_WINDOW_S)
+                                      start_s=site.SETTLING_S, window_s=site.SWAKF_WINDOW_S)
         filt = kalman_filter(z, cfg).filtered
         rates[m] = filt[start:].mean(axis=0)
         rates[f"{m}_settled"] = filt[settle_n:].mean(axis=0)
@@ -126,7 +116,7 @@ def estimate_headings(gyro, accel, fs: float = RATE_HZ) -> np.ndarray:
     for m_i, m in enumerate(EXT_METHODS):
         r = rates[m].reshape(n_pos, 3)
         out[m_i, 0] = heading_atan2(r, roll, pitch)
-        out[m_i, 1] = [heading_acos(r[k], float(roll[k]), float(pitch[k]), _lat()).heading for k in range(n_pos)]
+        out[m_i, 1] = [heading_acos(r[k], float(roll[k]), float(pitch[k]), site.latitude()).heading for k in range(n_pos)]
     return out
 
 
@@ -134,20 +124,20 @@ def _records(reading: str, base: int, seed_index: int, positions):
     """(P, n, 3) gyro and accel of the positions' 180 s windows."""
     from fogcompass.model.noise import ImuModel, get_profile, simulate_static
 
-    profile = get_profile(PROFILE)
-    n = int(round(WINDOW_S * RATE_HZ))
+    profile = get_profile(site.NOISE_PROFILE)
+    n = int(round(WINDOW_S * site.SAMPLE_RATE_HZ))
     gyro = np.empty((len(positions), n, 3))
     accel = np.empty_like(gyro)
     model = None
     if reading == "continuous":
-        model = ImuModel(profile, RATE_HZ, continuous_seed(base, seed_index))
+        model = ImuModel(profile, site.SAMPLE_RATE_HZ, continuous_seed(base, seed_index))
     for i, k in enumerate(positions):
         heading = math.radians(STEP_DEG * k)
         if model is None:
-            rec = simulate_static(profile, WINDOW_S, RATE_HZ, _lat(), heading,
+            rec = simulate_static(profile, WINDOW_S, site.SAMPLE_RATE_HZ, site.latitude(), heading,
                                   rng=position_seed(base, seed_index, k))
         else:
-            truth = ideal_imu(_lat(), 0.0, 0.0, heading)
+            truth = ideal_imu(site.latitude(), 0.0, 0.0, heading)
             rec = model.generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
         gyro[i], accel[i] = rec.gyro, rec.accel
     return gyro, accel
@@ -170,7 +160,7 @@ def _check_task(args):
     for m_i, m in enumerate(METHODS):
         for f_i, f in enumerate(FORMULAS):
             for i in range(len(positions)):
-                c = alignment_curve(gyro[i], accel[i], RATE_HZ, _gyrocompass_config(m, f), [WINDOW_S])
+                c = alignment_curve(gyro[i], accel[i], site.SAMPLE_RATE_HZ, _gyrocompass_config(m, f), [WINDOW_S])
                 out[m_i, f_i, i] = c.heading[0]
     return out
 
@@ -179,14 +169,14 @@ def relative_errors(headings, positions=None) -> np.ndarray:
     """Error of the deviation from position 0 against k * 10 deg [rad], (..., P); position 0 itself is 0."""
     h = np.asarray(headings, dtype=float)
     k = np.arange(h.shape[-1]) if positions is None else np.asarray(positions)
-    return _wrap(_wrap(h - h[..., :1]) - np.radians(STEP_DEG * k))
+    return wrap(wrap(h - h[..., :1]) - np.radians(STEP_DEG * k))
 
 
 def absolute_errors(headings, positions=None) -> np.ndarray:
     """Heading minus the true heading k * 10 deg [rad], (..., P)."""
     h = np.asarray(headings, dtype=float)
     k = np.arange(h.shape[-1]) if positions is None else np.asarray(positions)
-    return _wrap(h - np.radians(STEP_DEG * k))
+    return wrap(h - np.radians(STEP_DEG * k))
 
 
 # =============================================================================================
@@ -200,14 +190,14 @@ def _bound(seq) -> dict:
     from fogcompass.model.gyrocompass import heading_acos, heading_atan2, level
     from fogcompass.model.noise import get_profile
 
-    profile = get_profile(PROFILE)
-    n = int(round(WINDOW_S * RATE_HZ))
-    gyro_var = np.array([GlsEstimator(NoiseCovariance.from_gyro_noise(g, RATE_HZ), n).variance(n) for g in profile.gyro])
+    profile = get_profile(site.NOISE_PROFILE)
+    n = int(round(WINDOW_S * site.SAMPLE_RATE_HZ))
+    gyro_var = np.array([GlsEstimator(NoiseCovariance.from_gyro_noise(g, site.SAMPLE_RATE_HZ), n).variance(n) for g in profile.gyro])
     accel_var = np.array([(a.vrw_m_s_sqrt_h * units.M_S_PER_SQRT_H) ** 2 / WINDOW_S + a.bias_sigma_m_s2**2
                           for a in profile.accel])
     rng = np.random.default_rng(seq)
     psi = np.radians(STEP_DEG * np.arange(POSITIONS))
-    truth = ideal_imu(_lat(), np.zeros(POSITIONS), np.zeros(POSITIONS), psi)
+    truth = ideal_imu(site.latitude(), np.zeros(POSITIONS), np.zeros(POSITIONS), psi)
     gy = truth.gyro[None] + rng.standard_normal((BOUND_DRAWS, POSITIONS, 3)) * np.sqrt(gyro_var)
     ac = truth.accel[None] + rng.standard_normal((BOUND_DRAWS, POSITIONS, 3)) * np.sqrt(accel_var)
     roll, pitch = level(ac)
@@ -215,9 +205,9 @@ def _bound(seq) -> dict:
     heads[0] = heading_atan2(gy, roll, pitch)
     for d in range(BOUND_DRAWS):
         for k in range(POSITIONS):
-            heads[1, d, k] = heading_acos(gy[d, k], float(roll[d, k]), float(pitch[d, k]), _lat()).heading
+            heads[1, d, k] = heading_acos(gy[d, k], float(roll[d, k]), float(pitch[d, k]), site.latitude()).heading
     out = {"draws": BOUND_DRAWS, "gls_gyro_sigma_deg_h": np.sqrt(gyro_var) / units.DEG_PER_H}
-    sig = {f: np.array([heading_bound(profile, _lat(), float(p), 0.0, 0.0, RATE_HZ, [WINDOW_S], f)[0] for p in psi])
+    sig = {f: np.array([heading_bound(profile, site.latitude(), float(p), 0.0, 0.0, site.SAMPLE_RATE_HZ, [WINDOW_S], f)[0] for p in psi])
            for f in FORMULAS}
     for f_i, f in enumerate(FORMULAS):
         mx = np.abs(relative_errors(heads[f_i])[:, 1:]).max(axis=1) / units.ARCMIN
@@ -237,8 +227,8 @@ def _fmu_spec(fmu_dir, seed: int, heading_deg: float):
     """Platform (static) -> FogImu -> one Gyrocompass per (method, formula), 180 s, 1 s step."""
     from fogcompass.fmu.cosim import chain_spec
 
-    spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=PAPER_LATITUDE_DEG, profile=PROFILE, seed=seed,
-                      sample_rate_hz=RATE_HZ, method="raw", formula="atan2", step=1.0, stop=WINDOW_S)
+    spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=site.LATITUDE_DEG, profile=site.NOISE_PROFILE,
+                      seed=seed, sample_rate_hz=site.SAMPLE_RATE_HZ, method="raw", formula="atan2", step=1.0, stop=WINDOW_S)
     base_params = [(v, val) for a, v, val in spec.parameters if a == "compass" and v not in ("method", "formula")]
     base_conns = [(sa, sv, dv) for sa, sv, da, dv in spec.connections if da == "compass"]
     path = spec.fmus.pop("compass")
@@ -277,7 +267,7 @@ def fogimu_step_means(seed: int, heading_deg: float, duration_s: float = WINDOW_
     from fogcompass.model.noise import ImuModel, get_profile
     from fogcompass.model.platform import PlatformConfig, PlatformMode, platform_motion
 
-    model = ImuModel(get_profile(PROFILE), RATE_HZ, int(seed))
+    model = ImuModel(get_profile(site.NOISE_PROFILE), site.SAMPLE_RATE_HZ, int(seed))
     pf = PlatformConfig(mode=PlatformMode.STATIC, heading=math.radians(heading_deg), pitch=0.0, roll=0.0)
     h_out = math.degrees(float(platform_motion(pf, np.array([0.0])).heading[0]))
     steps = int(math.ceil(duration_s / step_s - 1e-9))
@@ -286,11 +276,11 @@ def fogimu_step_means(seed: int, heading_deg: float, duration_s: float = WINDOW_
     counts = np.empty(steps, dtype=int)
     generated = 0
     for k in range(steps):
-        total = int(math.floor((k + 1) * step_s * RATE_HZ + 1e-7))
+        total = int(math.floor((k + 1) * step_s * site.SAMPLE_RATE_HZ + 1e-7))
         n = total - generated
         att = np.array([0.0, 0.0, h_out, 0.0, 0.0, 0.0])
         rad = np.radians(np.tile(att, (n, 1)))
-        truth = ideal_imu(math.radians(PAPER_LATITUDE_DEG), rad[:, 0], rad[:, 1], rad[:, 2], rad[:, 3:6], 0.0)
+        truth = ideal_imu(site.latitude(), rad[:, 0], rad[:, 1], rad[:, 2], rad[:, 3:6], 0.0)
         rec = model.generate(truth.gyro, truth.accel)
         generated = total
         g_sum = np.zeros(3)
@@ -314,7 +304,7 @@ def _replica_task(args):
     s = np.empty_like(h)
     for m_i, m in enumerate(METHODS):
         for f_i, f in enumerate(FORMULAS):
-            stream = GyrocompassStream(_gyrocompass_config(m, f), RATE_HZ)
+            stream = GyrocompassStream(_gyrocompass_config(m, f), site.SAMPLE_RATE_HZ)
             for k in range(gyro.shape[0]):
                 stream.push_block(gyro[k] * units.DEG_PER_H, accel[k], int(counts[k]))
             res = stream.result()
@@ -354,7 +344,7 @@ def _plot_fig7(err0, fmu_err, fmu_pos, paper, req_arcmin, path) -> Path:
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7.5, bbox_to_anchor=(0.5, 0.0))
     axes[1].set_xlabel("turntable position [deg]")
     axes[1].set_xticks(np.arange(0, 361, 30))
-    fig.suptitle(f"Fig. 7 procedure: {PROFILE} at {PAPER_LATITUDE_DEG}° N, 3 min after power-on at each position",
+    fig.suptitle(f"Fig. 7 procedure: {site.NOISE_PROFILE} at {site.LATITUDE_DEG}° N, 3 min after power-on at each position",
                  fontsize=11)
     fig.tight_layout(rect=(0, 0.09, 1, 1))
     return P.save(fig, path, tight=False)
@@ -362,7 +352,7 @@ def _plot_fig7(err0, fmu_err, fmu_pos, paper, req_arcmin, path) -> Path:
 
 def _plot_distribution(maxerr, bound, paper, req_arcmin, path) -> Path:
     fig, axes = P.new_figure(1, 2, figsize=(14, 6.2))
-    labels = list(METHODS) + ["okf_settled", "swakf_settled"]
+    labels = list(EXT_METHODS)
     for f_i, (ax, f) in enumerate(zip(axes, FORMULAS)):
         data, pos, colors = [], [], []
         for i, m in enumerate(labels):
@@ -435,8 +425,8 @@ def _rrw_heading_arcmin(t_s: float) -> float:
     from fogcompass.model.earth import EARTH_RATE
     from fogcompass.model.noise import get_profile
 
-    k = get_profile(PROFILE).gyro[0].rrw_deg_h_sqrt_h * units.DEG_PER_H_PER_SQRT_H
-    return k * math.sqrt(t_s) / (EARTH_RATE * math.cos(_lat())) / units.ARCMIN
+    k = get_profile(site.NOISE_PROFILE).gyro[0].rrw_deg_h_sqrt_h * units.DEG_PER_H_PER_SQRT_H
+    return k * math.sqrt(t_s) / (EARTH_RATE * math.cos(site.latitude())) / units.ARCMIN
 
 
 def _summary(x_arcmin) -> dict:
@@ -467,7 +457,7 @@ def run(ctx) -> ScenarioResult:
     check = ctx.map(_check_task, [(base, [k]) for k in check_pos], label="alignment_curve check")
     check = np.concatenate(check, axis=-1)  # (METHODS, F, len(check_pos))
     sweep_same = heads["independent"][:len(METHODS), :, 0, :][..., check_pos]
-    check_diff_deg = float(np.degrees(np.abs(_wrap(check - sweep_same))).max())
+    check_diff_deg = float(np.degrees(np.abs(wrap(check - sweep_same))).max())
 
     # --- FMU chain, one seed ----------------------------------------------------------------
     fmu_dir = ctx.fmus()
@@ -479,9 +469,9 @@ def run(ctx) -> ScenarioResult:
     rep_h = np.stack([h for h, _ in rep], axis=-1)
     rep_s = np.stack([s for _, s in rep], axis=-1)
     model_h = np.degrees(heads["independent"][:len(METHODS), :, 0, :][..., list(fmu_positions)])
-    d_rep = np.abs(_wrap(np.radians(fmu_h - rep_h))) / units.ARCMIN
+    d_rep = np.abs(wrap(np.radians(fmu_h - rep_h))) / units.ARCMIN
     d_rep_sigma = np.abs(fmu_s - rep_s) * 60.0
-    d_model = np.abs(_wrap(np.radians(fmu_h - model_h))) / units.ARCMIN
+    d_model = np.abs(wrap(np.radians(fmu_h - model_h))) / units.ARCMIN
     fmu_rel = relative_errors(np.radians(fmu_h), fmu_positions)
     fmu_max = np.abs(fmu_rel[..., 1:]).max(axis=-1) / units.ARCMIN
 
@@ -504,11 +494,11 @@ def run(ctx) -> ScenarioResult:
                 stats[r][f][m] = e
     gls_rms = {f: float(np.sqrt(np.mean(bound[f]["sigma_linear_arcmin"] ** 2))) for f in FORMULAS}
     results = {
-        "setup": {"profile": PROFILE, "latitude_deg": PAPER_LATITUDE_DEG, "sample_rate_hz": RATE_HZ,
+        "setup": {"profile": site.NOISE_PROFILE, "latitude_deg": site.LATITUDE_DEG, "sample_rate_hz": site.SAMPLE_RATE_HZ,
                   "window_s": WINDOW_S, "positions": POSITIONS, "step_deg": STEP_DEG, "seeds": n_seeds,
-                  "base_seed": base, "settling_s": SETTLING_S, "swakf_window_s": SWAKF_WINDOW_S,
+                  "base_seed": base, "settling_s": site.SETTLING_S, "swakf_window_s": site.SWAKF_WINDOW_S,
                   "methods": list(EXT_METHODS), "formulas": list(FORMULAS), "readings": list(READINGS),
-                  "okf_swakf_mean_window_s": [WINDOW_S / 2, WINDOW_S], "settled_mean_window_s": [SETTLING_S, WINDOW_S]},
+                  "okf_swakf_mean_window_s": [WINDOW_S / 2, WINDOW_S], "settled_mean_window_s": [site.SETTLING_S, WINDOW_S]},
         "max_error": stats,
         "bound": {f: {k: v for k, v in bound[f].items() if k != "max_draws_arcmin"} for f in FORMULAS}
         | {"draws": BOUND_DRAWS, "gls_gyro_sigma_deg_h": bound["gls_gyro_sigma_deg_h"],
@@ -561,8 +551,8 @@ def run(ctx) -> ScenarioResult:
     for m_i, m in enumerate(METHODS):
         for f_i, f in enumerate(FORMULAS):
             col[f"fmu_{m}_{f}_heading_deg"] = fmu_h[m_i, f_i]
-            col[f"replica_{m}_{f}_diff_arcmin"] = _wrap(np.radians(fmu_h[m_i, f_i] - rep_h[m_i, f_i])) / units.ARCMIN
-            col[f"model100hz_{m}_{f}_diff_arcmin"] = _wrap(np.radians(fmu_h[m_i, f_i] - model_h[m_i, f_i])) / units.ARCMIN
+            col[f"replica_{m}_{f}_diff_arcmin"] = wrap(np.radians(fmu_h[m_i, f_i] - rep_h[m_i, f_i])) / units.ARCMIN
+            col[f"model100hz_{m}_{f}_diff_arcmin"] = wrap(np.radians(fmu_h[m_i, f_i] - model_h[m_i, f_i])) / units.ARCMIN
     tables["fmu_vs_model"] = col
 
     figures = [_plot_fig7(rel["independent"][:, :, 0, :], fmu_rel, fmu_positions, paper, req_arcmin,
@@ -582,8 +572,8 @@ def _report(results, stats, bound, paper, req, n_seeds, quick) -> str:
     L = []
     L.append("## Setup and readings\n")
     L.append(
-        f"- {POSITIONS} positions {STEP_DEG:g}° apart (true headings 0..350°), level, {PROFILE} profile (the paper's "
-        f"Table 3 input row; ARW 0.8523 read as deg/h/√Hz = 0.0142 deg/√h), {PAPER_LATITUDE_DEG}° N, {RATE_HZ:g} Hz, "
+        f"- {POSITIONS} positions {STEP_DEG:g}° apart (true headings 0..350°), level, {site.NOISE_PROFILE} profile (the paper's "
+        f"Table 3 input row; ARW 0.8523 read as deg/h/√Hz = 0.0142 deg/√h), {site.LATITUDE_DEG}° N, {site.SAMPLE_RATE_HZ:g} Hz, "
         f"a {WINDOW_S:g} s window from power-on at each position; {n_seeds} seeds (base seed "
         f"{results['setup']['base_seed']}). Error of position k = (ψ_k − ψ_0) − k·10°, the paper's definition; "
         f"the statistic is max_k |error_k| over the 35 positions k = 1..35.")
@@ -706,7 +696,7 @@ def _report(results, stats, bound, paper, req, n_seeds, quick) -> str:
     L.append("")
     L.append("## One seed through the FMU chain\n")
     L.append(
-        f"Platform (static at the position's heading) → FogImu ({PROFILE}, {RATE_HZ:g} Hz, seed = that position's "
+        f"Platform (static at the position's heading) → FogImu ({site.NOISE_PROFILE}, {site.SAMPLE_RATE_HZ:g} Hz, seed = that position's "
         f"seed of sweep seed 0) → one Gyrocompass FMU per method and formula, {WINDOW_S:g} s, 1 s communication step, "
         f"each position a separate power-on; positions {', '.join(f'{STEP_DEG * k:g}' for k in fm['positions'])}°. "
         f"Each 1 s step brings the Gyrocompass FMU FogImu's step MEAN of 100 samples and their count; it runs on the "

@@ -8,7 +8,8 @@ solves for heading and bias together.
 
 Two profiles with a run-to-run bias added (``profile.with_gyro(turn_on_bias_sigma_deg_h=...)``):
 ``imu500`` + 0.05 deg/h and ``kvh1750`` + 0.5 deg/h (1-sigma per power-on; both illustrative,
-neither the paper nor the KVH datasheet gives a run-to-run figure), at 100 Hz, 21.0278 deg N.
+neither the paper nor the KVH datasheet gives a run-to-run figure), at the paper's test site
+(:mod:`fogcompass.model.site`, 100 Hz).
 
 (a) **Many-seed sweep (model level).**  Per run (true heading x seed): a static single-position
     record of T (methods raw, okf, swakf, best with the true noise prior, run-to-run bias
@@ -32,11 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.model import units
+from fogcompass.model import estimators, site, units
+from fogcompass.model.angles import wrap
 from fogcompass.model.covariance import NoiseCovariance, quadratic_form
 from fogcompass.model.earth import EARTH_RATE, ideal_imu
 from fogcompass.model.evaluation import heading_bound
-from fogcompass.model.gyrocompass import GyrocompassConfig, alignment_curve, required_accuracy
+from fogcompass.model.gyrocompass import GyrocompassConfig, alignment_curve
 from fogcompass.model.indexing import index_weights, two_position_heading, two_position_sigma
 from fogcompass.model.noise import ImuModel, get_profile
 from fogcompass.model.platform import PlatformConfig, platform_motion
@@ -47,10 +49,8 @@ TITLE = "Beyond the paper: two-position (180-deg indexed) gyrocompassing removes
 DESCRIPTION = ("imu500 + 0.05 deg/h and kvh1750 + 0.5 deg/h run-to-run gyro bias: single-position error (all methods) "
                "hits the bias floor, two positions (T/2 + T/2) remove it; model-level sweep and the turntable FMU chain.")
 
-PAPER_LATITUDE_DEG = 21.0278
-RATE_HZ = 100.0
 PROFILES = (("imu500", 0.05), ("kvh1750", 0.5))
-METHODS = ("raw", "okf", "swakf", "best")
+METHODS = estimators.names()
 T_FULL_S = (240.0, 360.0, 600.0, 1200.0)
 T_QUICK_S = (360.0,)
 HEADINGS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
@@ -60,9 +60,6 @@ FMU_T_S = 600.0
 FMU_T_QUICK_S = 360.0
 FMU_HEADING_DEG = 30.0
 
-
-def _lat() -> float:
-    return math.radians(PAPER_LATITUDE_DEG)
 
 
 def bias_profile(name: str, turn_on_deg_h: float):
@@ -95,21 +92,17 @@ def bias_heading_error(bias, heading: float) -> float:
     ``b_E = b_x sin(psi) + b_y cos(psi)`` is the bias's east component (body x points to psi).
     """
     b_east = bias[0] * math.sin(heading) + bias[1] * math.cos(heading)
-    return float(-b_east / (EARTH_RATE * math.cos(_lat())))
-
-
-def _wrap(x):
-    return (np.asarray(x) + math.pi) % (2.0 * math.pi) - math.pi
+    return float(-b_east / (EARTH_RATE * math.cos(site.latitude())))
 
 
 def simulate_two_position(profile, total_dwell_s: float, heading_deg: float, rng):
     """Model-level two-position record; returns (dwell means A, B of gyro and accel, true turn-on bias)."""
     dwell, b0, rec_s = windows(total_dwell_s)
-    fs = RATE_HZ
+    fs = site.SAMPLE_RATE_HZ
     n = int(round(rec_s * fs))
     t_mid = (np.arange(n) + 0.5) / fs
     m = platform_motion(turntable(total_dwell_s, heading_deg), t_mid)
-    truth = ideal_imu(_lat(), m.roll, m.pitch, m.heading, m.body_rate)
+    truth = ideal_imu(site.latitude(), m.roll, m.pitch, m.heading, m.body_rate)
     model = ImuModel(profile, fs, rng)
     turn_on = model.get_state()["turn_on"]
     rec = model.generate(truth.gyro, truth.accel)
@@ -124,13 +117,13 @@ def _run_task(args):
     seed_seq, p_i, heading_deg, t_list = args
     name, turn_on = PROFILES[p_i]
     prof = bias_profile(name, turn_on)
-    lat = _lat()
+    lat = site.latitude()
     psi = math.radians(heading_deg)
     children = seed_seq.spawn(1 + len(t_list))
     # single position: one static record of max(T)
-    n = int(round(max(t_list) * RATE_HZ))
+    n = int(round(max(t_list) * site.SAMPLE_RATE_HZ))
     truth = ideal_imu(lat, 0.0, 0.0, psi)
-    model = ImuModel(prof, RATE_HZ, np.random.default_rng(children[0]))
+    model = ImuModel(prof, site.SAMPLE_RATE_HZ, np.random.default_rng(children[0]))
     single_bias = model.get_state()["turn_on"]
     rec = model.generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
     accel_sigma = float(np.sqrt(np.mean([a.bias_sigma_m_s2**2 for a in prof.accel])))
@@ -138,14 +131,14 @@ def _run_task(args):
     for i, m in enumerate(METHODS):
         cfg = GyrocompassConfig(latitude=lat, method=m, noise=prof.gyro[0], accel_bias_sigma=accel_sigma,
                                 on_motion="ignore")
-        single[i] = _wrap(alignment_curve(rec.gyro, rec.accel, RATE_HZ, cfg, t_list).heading - psi)
+        single[i] = wrap(alignment_curve(rec.gyro, rec.accel, site.SAMPLE_RATE_HZ, cfg, t_list).heading - psi)
     two = np.empty(len(t_list))
     bias_err = np.empty((len(t_list), 3))
     bias_true = np.empty((len(t_list), 3))
     for j, t in enumerate(t_list):
         ga, gb, fa, fb, b_true = simulate_two_position(prof, t, heading_deg, np.random.default_rng(children[1 + j]))
         res = two_position_heading(ga, gb, fa, fb, lat)
-        two[j] = _wrap(res.heading - psi)
+        two[j] = wrap(res.heading - psi)
         bias_err[j] = res.bias - b_true
         bias_true[j] = b_true
     return {"single": single, "two": two, "bias_err": bias_err, "bias_true": bias_true,
@@ -165,8 +158,8 @@ def _fmu_task(args):
     spec.parameters = [("platform", "mode", "turntable"), ("platform", "heading_deg", heading_deg),
                        ("platform", "positions", 2), ("platform", "step_deg", 180.0), ("platform", "dwell_s", dwell),
                        ("platform", "slew_rate_deg_s", SLEW_RATE_DEG_S),
-                       ("imu", "profile", name), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
-                       ("imu", "latitude_deg", PAPER_LATITUDE_DEG), ("imu", "turn_on_bias_sigma_deg_h", turn_on)]
+                       ("imu", "profile", name), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
+                       ("imu", "latitude_deg", site.LATITUDE_DEG), ("imu", "turn_on_bias_sigma_deg_h", turn_on)]
     spec.connections = [c for c in CHAIN_CONNECTIONS if c[2] == "imu"]
     spec.records = ([("platform", "heading_deg")] + [("imu", f"gyro_{a}_deg_h") for a in "xyz"]
                     + [("imu", f"accel_{a}_m_s2") for a in "xyz"] + [("imu", "samples_in_step")])
@@ -177,7 +170,7 @@ def _fmu_task(args):
     # recorded row k is the mean over the step (k-1, k]; A = steps ending 1..dwell, B = steps ending b0+1..b0+dwell
     ia = slice(1, int(dwell) + 1)
     ib = slice(int(b0) + 1, int(b0 + dwell) + 1)
-    lat = _lat()
+    lat = site.latitude()
     fmu_res = two_position_heading(gyro[ia].mean(0), gyro[ib].mean(0), accel[ia].mean(0), accel[ib].mean(0), lat)
     ga, gb, fa, fb, b_true = simulate_two_position(prof, total_dwell_s, heading_deg, int(seed))
     model_res = two_position_heading(ga, gb, fa, fb, lat)
@@ -187,9 +180,9 @@ def _fmu_task(args):
     return {"profile": name, "seed": int(seed), "T_s": total_dwell_s,
             "platform_heading_a_deg": float(heading_a), "platform_heading_b_deg": float(heading_b),
             "samples_in_step_min": int(np.min(res["imu.samples_in_step"][1:])),
-            "fmu_error_arcmin": float(_wrap(fmu_res.heading - psi) / units.ARCMIN),
-            "model_error_arcmin": float(_wrap(model_res.heading - psi) / units.ARCMIN),
-            "fmu_minus_model_arcsec": float(_wrap(fmu_res.heading - model_res.heading) / units.ARCSEC),
+            "fmu_error_arcmin": float(wrap(fmu_res.heading - psi) / units.ARCMIN),
+            "model_error_arcmin": float(wrap(model_res.heading - psi) / units.ARCMIN),
+            "fmu_minus_model_arcsec": float(wrap(fmu_res.heading - model_res.heading) / units.ARCSEC),
             "fmu_bias_deg_h": (fmu_res.bias / units.DEG_PER_H).tolist(),
             "true_bias_deg_h": (np.asarray(b_true) / units.DEG_PER_H).tolist(),
             "single_position_floor_arcmin": bias_heading_error(b_true, psi) / units.ARCMIN}
@@ -203,19 +196,19 @@ def _stats(err):
 
 def _bounds(prof, t_list, headings):
     """Single-position GLS bound (bias included, rms over headings), bias floor, two-position sigma, white limit."""
-    lat = _lat()
+    lat = site.latitude()
     g = prof.gyro[0]
     horiz = EARTH_RATE * math.cos(lat)
-    single = np.sqrt(np.mean([heading_bound(prof, lat, math.radians(h), 0.0, 0.0, RATE_HZ, t_list) ** 2
+    single = np.sqrt(np.mean([heading_bound(prof, lat, math.radians(h), 0.0, 0.0, site.SAMPLE_RATE_HZ, t_list) ** 2
                               for h in headings], axis=0))
     no_bias = prof.with_gyro(turn_on_bias_sigma_deg_h=0.0)
-    single_nb = np.sqrt(np.mean([heading_bound(no_bias, lat, math.radians(h), 0.0, 0.0, RATE_HZ, t_list) ** 2
+    single_nb = np.sqrt(np.mean([heading_bound(no_bias, lat, math.radians(h), 0.0, 0.0, site.SAMPLE_RATE_HZ, t_list) ** 2
                                  for h in headings], axis=0))
-    cov = NoiseCovariance.from_gyro_noise(g, RATE_HZ)
+    cov = NoiseCovariance.from_gyro_noise(g, site.SAMPLE_RATE_HZ)
     two, bias_sd = [], []
     for t in t_list:
         dwell, b0, _ = windows(t)
-        na, gap = int(round(dwell * RATE_HZ)), int(round((b0 - dwell) * RATE_HZ))
+        na, gap = int(round(dwell * site.SAMPLE_RATE_HZ)), int(round((b0 - dwell) * site.SAMPLE_RATE_HZ))
         two.append(two_position_sigma(cov, na, gap, na, lat))
         bias_sd.append(math.sqrt(quadratic_form(index_weights(na, gap, na, "sum"), cov.without_turn_on())))
     white = g.arw_deg_sqrt_h * units.DEG_PER_SQRT_H / (horiz * np.sqrt(np.asarray(t_list)))
@@ -253,7 +246,8 @@ def _plot_rms(summary, t_list, path):
         ax.plot(t_min, b["two_sigma"] / units.ARCMIN, "+--", color="k", lw=1.0,
                 label="two positions: exact σ of the estimator")
         ax.plot(t_min, b["white"] / units.ARCMIN, color="0.6", ls="-.", lw=1.0, label="white limit N/(U cos φ √T)")
-        P.requirement_line(ax, required_accuracy(_lat()) / units.ARCMIN, "0.3° sec φ = 19.28′ (SINS500K spec)",
+        req = site.requirement(site.latitude()) / units.ARCMIN
+        P.requirement_line(ax, req, f"{site.REQUIREMENT_AT_EQUATOR_DEG:g}° sec φ = {req:.2f}′ (SINS500K spec)",
                            color="r", lw=0.9)
         ax.set_yscale("log")
         values = [v for line in ax.get_lines() for v in np.atleast_1d(line.get_ydata()) if np.isfinite(v) and v > 0]
@@ -345,7 +339,7 @@ def run(ctx) -> ScenarioResult:
     figs = [_plot_rms(summary, t_list, ctx.out_dir / "two_position_rms.png"),
             _plot_bias(summary, ctx.out_dir / "two_position_bias.png")]
 
-    results = {"setup": {"latitude_deg": PAPER_LATITUDE_DEG, "sample_rate_hz": RATE_HZ,
+    results = {"setup": {"latitude_deg": site.LATITUDE_DEG, "sample_rate_hz": site.SAMPLE_RATE_HZ,
                          "profiles": [{"profile": n, "turn_on_bias_sigma_deg_h": b} for n, b in PROFILES],
                          "total_dwell_s": list(t_list), "headings_deg": list(headings), "seeds_per_heading": runs,
                          "runs_per_profile": per, "slew_rate_deg_s": SLEW_RATE_DEG_S,
@@ -385,8 +379,8 @@ def run(ctx) -> ScenarioResult:
 def _report(summary, t_list, headings, runs, fmu, fmu_t) -> str:
     from fogcompass.scenarios._plotting import markdown_table
 
-    lat = _lat()
-    req = required_accuracy(lat) / units.ARCMIN
+    lat = site.latitude()
+    req = site.requirement(lat) / units.ARCMIN
     lines = [
         "## What was done",
         "",
@@ -401,7 +395,7 @@ def _report(summary, t_list, headings, runs, fmu, fmu_t) -> str:
         "Profiles (bias values illustrative — neither the paper nor the KVH datasheet gives a run-to-run "
         "figure): " + "; ".join(f"`{n}` with `turn_on_bias_sigma_deg_h` = {b:g} deg/h (floor "
                                  f"{summary[n]['bounds']['floor'] / units.ARCMIN:.1f}′)" for n, b in PROFILES)
-        + f". {RATE_HZ:g} Hz, 21.0278° N, level, atan2.",
+        + f". {site.SAMPLE_RATE_HZ:g} Hz, {site.LATITUDE_DEG}° N, level, atan2.",
         "",
         f"*Many-seed sweep, model level*: {len(headings)} true headings ({', '.join(f'{h:g}' for h in headings)}°) × "
         f"{runs} seeds = {len(headings) * runs} runs per profile. Single position: a static record of T, methods raw, "
@@ -435,7 +429,7 @@ def _report(summary, t_list, headings, runs, fmu, fmu_t) -> str:
                   f"Bias floor {b['floor'] / units.ARCMIN:.2f}′; single-position GLS bound without the bias "
                   + ", ".join(f"{v / units.ARCMIN:.2f}′" for v in b["single_gls_no_bias"])
                   + "; white limit " + ", ".join(f"{v / units.ARCMIN:.2f}′" for v in b["white"])
-                  + f" (T = {', '.join(f'{t / 60:g}' for t in t_list)} min). Requirement 0.3° sec φ = {req:.2f}′.", "",
+                  + f" (T = {', '.join(f'{t / 60:g}' for t in t_list)} min). Requirement {site.REQUIREMENT_AT_EQUATOR_DEG:g}° sec φ = {req:.2f}′.", "",
                   markdown_table(["T [min]", "estimate", "mean [arcmin]", "RMS [arcmin]", "p95 [arcmin]",
                                   "max [arcmin]", "bound [arcmin]"], rows), ""]
         j = len(t_list) - 1
