@@ -7,6 +7,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
+from fogcompass.model import site
 from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.covariance import NoiseCovariance
 from fogcompass.model.gyrocompass import GyrocompassConfig, _weight_terms, align, alignment_curve, white_from_moments
@@ -14,7 +15,7 @@ from fogcompass.model.kalman import kalman_filter
 from fogcompass.model.kalman_weights import filtered_mean_weights, gain_history
 from fogcompass.model.noise import get_profile, simulate_static
 
-LAT = math.radians(21.0278)
+LAT = site.latitude()
 FS = 20.0
 
 

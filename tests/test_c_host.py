@@ -15,6 +15,7 @@ import pytest
 from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.cosim import chain_spec, run_system
 from fogcompass.fmu.native.host import compile_host, host_script
+from fogcompass.model.angles import wrap_deg
 
 HERE = Path(__file__).parent
 
@@ -56,7 +57,7 @@ def test_all_four_fmus_in_a_c_host_exit_0_and_match_fmpy(built, tmp_path):
     ref = run_system(spec)
     for name, value in results.items():
         assert value == pytest.approx(ref[name][-1], rel=1e-12, abs=1e-12), name
-    err = (results["compass.heading_deg"] - 57.0 + 180.0) % 360.0 - 180.0
+    err = wrap_deg(results["compass.heading_deg"] - 57.0)
     assert abs(err) < 4.0 * results["compass.heading_sigma_deg"]
 
 

@@ -10,13 +10,13 @@ import pytest
 
 from fogcompass.cli import main
 from fogcompass.datafile import IMU_COLUMNS, read_csv
-from fogcompass.model import earth, units
+from fogcompass.model import earth, site, units
 
 
 @pytest.fixture(scope="module")
 def sim_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("sim") / "rec.csv"
-    rc = main(["simulate", "--profile", "imu500", "--duration", "600", "--rate", "100", "--latitude", "21.0278",
+    rc = main(["simulate", "--profile", "imu500", "--duration", "600", "--rate", "100", "--latitude", str(site.LATITUDE_DEG),
                "--heading", "30", "--pitch", "1.5", "--roll", "-0.5", "--seed", "3", "-o", str(path)])
     assert rc == 0
     return path
@@ -31,7 +31,7 @@ def test_simulate_writes_columns_and_sidecar(sim_file):
     assert meta["profile"] == "imu500" and meta["seed"] == 3
     assert meta["true_attitude_deg"] == {"heading": 30.0, "pitch": 1.5, "roll": -0.5}
     # the mean x gyro is the true Earth-rate component within the noise of a 10-min mean
-    truth = earth.ideal_imu(math.radians(21.0278), math.radians(-0.5), math.radians(1.5), math.radians(30.0))
+    truth = earth.ideal_imu(site.latitude(), math.radians(-0.5), math.radians(1.5), math.radians(30.0))
     assert data.column("gyro_x_deg_h").mean() == pytest.approx(truth.gyro[0] / units.DEG_PER_H, abs=0.3)
     assert data.column("accel_z_m_s2").mean() == pytest.approx(truth.accel[2], abs=1e-3)
 
@@ -149,11 +149,11 @@ def test_filter_writes_filtered_columns(sim_file, tmp_path, capsys):
 
 
 def test_align_text_and_json(sim_file, capsys):
-    assert main(["align", str(sim_file), "--latitude", "21.0278", "--duration", "300"]) == 0
+    assert main(["align", str(sim_file), "--latitude", str(site.LATITUDE_DEG), "--duration", "300"]) == 0
     text = capsys.readouterr().out
     for key in ("heading_deg", "heading_sigma_deg", "pitch_deg", "roll_deg", "aligned", "method", "formula"):
         assert key in text
-    assert main(["align", str(sim_file), "--latitude", "21.0278", "--method", "raw", "--formula", "acos", "--json"]) == 0
+    assert main(["align", str(sim_file), "--latitude", str(site.LATITUDE_DEG), "--method", "raw", "--formula", "acos", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["method"] == "raw" and out["formula"] == "acos" and out["noise_prior"] == "imu500"
     assert abs(out["heading_error_deg"]) < 4 * out["heading_sigma_deg"]

@@ -17,6 +17,7 @@ from fmpy.validation import validate_fmu
 from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.container import build_chain_container
 from fogcompass.fmu.cosim import CosimError, chain_spec, run_system
+from fogcompass.model import site
 
 IMU_OUT = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
 CHAIN = dict(heading_deg=30.0, profile="imu500", seed=3, method="best", step=1.0, stop=120.0)
@@ -48,7 +49,7 @@ def test_container_validates_and_exposes_the_chain(built):
     assert v["heading_deg"].unit == "deg" and v["aligned"].type == "Boolean"
     assert {o.variable.name for o in md.outputs} == {"heading_deg", "heading_sigma_deg", "aligned"}
     assert all(o.dependencies == [] for o in md.outputs)
-    main = {"platform_heading_deg": "30.0", "latitude_deg": "21.0278", "seed": "3"}
+    main = {"platform_heading_deg": "30.0", "latitude_deg": str(site.LATITUDE_DEG), "seed": "3"}
     for name, start in main.items():
         assert v[name].causality == "parameter" and v[name].start == start
     assert v["imu_profile"].start == "imu500" and v["compass_method"].start == "best"

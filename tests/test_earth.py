@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from fogcompass.model import earth, units
+from fogcompass.model import earth, site, units
 
 
 def test_earth_rate_constant_and_ned_components():
     """U = 7.292115e-5 rad/s = 15.04107 deg/h (WGS-84); omega_ie^n = U [cos, 0, -sin]."""
     assert earth.EARTH_RATE / units.DEG_PER_H == pytest.approx(15.04107, abs=5e-6)
-    lat = math.radians(21.0278)
+    lat = site.latitude()
     w = earth.earth_rate_ned(lat)
     assert w == pytest.approx([earth.EARTH_RATE * math.cos(lat), 0.0, -earth.EARTH_RATE * math.sin(lat)], rel=1e-15)
     assert earth.earth_rate_ned([0.0, 0.5]).shape == (2, 3)
@@ -51,7 +51,7 @@ def test_dcm_axes_follow_the_sign_conventions():
 @pytest.mark.parametrize("pitch_deg", [0.0, 5.0, -12.0])
 def test_ideal_imu_x_gyro_matches_eq9(heading_deg, pitch_deg):
     """x gyro = U cos(theta) cos(lat) cos(psi) + U sin(theta) sin(lat) (DESIGN.md, the paper's eq. 9)."""
-    lat = math.radians(21.0278)
+    lat = site.latitude()
     psi, theta = math.radians(heading_deg), math.radians(pitch_deg)
     imu = earth.ideal_imu(lat, 0.0, theta, psi)
     u = earth.EARTH_RATE

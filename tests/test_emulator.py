@@ -20,7 +20,7 @@ from fogcompass.hw.emulator import Emulator, Fault, FaultConfig
 from fogcompass.hw.profiles import encode_frame, load_profile
 from fogcompass.hw.reader import PortStatus, SerialReader, receive_clock
 from fogcompass.hw.source import FrameIndexer
-from fogcompass.model import earth
+from fogcompass.model import earth, site
 from fogcompass.model.noise import ImuModel, get_profile
 from streams import reader_chunks
 
@@ -71,11 +71,11 @@ def test_frames_are_the_noise_model_output_byte_for_byte():
 
 
 def test_ideal_frames_carry_the_true_earth_rate_and_gravity():
-    em = Emulator(KVH, heading_deg=123.4, latitude_deg=21.0278, noise_profile="ideal", port=io.BytesIO())
+    em = Emulator(KVH, heading_deg=123.4, latitude_deg=site.LATITUDE_DEG, noise_profile="ideal", port=io.BytesIO())
     em.open()
     em.run(max_frames=50)
     frames, _ = decode_all(KVH, em._port.getvalue())
-    truth = earth.ideal_imu(math.radians(21.0278), 0.0, 0.0, math.radians(123.4))
+    truth = earth.ideal_imu(site.latitude(), 0.0, 0.0, math.radians(123.4))
     g = np.array([f.gyro for f in frames]) * 1000.0  # delta angle [rad] -> rate [rad/s] at 1 kHz
     a = np.array([f.accel for f in frames])
     np.testing.assert_allclose(g, np.tile(truth.gyro, (50, 1)), rtol=1e-6, atol=1e-12)  # float32 frames
@@ -210,7 +210,7 @@ def test_ascii_profile_and_rate_override():
     em.run(max_frames=20)
     frames, st = decode_all(prof, em._port.getvalue())
     assert len(frames) == 20 and st.ascii_errors == 0
-    truth = earth.ideal_imu(math.radians(21.0278), 0.0, 0.0, math.radians(10.0))
+    truth = earth.ideal_imu(site.latitude(), 0.0, 0.0, math.radians(10.0))
     np.testing.assert_allclose(frames[0].gyro, truth.gyro, rtol=1e-12)  # a rate profile: no /rate_hz
     assert em.rate_hz == 200.0
 

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from fogcompass.model import units
+from fogcompass.model import site, units
 from fogcompass.model.evaluation import MonteCarloSpec, heading_bound, run_monte_carlo
 from fogcompass.model.noise import get_profile
 
-LAT = math.radians(21.0278)
+LAT = site.latitude()
 
 
 def _spec(**kw):

@@ -17,6 +17,8 @@ from fmpy.validation import validate_fmu
 
 from fogcompass.fmu.build import FMU_NAMES
 from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system
+from fogcompass.model import site
+from fogcompass.model.angles import wrap_deg
 from fmi_logging import logging_callbacks
 
 DATA = Path(__file__).parent / "data"
@@ -60,7 +62,7 @@ def test_static_chain_heading_against_truth_and_sigma(fmu_dir):
     heading = res["compass.heading_deg"]
     sigma = res["compass.heading_sigma_deg"]
     assert res.time[-1] == pytest.approx(300.0)
-    err = (heading[-1] - 30.0 + 180.0) % 360.0 - 180.0
+    err = wrap_deg(heading[-1] - 30.0)
     assert abs(err) < 4.0 * sigma[-1]
     # the GLS bound of imu500 at 5 min is 21.3 arcmin; the data-based sigma scatters around it
     assert 0.25 < sigma[-1] < 0.5
@@ -286,6 +288,6 @@ def test_fmus_run_in_a_fresh_venv_without_fogcompass(python_fmu_dir, tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
     proc = subprocess.run([str(py), "-c", script], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    expected = 7.292115e-5 * math.cos(math.radians(21.0278)) * math.cos(math.radians(30.0)) * 180 / math.pi * 3600
+    expected = 7.292115e-5 * math.cos(site.latitude()) * math.cos(math.radians(30.0)) * 180 / math.pi * 3600
     value = float(proc.stdout.split("gyro_x")[1])
     assert value == pytest.approx(expected, rel=1e-9)

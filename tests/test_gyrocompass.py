@@ -6,7 +6,8 @@ import warnings
 import numpy as np
 import pytest
 
-from fogcompass.model import noise, units
+from fogcompass.model import noise, site, units
+from fogcompass.model.angles import wrap_deg
 from fogcompass.model.covariance import NoiseCovariance, quadratic_form
 from fogcompass.model.earth import EARTH_RATE, ideal_imu
 from fogcompass.model.gls import GlsEstimator
@@ -21,12 +22,12 @@ from fogcompass.model.gyrocompass import (
     required_accuracy,
 )
 
-LAT = math.radians(21.0278)
+LAT = site.latitude()
 METHODS = ["raw", "okf", "swakf", "best"]
 
 
 def _err_deg(a, b):
-    return (math.degrees(a - b) + 180.0) % 360.0 - 180.0
+    return wrap_deg(math.degrees(a - b))
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -25,13 +25,14 @@ from fogcompass.hw.profiles import encode_frame, load_profile
 from fogcompass.hw.reader import PortStatus, SerialReader
 from fogcompass.hw.recorder import Recorder
 from fogcompass.hw.source import FrameIndexer, LiveSource, SourceSpec, parse_source, status_ok
-from fogcompass.model import earth, units
+from fogcompass.model import earth, site, units
+from fogcompass.model.angles import wrap_deg
 from streams import reader_chunks
 
 KVH = load_profile("kvh1750-a")
 #: the port is open: CONNECTED, or SILENT when no byte came for longer than the timeout (the test thread was held up)
 OPEN = (PortStatus.CONNECTED, PortStatus.SILENT)
-LAT = 21.0278
+LAT = site.LATITUDE_DEG
 #: query of a live test source: the step gives up after 30 s without a frame (the port's own 0.5 s is tested on a
 #: silent port below)
 LIVE = "profile=kvh1750-a&timeout=30"
@@ -249,7 +250,7 @@ def _live_run(fmu_dir, em, stop, **kw):
 
 
 def _err(a, b):
-    return (a - b + 180.0) % 360.0 - 180.0
+    return wrap_deg(a - b)
 
 
 def test_ideal_live_stream_gives_the_true_heading(fmu_dir):

@@ -5,17 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from fogcompass.model import units
+from fogcompass.model import site, units
+from fogcompass.model.angles import wrap
 from fogcompass.model.covariance import NoiseCovariance, quadratic_form
 from fogcompass.model.earth import EARTH_RATE, ideal_imu
 from fogcompass.model.indexing import index_weights, two_position_heading, two_position_sigma
 from fogcompass.model.noise import GyroNoise, ImuModel, get_profile
 
-LAT = math.radians(21.0278)
-
-
-def _wrap(x):
-    return (x + math.pi) % (2.0 * math.pi) - math.pi
+LAT = site.latitude()
 
 
 @pytest.mark.parametrize("heading_deg", [0.0, 30.0, 90.0, 179.0, 250.0, 359.0])
@@ -29,8 +26,8 @@ def test_noise_free_recovers_heading_and_bias_exactly(heading_deg, index_deg, ti
     a = ideal_imu(LAT, roll, pitch, psi)
     b = ideal_imu(LAT, roll, pitch, psi + delta)
     res = two_position_heading(a.gyro + bias, b.gyro + bias, a.accel, b.accel, LAT, delta)
-    assert abs(_wrap(res.heading - psi)) < 1e-12
-    assert abs(_wrap(res.heading_b - psi - delta)) < 1e-12
+    assert abs(wrap(res.heading - psi)) < 1e-12
+    assert abs(wrap(res.heading_b - psi - delta)) < 1e-12
     np.testing.assert_allclose(res.bias, bias, atol=1e-18)
     assert np.max(np.abs(res.residual)) < 1e-18
     assert res.roll_a == pytest.approx(roll, abs=1e-12) and res.pitch_b == pytest.approx(pitch, abs=1e-12)
@@ -96,7 +93,7 @@ def test_seeded_statistics_match_the_exact_sigma():
         ga, gb = rec.gyro[:dwell].mean(0), rec.gyro[dwell + gap:].mean(0)
         fa, fb = rec.accel[:dwell].mean(0), rec.accel[dwell + gap:].mean(0)
         res = two_position_heading(ga, gb, fa, fb, LAT)
-        errs.append(_wrap(res.heading - psi))
+        errs.append(wrap(res.heading - psi))
         bias_err.append(res.bias[:2] - turn_on[:2])
     rms = math.sqrt(np.mean(np.square(errs)))
     assert rms == pytest.approx(sigma, rel=0.12)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from fogcompass.fmu import native
-from fogcompass.model import rng, units
+from fogcompass.model import rng, site, units
 from fogcompass.model.earth import ideal_imu
 from fogcompass.model.noise import AccelNoise, GyroNoise, ImuModel, ImuProfile, flicker_components, get_profile
 
@@ -102,7 +102,7 @@ def test_c_imu_model_equals_imu_model_for_every_error_term(core, profile, fs):
     t = (np.arange(n) + 0.5) / fs
     heading = 0.3 + 0.2 * np.sin(0.5 * t)
     rate = np.column_stack([0.001 * np.cos(t), -0.002 * np.sin(2 * t), 0.1 * np.cos(0.5 * t)])
-    truth = ideal_imu(math.radians(21.0278), 0.02 + 0 * t, -0.01 + 0 * t, heading, rate)
+    truth = ideal_imu(site.latitude(), 0.02 + 0 * t, -0.01 + 0 * t, heading, rate)
     ref = ImuModel(profile, fs, seed).generate(truth.gyro, truth.accel)
     gyro = np.empty((n, 3))
     accel = np.empty((n, 3))

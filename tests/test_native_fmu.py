@@ -21,7 +21,8 @@ from fmpy.validation import validate_fmu
 from fogcompass.fmu.build import FMU_NAMES
 from fogcompass.fmu.contract import CONTRACTS
 from fogcompass.fmu.cosim import chain_spec, run_system
-from fogcompass.model import units
+from fogcompass.model import site, units
+from fogcompass.model.angles import wrap_deg
 from fogcompass.model.allan import overlapping_adev, read_noise_terms
 from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.earth import ideal_imu
@@ -33,7 +34,7 @@ from fmu_slave import Slave
 from needs import assert_compliant, compliance_checker, require_tool
 
 HERE = Path(__file__).parent
-LAT = 21.0278
+LAT = site.LATITUDE_DEG
 METHODS = ("raw", "okf", "swakf", "best")
 FORMULAS = ("atan2", "acos")
 ANGLE_OUTPUTS = {"heading_deg", "pitch_deg", "roll_deg", "heading_sigma_deg"}
@@ -171,7 +172,7 @@ def test_native_outputs_equal_the_model_at_every_communication_point(nat, mode, 
         idx = np.arange(generated, total)
         frac = np.clip(((idx + 0.5) / 100.0 - t[k - 1]) / (t[k] - t[k - 1]), 0.0, 1.0)
         att = prev[None, :] + frac[:, None] * (now - prev)[None, :]
-        att[:, 2] = prev[2] + frac * ((now[2] - prev[2] + 180.0) % 360.0 - 180.0)
+        att[:, 2] = prev[2] + frac * wrap_deg(now[2] - prev[2])
         rad = np.radians(att)
         truth = ideal_imu(math.radians(LAT), rad[:, 0], rad[:, 1], rad[:, 2], rad[:, 3:6], 120.0)
         rec = model.generate(truth.gyro, truth.accel)
@@ -549,9 +550,9 @@ def test_24_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
     assert set(rss) == {7200.0, 86400.0}
     assert rss[86400.0] - rss[7200.0] < 1024, rss
     results = {ln.split()[1]: float(ln.split()[2]) for ln in proc.stdout.splitlines() if ln.startswith("RESULT")}
-    err = (results["compass.heading_deg"] - 30.0 + 180.0) % 360.0 - 180.0
+    err = wrap_deg(results["compass.heading_deg"] - 30.0)
     assert abs(err) < 4.0 * results["compass.heading_sigma_deg"]
-    err = (results["okf.heading_deg"] - 30.0 + 180.0) % 360.0 - 180.0
+    err = wrap_deg(results["okf.heading_deg"] - 30.0)
     assert abs(err) < 4.0 * results["okf.heading_sigma_deg"]
 
 

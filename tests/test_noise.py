@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from fogcompass.model import earth, noise, units
+from fogcompass.model import earth, noise, site, units
 from fogcompass.model.noise import AccelNoise, GyroNoise, ImuModel, ImuProfile
 
-LAT = math.radians(21.0278)
+LAT = site.latitude()
 
 
 def _static_truth(n, heading=0.3):

@@ -5,6 +5,7 @@ import math
 
 import pytest
 
+from fogcompass.model import estimators, site
 from fogcompass.model.noise import get_profile
 from fogcompass.scenarios.runner import run_scenario
 
@@ -32,10 +33,10 @@ def test_every_declared_file_is_written(run):
 def test_raw_readoff_matches_the_profile_and_filters_lower_it(run):
     _, res = run
     t3 = res.results["table3"]
-    g = get_profile("imu500").gyro[0]
+    g = get_profile(site.NOISE_PROFILE).gyro[0]
     assert t3["raw"]["arw_deg_sqrt_h"]["mean"] == pytest.approx(g.arw_deg_sqrt_h, rel=0.05)
     assert t3["raw"]["adev_1s_deg_h"]["mean"] == pytest.approx(0.8523, rel=0.05)
-    for s in ("okf", "swakf"):
+    for s in estimators.names(filtered=True):
         assert t3[s]["adev_1s_deg_h"]["mean"] < 0.05 * t3["raw"]["adev_1s_deg_h"]["mean"]
         assert t3[s]["min_adev_deg_h"]["mean"] < t3["raw"]["min_adev_deg_h"]["mean"]
 
@@ -44,7 +45,7 @@ def test_heading_errors_are_truth_referenced_and_near_the_bound(run):
     _, res = run
     h = res.results["heading_error"]
     bound = h["gls_bound_arcmin"]
-    for m in ("raw", "okf", "swakf", "best"):
+    for m in estimators.names():
         assert all(math.isfinite(v) and v > 0 for v in h[m]["rms_arcmin"])
     # the raw mean is unbiased with sigma = the bound: 8 runs put its RMS within a factor 2
     assert 0.5 * bound[0] < h["raw"]["rms_arcmin"][0] < 2.0 * bound[0]

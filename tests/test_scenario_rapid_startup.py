@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fogcompass.model import estimators
 from fogcompass.scenarios.runner import run_scenario
 
 
@@ -91,7 +92,7 @@ def test_report_puts_the_papers_numbers_beside_ours(quick):
     mc = result.results["heading_vs_time"]
     assert len(mc["raw"]["rms_arcmin"]) == 10 and all(math.isfinite(v) for v in mc["raw"]["rms_arcmin"])
     chains = result.results["fmu_chain"]["cases"]
-    assert len(chains) == 1 and set(chains[0]["methods"]) == {"raw", "okf", "swakf", "best"}
+    assert len(chains) == 1 and set(chains[0]["methods"]) == set(estimators.names())
 
 
 def test_results_do_not_depend_on_the_worker_count(quick, tmp_path):

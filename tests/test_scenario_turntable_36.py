@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fogcompass.model import estimators
 from fogcompass.scenarios.runner import run_scenario
 from fogcompass.scenarios.turntable_36 import EXT_METHODS, relative_errors
 
@@ -80,7 +81,7 @@ def test_fmu_chain_agrees_with_the_model_level_on_the_same_noise(quick):
     _, result = quick
     fm = result.results["fmu"]
     assert fm["positions"] == [0, 6, 12, 18, 24, 30]
-    for m in ("raw", "okf", "swakf", "best"):
+    for m in estimators.names():
         assert fm["vs_replica_max_abs_heading_diff_arcmin"][m] < 1e-9, m
         assert fm["vs_replica_max_abs_sigma_diff_arcmin"][m] < 1e-9, m
     d100 = fm["vs_model_100hz_max_abs_heading_diff_arcmin"]

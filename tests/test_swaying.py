@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from fogcompass.model import units
+from fogcompass.model import site, units
+from fogcompass.model.angles import wrap
 from fogcompass.model.earth import EARTH_RATE, dcm_body_to_nav, ideal_imu, normal_gravity
 from fogcompass.model.evaluation import heading_bound
 from fogcompass.model.noise import ImuModel, get_profile
@@ -21,14 +22,10 @@ from fogcompass.model.swaying import (
     strapdown_integrals,
 )
 
-LAT = math.radians(21.0278)
+LAT = site.latitude()
 FS = 100.0
 LIGHT = ((2.0, 1.0, 0.5), (8.0, 6.0, 15.0))
 MODERATE = ((5.0, 2.0, 1.0), (10.0, 7.0, 20.0))
-
-
-def _wrap(x):
-    return (np.asarray(x) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _sway_record(heading_deg, sea, duration_s, profile="ideal", seed=0, phase=(0.3, 1.1, 2.0), surge=None):
@@ -99,11 +96,11 @@ def test_noise_free_sway_gives_the_true_heading(heading_deg, sea):
     rec, cfg = _sway_record(heading_deg, sea, 600.0)
     curve = inertial_alignment_curve(rec.gyro, rec.accel, FS, LAT, [120.0, 300.0, 600.0])
     truth = platform_motion(cfg, curve.times_s)
-    assert np.max(np.abs(_wrap(curve.heading - truth.heading))) < 0.1 * units.ARCSEC
+    assert np.max(np.abs(wrap(curve.heading - truth.heading))) < 0.1 * units.ARCSEC
     assert np.max(np.abs(curve.roll - truth.roll)) < 0.1 * units.ARCSEC
     assert np.max(np.abs(curve.pitch - truth.pitch)) < 0.1 * units.ARCSEC
     start = platform_motion(cfg, [0.0])
-    assert np.max(np.abs(_wrap(curve.initial_heading - start.heading[0]))) < 0.1 * units.ARCSEC
+    assert np.max(np.abs(wrap(curve.initial_heading - start.heading[0]))) < 0.1 * units.ARCSEC
     one = inertial_alignment(rec.gyro, rec.accel, FS, LAT, 300.0)
     assert one.heading == pytest.approx(curve.heading[1], abs=1e-15)
     np.testing.assert_allclose(one.dcm_body_to_nav,
@@ -115,9 +112,9 @@ def test_uncompensated_integration_is_worse_but_close():
     exact = inertial_alignment(rec.gyro, rec.accel, FS, LAT)
     plain = inertial_alignment(rec.gyro, rec.accel, FS, LAT, compensate=False)
     truth = platform_motion(cfg, [300.0]).heading[0]
-    assert abs(_wrap(exact.heading - truth)) < abs(_wrap(plain.heading - truth)) + 1e-9
-    assert abs(_wrap(exact.heading - truth)) < 0.1 * units.ARCSEC
-    assert abs(_wrap(plain.heading - truth)) < 2 * units.ARCMIN
+    assert abs(wrap(exact.heading - truth)) < abs(wrap(plain.heading - truth)) + 1e-9
+    assert abs(wrap(exact.heading - truth)) < 0.1 * units.ARCSEC
+    assert abs(wrap(plain.heading - truth)) < 2 * units.ARCMIN
 
 
 def test_static_base_is_in_the_static_accuracy_class():
@@ -130,7 +127,7 @@ def test_static_base_is_in_the_static_accuracy_class():
         truth = ideal_imu(LAT, 0.0, 0.0, psi)
         rec = ImuModel(prof, FS, np.random.default_rng(seed)).generate(np.tile(truth.gyro, (30000, 1)),
                                                                         np.tile(truth.accel, (30000, 1)))
-        errs.append(_wrap(inertial_alignment(rec.gyro, rec.accel, FS, LAT).heading - psi))
+        errs.append(wrap(inertial_alignment(rec.gyro, rec.accel, FS, LAT).heading - psi))
     rms = math.sqrt(np.mean(np.square(errs)))
     bound = heading_bound(prof, LAT, 0.5, 0.0, 0.0, FS, [300.0])[0]
     assert 1.0 < rms / bound < 1.4
@@ -145,8 +142,8 @@ def test_velocity_offset_removes_the_initial_surge_velocity():
     truth = platform_motion(cfg, [300.0]).heading[0]
     with_offset = inertial_alignment(rec.gyro, rec.accel, FS, LAT)
     without = inertial_alignment(rec.gyro, rec.accel, FS, LAT, velocity_offset=False)
-    assert abs(_wrap(with_offset.heading - truth)) < 0.5 * units.ARCMIN
-    assert abs(_wrap(without.heading - truth)) > 5 * units.ARCMIN
+    assert abs(wrap(with_offset.heading - truth)) < 0.5 * units.ARCMIN
+    assert abs(wrap(without.heading - truth)) > 5 * units.ARCMIN
     assert with_offset.residual_rms < without.residual_rms
 
 
@@ -157,8 +154,8 @@ def test_sway_does_not_change_the_noise_error():
     for seed in range(5):
         a, cfg = _sway_record(60.0, MODERATE, 300.0, profile="imu500", seed=seed)
         b, cfg0 = _sway_record(60.0, ((0.0, 0.0, 0.0), MODERATE[1]), 300.0, profile="imu500", seed=seed)
-        ea = _wrap(inertial_alignment(a.gyro, a.accel, FS, LAT).heading - platform_motion(cfg, [300.0]).heading[0])
-        eb = _wrap(inertial_alignment(b.gyro, b.accel, FS, LAT).heading - platform_motion(cfg0, [300.0]).heading[0])
+        ea = wrap(inertial_alignment(a.gyro, a.accel, FS, LAT).heading - platform_motion(cfg, [300.0]).heading[0])
+        eb = wrap(inertial_alignment(b.gyro, b.accel, FS, LAT).heading - platform_motion(cfg0, [300.0]).heading[0])
         assert abs(ea - eb) < 0.06 * abs(eb) + 2.0 * units.ARCMIN
 
 
