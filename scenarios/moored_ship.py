@@ -163,7 +163,8 @@ def _fmu_static_task(args):
     params = [("platform", "mode", "sway"), ("platform", "heading_deg", FMU_HEADING_DEG)]
     for ax, a, p in zip(("roll", "pitch", "yaw"), amp, per):
         params += [("platform", f"sway_{ax}_amplitude_deg", a), ("platform", f"sway_{ax}_period_s", p)]
-    params += [("imu", "profile", site.NOISE_PROFILE), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
+    params += [("imu", "profile", site.NOISE_PROFILE), ("imu", "seed", int(seed)),
+               ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
                ("imu", "latitude_deg", site.LATITUDE_DEG)]
     # the first estimate needs 4 samples (t = 4 steps); updating every T - 4 steps puts the last update at T
     first = 4 * FMU_STEP_S

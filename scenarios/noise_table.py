@@ -40,7 +40,8 @@ from fogcompass.scenarios.runner import ScenarioResult
 
 NAME = "noise_table"
 TITLE = "The paper's Table 3 and Fig. 5: Allan read-offs of the raw, OKF and SWAKF outputs"
-DESCRIPTION = (f"{site.NOISE_PROFILE} at {site.SAMPLE_RATE_HZ:g} Hz: ARW and bias instability of the raw, OKF and SWAKF outputs from their Allan "
+DESCRIPTION = (f"{site.NOISE_PROFILE} at {site.SAMPLE_RATE_HZ:g} Hz: ARW and bias instability of the raw, OKF and SWAKF "
+               "outputs from their Allan "
                "curves beside Table 3 (both unit readings), and the truth-referenced heading error of the same filters.")
 
 RECORD_S_FULL = 6 * 3600.0
@@ -154,7 +155,8 @@ def fmu_filter_check(fmu_dir, seconds: float, seed: int = 7) -> dict:
     spec = SystemSpec(fmus={"imu": d / "FogImu.fmu", "okf": d / "Swakf.fmu", "swakf": d / "Swakf.fmu"},
                       step=step, stop=float(seconds))
     g = get_profile(site.NOISE_PROFILE).gyro[0]
-    spec.parameters = [("imu", "profile", site.NOISE_PROFILE), ("imu", "seed", seed), ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
+    spec.parameters = [("imu", "profile", site.NOISE_PROFILE), ("imu", "seed", seed),
+                       ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
                        ("imu", "latitude_deg", site.LATITUDE_DEG)]
     for alias in estimators.names(filtered=True):
         spec.parameters += [(alias, "method", alias), (alias, "arw_deg_sqrt_h", g.arw_deg_sqrt_h),

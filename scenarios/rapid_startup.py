@@ -36,7 +36,8 @@ from fogcompass.scenarios.runner import Progress, ScenarioResult
 NAME = "rapid_startup"
 TITLE = "Rapid start-up: the paper's Fig. 6 procedure and heading error against time after power-on"
 DESCRIPTION = (f"{site.NOISE_PROFILE} at {site.LATITUDE_DEG} deg N, {site.SAMPLE_RATE_HZ:g} Hz: Fig. 6 bias-of-the-mean "
-               "statistic (self- and truth-referenced), heading error vs time by Monte Carlo against the GLS bound, and the FMU chain per method.")
+               "statistic (self- and truth-referenced), heading error vs time by Monte Carlo against the GLS bound, "
+               "and the FMU chain per method.")
 
 METHODS = estimators.names()
 #: the paper's Fig. 6 signals: the raw one and the filter-then-average estimators

@@ -71,7 +71,8 @@ def _gyrocompass_config(method: str, formula: str):
     from fogcompass.model.noise import get_profile
 
     return GyrocompassConfig(latitude=site.latitude(), method=method, formula=formula, settling_s=site.SETTLING_S,
-                             swakf_window_s=site.SWAKF_WINDOW_S, noise=get_profile(site.NOISE_PROFILE).gyro[0], on_motion="ignore")
+                             swakf_window_s=site.SWAKF_WINDOW_S, noise=get_profile(site.NOISE_PROFILE).gyro[0],
+                             on_motion="ignore")
 
 
 # =============================================================================================
@@ -192,7 +193,8 @@ def _bound(seq) -> dict:
 
     profile = get_profile(site.NOISE_PROFILE)
     n = int(round(WINDOW_S * site.SAMPLE_RATE_HZ))
-    gyro_var = np.array([GlsEstimator(NoiseCovariance.from_gyro_noise(g, site.SAMPLE_RATE_HZ), n).variance(n) for g in profile.gyro])
+    gyro_var = np.array([GlsEstimator(NoiseCovariance.from_gyro_noise(g, site.SAMPLE_RATE_HZ), n).variance(n)
+                         for g in profile.gyro])
     accel_var = np.array([(a.vrw_m_s_sqrt_h * units.M_S_PER_SQRT_H) ** 2 / WINDOW_S + a.bias_sigma_m_s2**2
                           for a in profile.accel])
     rng = np.random.default_rng(seq)
@@ -207,7 +209,8 @@ def _bound(seq) -> dict:
         for k in range(POSITIONS):
             heads[1, d, k] = heading_acos(gy[d, k], float(roll[d, k]), float(pitch[d, k]), site.latitude()).heading
     out = {"draws": BOUND_DRAWS, "gls_gyro_sigma_deg_h": np.sqrt(gyro_var) / units.DEG_PER_H}
-    sig = {f: np.array([heading_bound(profile, site.latitude(), float(p), 0.0, 0.0, site.SAMPLE_RATE_HZ, [WINDOW_S], f)[0] for p in psi])
+    sig = {f: np.array([heading_bound(profile, site.latitude(), float(p), 0.0, 0.0, site.SAMPLE_RATE_HZ, [WINDOW_S], f)[0]
+                        for p in psi])
            for f in FORMULAS}
     for f_i, f in enumerate(FORMULAS):
         mx = np.abs(relative_errors(heads[f_i])[:, 1:]).max(axis=1) / units.ARCMIN

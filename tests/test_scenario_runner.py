@@ -63,3 +63,12 @@ def test_bad_arguments(tmp_path):
 def test_jsonable_handles_numpy_and_non_finite():
     out = _jsonable({"a": np.arange(3), "b": np.float64("nan"), "c": (np.int64(2), np.bool_(True))})
     assert json.loads(json.dumps(out)) == {"a": [0, 1, 2], "b": None, "c": [2, True]}
+
+
+def test_every_estimator_has_a_plot_colour_in_registry_order():
+    from fogcompass.model import estimators
+    from fogcompass.scenarios._plotting import METHOD_COLORS, method_color
+
+    assert list(METHOD_COLORS) == list(estimators.names())
+    assert len(set(METHOD_COLORS.values())) == len(METHOD_COLORS)
+    assert method_color("okf_settled") == METHOD_COLORS["okf"] and method_color("other") == "C7"
