@@ -24,6 +24,10 @@ The Python build (``binary="shim"`` or ``"pythonfmu"``), the executable referenc
    libpython is loaded by the FMU itself, and the interpreter is never
    finalised.  ``binary="pythonfmu"`` keeps the stock binary (errors then
    surface as fmi2Fatal).
+
+:func:`bundled_sources` lists the package files that decide an FMU's content (what the Python
+build copies, the C core and generator of the native one) and :func:`sources_digest` hashes
+them; :mod:`fogcompass.fmu.cache` keeps built FMUs while that digest is unchanged.
 """
 
 from __future__ import annotations
