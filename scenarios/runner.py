@@ -24,7 +24,6 @@ import json
 import math
 import os
 import shutil
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -32,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fogcompass.console import Progress  # the progress bar of Context.map; the scenarios take it from here too
 from fogcompass.datafile import write_columns_csv
 
 __all__ = ["SCENARIO_NAMES", "Context", "ScenarioResult", "run_scenario", "list_scenarios", "load_paper_results"]
@@ -43,10 +43,6 @@ _HERE = Path(__file__).resolve().parent
 def load_paper_results() -> dict:
     """The paper's numbers (``paper_results.json``, with its provenance)."""
     return json.loads((_HERE / "paper_results.json").read_text(encoding="utf-8"))
-
-
-# the progress bar of Context.map (the scenarios take it from here too) is the console's one
-from fogcompass.console import Progress  # noqa: E402
 
 
 @dataclass
@@ -112,9 +108,10 @@ class Context:
     def fmus(self, python: bool = False) -> Path:
         """The FMUs, built once per run into ``out_dir/fmu`` (reused if up to date): the native build, or
         with ``python`` the Python build (``out_dir/fmu-python``; the FogImu's serial/replay sources)."""
-        from fogcompass.demo import ensure_fmus
+        from fogcompass.fmu.build import FMU_NAMES
+        from fogcompass.fmu.cache import ensure_fmus
 
-        names = ("Platform", "FogImu", "Swakf", "Gyrocompass")
+        names = FMU_NAMES
         root = Path(self.fmu_root or self.out_dir)
         if python:
             if self._python_fmu_dir is None:
