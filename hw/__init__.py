@@ -9,12 +9,15 @@ Modules (one concept each)
 --------------------------
 :mod:`~fogcompass.hw.profiles`
     Declarative frame profiles from TOML (:func:`load_profile`,
-    :func:`builtin_profiles`, :func:`encode_frame`): ``kvh1750-a`` (default),
-    ``stim300-93``, ``ascii-csv``, the ``imu500`` template.
+    :func:`builtin_profiles`): ``kvh1750-a`` (default), ``stim300-93``,
+    ``ascii-csv``, the ``imu500`` template; the schema is ``docs/frame-profiles.md``.
+:mod:`~fogcompass.hw.codec`
+    One frame to and from SI values: :func:`encode_frame`, the generated field
+    unpacker and checksum check, the ASCII line parser, :func:`verify_frame`.
 :mod:`~fogcompass.hw.checksums`
     CRC-32/MPEG-2, CRC-8, byte sums.
 :mod:`~fogcompass.hw.decoder`
-    :class:`Decoder`: bytes in, checked :class:`Frame` s out, with resync and counters.
+    :class:`Decoder`: bytes in, checked :class:`Frame` s out, with sync, resync and counters.
 :mod:`~fogcompass.hw.reader`
     :class:`SerialReader`: a background thread reading a port into a bounded
     frame queue, with :class:`PortStatus` (connected / silent / disconnected /
@@ -47,15 +50,16 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    # profiles / decoder (fogcompass.hw.profiles, fogcompass.hw.decoder)
+    # profiles / codec / decoder (fogcompass.hw.profiles, fogcompass.hw.codec, fogcompass.hw.decoder)
     "FrameProfile": "profiles",
     "ProfileError": "profiles",
     "load_profile": "profiles",
     "builtin_profiles": "profiles",
-    "encode_frame": "profiles",
+    "encode_frame": "codec",
+    "Frame": "codec",
+    "verify_frame": "codec",
     "Decoder": "decoder",
     "DecoderStats": "decoder",
-    "Frame": "decoder",
     # reader
     "HardwareError": "reader",
     "PortError": "reader",

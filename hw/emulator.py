@@ -4,7 +4,7 @@
 (:func:`fogcompass.model.earth.ideal_imu` at the given attitude and latitude)
 go through the noise model (:class:`fogcompass.model.noise.ImuModel`, profile
 ``noise_profile``) at ``rate_hz``, are encoded with the frame profile
-(:func:`fogcompass.hw.profiles.encode_frame`; delta angle = rate / rate_hz and
+(:func:`fogcompass.hw.codec.encode_frame`; delta angle = rate / rate_hz and
 delta velocity = specific force / rate_hz when the profile's fields have those
 meanings) with a running sequence counter, and are written in real time:
 paced by the monotonic clock, in small bursts (every ``burst_s``, 5 ms by
@@ -51,11 +51,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fogcompass.hw.profiles import encode_frame
+from fogcompass.hw.codec import encode_frame
 from fogcompass.hw.reader import HardwareError, PortError, as_profile, receive_clock
 from fogcompass.model import units
 from fogcompass.model.earth import ideal_imu
 from fogcompass.model.noise import ImuModel, get_profile
+from fogcompass.model.site import LATITUDE_DEG
 
 __all__ = ["Emulator", "FaultConfig", "EmulatorCounters", "SentFrame", "Fault", "MAX_RATE_HZ"]
 
@@ -219,7 +220,7 @@ class Emulator:
     """
 
     def __init__(self, profile, *, rate_hz=None, heading_deg: float = 0.0, pitch_deg: float = 0.0,
-                 roll_deg: float = 0.0, latitude_deg: float = 21.0278, noise_profile: str = "imu500", seed: int = 0,
+                 roll_deg: float = 0.0, latitude_deg: float = LATITUDE_DEG, noise_profile: str = "imu500", seed: int = 0,
                  faults: FaultConfig | None = None, port=None, temperature_degc: float = 25.0,
                  burst_s: float = 0.005, write_timeout_s: float = 0.5, log_frames: bool = False):
         self.profile = as_profile(profile)

@@ -1,198 +1,26 @@
-'''Declarative frame profiles: what an IMU's serial frame looks like, loaded from TOML.
+"""Declarative frame profiles: what an IMU's serial frame looks like, loaded from TOML.
 
-A *frame profile* describes one frame format -- header bytes, fixed length,
-field list with type, byte order, scale and unit, status and sequence bytes,
-checksum -- or, for text streams, a delimited line with one value per column.
-:class:`fogcompass.hw.decoder.Decoder` turns a byte stream into frames with it,
-:func:`encode_frame` does the inverse (for the emulator and the tests).
+A *frame profile* describes one frame format -- header bytes, fixed length, field list with
+type, byte order, scale and unit, status and sequence bytes, checksum -- or, for text
+streams, a delimited line with one value per column.  This module is its schema
+(:class:`FrameProfile` and its specs), the TOML validation (:func:`parse_profile`) and the
+loader (:func:`load_profile`, :func:`builtin_profiles`: ``kvh1750-a``, ``stim300-93``,
+``ascii-csv`` and the ``imu500`` template, which loading refuses).  Encoding and decoding a
+frame is :mod:`fogcompass.hw.codec`; finding frames in a byte stream is
+:class:`fogcompass.hw.decoder.Decoder`.
 
-Built-in profiles (files in ``hw/profiles/``, listed by :func:`builtin_profiles`):
-
-``kvh1750-a``
-    KVH 1750/1775 "Format A", 36 bytes, header FE81FF55, CRC-32/MPEG-2.
-``stim300-93``
-    Sensonor STIM300 datagram 0x93 (rate + acceleration + inclination), 38 bytes.
-``ascii-csv``
-    A comma-separated text line ``gyro_x_deg_h,...,accel_z_m_s2``.
-``imu500``
-    A TEMPLATE, not a usable profile: the IMU500 interface control document is
-    not public, so its layout is not known here.  :func:`load_profile` refuses
-    it with a :class:`ProfileError` that says how to complete a copy.  It is
-    not listed by ``builtin_profiles()`` unless ``include_templates=True``.
-
-Schema
-------
-Top-level keys (all profiles):
-
-=================  ========  ======================================================
-key                required  meaning
-=================  ========  ======================================================
-``name``           yes       profile name (string)
-``description``    no        free text (default ``""``)
-``kind``           yes       ``"binary"`` (fixed-length frame) or ``"ascii"`` (text lines)
-``baud``           yes       serial line rate [bit/s], integer > 0 (8N1 assumed)
-``data_rate_hz``   yes       nominal frame rate [Hz] > 0; turns delta angles into
-                             rates (rate = delta * data_rate_hz) and paces the emulator
-``timeout_s``      no        seconds without a good frame after which the reader
-                             reports a timeout (default 1.0)
-``template``       no        ``true`` marks an incomplete template; loading fails
-=================  ========  ======================================================
-
-Binary profiles (``kind = "binary"``):
-
-``header`` (required)
-    Hex string of the bytes that start every frame, at offset 0
-    (``"FE81FF55"``; spaces allowed).
-``length`` (required)
-    Fixed frame length in bytes, header and checksum included.
-``byte_order``
-    Default byte order of every multi-byte item, ``"big"`` (default) or ``"little"``.
-``[[field]]`` (required, one table per field)
-    ``name`` (required, unique), ``offset`` (required, 0-based byte offset in the
-    frame), ``type`` (required: ``u8 i8 u16 i16 u24 i24 u32 i32 f32 f64``;
-    integers two's complement), ``byte_order`` (default: the profile's),
-    ``scale`` (multiplier from the raw value to ``unit``, default 1),
-    ``unit`` (see *Units*, default ``"1"``), ``meaning`` (``rate``,
-    ``delta_angle``, ``accel``, ``delta_velocity``, ``temperature`` or
-    ``other``, default ``other``), ``axis`` (``x``, ``y``, ``z``; required for,
-    and only allowed with, the gyro meanings ``rate``/``delta_angle`` and the
-    accelerometer meanings ``accel``/``delta_velocity``), ``description``
-    (free text).
-    A profile has exactly one gyro field per axis x, y, z, all with the same
-    meaning, the same for the accelerometer, and at most one ``temperature``.
-``[status]`` (optional)
-    ``offset``, ``type`` (unsigned: ``u8 u16 u24 u32``), ``byte_order``,
-    ``default`` (the status :func:`encode_frame` writes when given none, default 0)
-    and a sub-table ``[status.bits]`` of named bit numbers (``gyro_x_valid = 0``).
-``[sequence]`` (optional)
-    ``offset``, ``type`` (unsigned), ``byte_order``, ``modulo`` (the counter
-    wraps to 0 at this value; default 2**bits of the type).
-``[checksum]`` (required)
-    ``kind``: ``crc32-mpeg2`` (4 bytes), ``sum8`` (1 byte), ``sum16``
-    (2 bytes), ``crc8`` (CRC-8/SMBUS, 1 byte) or ``none``;
-    ``offset`` of the checksum value (required unless ``none``);
-    ``start``/``stop``: the covered byte range ``frame[start:stop]`` (``stop``
-    exclusive, defaults 0 and ``offset``); ``byte_order`` of the stored value
-    (default: the profile's); ``pad_to``: pad the covered bytes with 0x00 to a
-    multiple of this many bytes before computing (default 1 = no padding;
-    the STIM300 pads to 4).
-
-Validation: the header starts at offset 0 and fits in ``length``; every field,
-the status, the sequence and the checksum value lie inside ``length``; none of
-them overlap each other or the header; ``0 <= start < stop <= length`` and the
-checksum value lies outside ``[start, stop)``.
-
-ASCII profiles (``kind = "ascii"``): one frame per line, terminated by ``"\\n"``
-(a ``"\\r\\n"`` terminator is tolerated).
-
-``delimiter``
-    Column separator (default ``","``).
-``[columns]`` (required)
-    Field name -> 0-based column index; every ``[[field]]`` has one.
-``[[field]]``
-    As for binary frames but without ``offset``, ``type`` and ``byte_order``:
-    the column is parsed as a decimal number, multiplied by ``scale`` and
-    converted from ``unit`` to SI.
-``[status]`` / ``[sequence]`` (optional)
-    ``column`` instead of ``offset``/``type``; the value is a decimal integer.
-    For ``[sequence]`` ``modulo`` is required.
-``comment``
-    Lines starting with this string are ignored (default ``"#"``; ``""``
-    turns it off).  Blank lines are ignored too.
-``max_line_bytes``
-    Longest accepted line (default 1024); a longer line is discarded as an error.
-``[checksum]``
-    Optional; only ``kind = "none"``.
-
-Units
------
-The decoder converts every field to SI with its ``unit`` (after ``scale``):
-
-============  ===========================================  ===========
-dimension     units                                        SI
-============  ===========================================  ===========
-angle         ``rad mrad urad deg arcsec``                  rad
-angular rate  ``rad/s mrad/s deg/s deg/h``                  rad/s
-acceleration  ``m/s2 g mg ug``  (1 g = 9.80665 m/s^2, the   m/s^2
-              standard gravity, not the local gravity)
-velocity      ``m/s mm/s``                                  m/s
-temperature   ``degC``  (kept in degC)                       degC
-time          ``s ms us``                                   s
-none          ``1``                                         1
-============  ===========================================  ===========
-
-Meaning ``rate`` needs an angular-rate unit, ``delta_angle`` an angle,
-``accel`` an acceleration, ``delta_velocity`` a velocity, ``temperature``
-``degC``; ``other`` takes any unit.
-
-Example (the built-in ``kvh1750-a``, every key spelled out)::
-
-    name = "kvh1750-a"
-    description = "KVH 1750 IMU, Format A"
-    kind = "binary"
-    baud = 921600
-    data_rate_hz = 1000
-    timeout_s = 0.5
-    header = "FE81FF55"
-    length = 36
-    byte_order = "big"
-
-    [[field]]
-    name = "gyro_x"
-    offset = 4
-    type = "f32"
-    scale = 1.0
-    unit = "rad"
-    meaning = "delta_angle"
-    axis = "x"
-    # ... gyro_y (offset 8), gyro_z (12), accel_x/y/z (16, 20, 24; unit "g",
-    # meaning "accel") ...
-
-    [[field]]
-    name = "temperature"
-    offset = 30
-    type = "i16"
-    unit = "degC"
-    meaning = "temperature"
-
-    [status]
-    offset = 28
-    type = "u8"
-    default = 0x77
-    [status.bits]
-    gyro_x_valid = 0
-    gyro_y_valid = 1
-    gyro_z_valid = 2
-    accel_x_valid = 4
-    accel_y_valid = 5
-    accel_z_valid = 6
-
-    [sequence]
-    offset = 29
-    type = "u8"
-    modulo = 128
-
-    [checksum]
-    kind = "crc32-mpeg2"
-    offset = 32
-    start = 0
-    stop = 32
-    byte_order = "big"
-    pad_to = 1
-
-Errors
-------
-Every problem raises :class:`ProfileError` (a :class:`ValueError`) whose
-message names the file, the key and what was expected, e.g.
-``"kvh.toml: field[2].type = 'f16' is not one of u8, i8, u16, ..."`` or
+The schema reference (every key, the validation rules, the units, an example and the error
+messages) is ``docs/frame-profiles.md``.  Every problem raises :class:`ProfileError` (a
+:class:`ValueError`) whose message names the file, the key and what was expected, e.g.
 ``"kvh.toml: missing key 'header'"``; ``err.key`` holds the key path.
-'''
+
+A frame profile is not a noise profile (:mod:`fogcompass.model.noise`).
+"""
 
 from __future__ import annotations
 
 import math
 import os
-import struct
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field as dc_field
@@ -200,9 +28,7 @@ from enum import Enum
 from importlib import resources
 from pathlib import Path
 
-from fogcompass.model import units as _u
-
-from . import checksums as _ck
+from fogcompass.model.units import UNITS as _MODEL_UNITS
 
 __all__ = [
     "Axis",
@@ -326,8 +152,13 @@ class FieldType(str, Enum):
         """Size in bits."""
         return 8 * self.size
 
+    @property
+    def struct_code(self) -> str | None:
+        """The :mod:`struct` format code of one item (None for the 24-bit types, read as two items)."""
+        return _TYPE_INFO[self][2]
 
-# size, signed, struct code (None for 24-bit: read as two items, see decoder)
+
+# size, signed, struct code (None for 24-bit: read as two items, see fogcompass.hw.codec)
 _TYPE_INFO = {
     FieldType.U8: (1, False, "B"),
     FieldType.I8: (1, True, "b"),
@@ -352,28 +183,25 @@ class _Dim(str, Enum):
     NONE = "dimensionless"
 
 
-#: unit name -> (dimension, factor to SI); SI value = raw * scale * factor
+#: the quantity of a unit of :data:`fogcompass.model.units.UNITS` -> its dimension in a frame profile
+#: (units of other quantities, e.g. Length or Frequency, are not frame-field units)
+_QUANTITY_DIM = {
+    "Angle": _Dim.ANGLE,
+    "AngularVelocity": _Dim.RATE,
+    "Acceleration": _Dim.ACCEL,
+    "Velocity": _Dim.VELOCITY,
+    "Temperature": _Dim.TEMPERATURE,
+    "Time": _Dim.TIME,
+    "Dimensionless": _Dim.NONE,
+}
+
+#: unit name -> (dimension, factor to SI); SI value = raw * scale * factor.  Derived from
+#: :data:`fogcompass.model.units.UNITS`, grouped by dimension (in :class:`_Dim` order)
 UNITS: Mapping[str, tuple[_Dim, float]] = {
-    "rad": (_Dim.ANGLE, 1.0),
-    "mrad": (_Dim.ANGLE, _u.MRAD),
-    "urad": (_Dim.ANGLE, 1e-6),
-    "deg": (_Dim.ANGLE, _u.DEG),
-    "arcsec": (_Dim.ANGLE, _u.ARCSEC),
-    "rad/s": (_Dim.RATE, 1.0),
-    "mrad/s": (_Dim.RATE, _u.MRAD),
-    "deg/s": (_Dim.RATE, _u.DEG_PER_S),
-    "deg/h": (_Dim.RATE, _u.DEG_PER_H),
-    "m/s2": (_Dim.ACCEL, 1.0),
-    "g": (_Dim.ACCEL, _u.STANDARD_GRAVITY),
-    "mg": (_Dim.ACCEL, _u.MILLI_G),
-    "ug": (_Dim.ACCEL, _u.MICRO_G),
-    "m/s": (_Dim.VELOCITY, 1.0),
-    "mm/s": (_Dim.VELOCITY, 1e-3),
-    "degC": (_Dim.TEMPERATURE, 1.0),
-    "s": (_Dim.TIME, 1.0),
-    "ms": (_Dim.TIME, 1e-3),
-    "us": (_Dim.TIME, 1e-6),
-    "1": (_Dim.NONE, 1.0),
+    name: (_QUANTITY_DIM[unit.quantity], unit.factor)
+    for dim in _Dim
+    for name, unit in _MODEL_UNITS.items()
+    if _QUANTITY_DIM.get(unit.quantity) is dim
 }
 
 _MEANING_DIM = {
@@ -387,13 +215,6 @@ _GYRO_MEANINGS = (Meaning.RATE, Meaning.DELTA_ANGLE)
 _ACCEL_MEANINGS = (Meaning.ACCEL, Meaning.DELTA_VELOCITY)
 
 _CHECKSUM_SIZE = {ChecksumKind.CRC32_MPEG2: 4, ChecksumKind.SUM8: 1, ChecksumKind.SUM16: 2, ChecksumKind.CRC8: 1, ChecksumKind.NONE: 0}
-_CHECKSUM_FUNC = {
-    ChecksumKind.CRC32_MPEG2: _ck.crc32_mpeg2,
-    ChecksumKind.SUM8: _ck.sum8,
-    ChecksumKind.SUM16: _ck.sum16,
-    ChecksumKind.CRC8: _ck.crc8,
-}
-
 
 # --------------------------------------------------------------------------- specs
 
@@ -443,7 +264,7 @@ class StatusSpec:
     bits : tuple of (str, int)
         Named bit numbers, bit 0 = least significant.
     default : int
-        The status :func:`encode_frame` writes when given ``status=None``.
+        The status :func:`fogcompass.hw.codec.encode_frame` writes when given ``status=None``.
     """
 
     offset: int | None = None
@@ -499,18 +320,16 @@ class ChecksumSpec:
         return _CHECKSUM_SIZE[self.kind]
 
     def compute(self, frame) -> int:
-        """The checksum of ``frame`` (a whole frame, bytes-like) over ``[start, stop)`` with padding."""
-        if self.kind is ChecksumKind.NONE:
-            return 0
-        data = bytes(frame[self.start : self.stop])
-        pad = -len(data) % self.pad_to
-        return _CHECKSUM_FUNC[self.kind](data + bytes(pad))
+        """The checksum of ``frame`` (a whole frame, bytes-like): :func:`fogcompass.hw.codec.checksum`."""
+        from .codec import checksum
+
+        return checksum(self, frame)
 
     def stored(self, frame) -> int:
-        """The checksum value stored in ``frame``."""
-        if self.kind is ChecksumKind.NONE:
-            return 0
-        return int.from_bytes(bytes(frame[self.offset : self.offset + self.size]), self.byte_order.value)
+        """The checksum value stored in ``frame``: :func:`fogcompass.hw.codec.stored_checksum`."""
+        from .codec import stored_checksum
+
+        return stored_checksum(self, frame)
 
     def verify(self, frame) -> bool:
         """True if the stored checksum of ``frame`` matches (always True for ``none``)."""
@@ -519,7 +338,7 @@ class ChecksumSpec:
 
 @dataclass(frozen=True)
 class FrameProfile:
-    """A parsed, validated frame profile (see the module docstring for the schema).
+    """A parsed, validated frame profile (the schema: ``docs/frame-profiles.md``).
 
     Attributes
     ----------
@@ -1142,146 +961,14 @@ def load_profile(name_or_path: str | os.PathLike) -> FrameProfile:
     return parse_profile(data, source=source, path=full)
 
 
-# --------------------------------------------------------------------------- encoding
+# --------------------------------------------------------------------------- re-export
 
 
-def _int_range(ftype: FieldType) -> tuple[int, int]:
-    bits = ftype.bits
-    return (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if ftype.signed else (0, 2**bits - 1)
+def __getattr__(name):
+    # encode_frame moved to fogcompass.hw.codec (which imports this module); the old import path
+    # ``from fogcompass.hw.profiles import encode_frame`` keeps working
+    if name == "encode_frame":
+        from .codec import encode_frame
 
-
-def _put(buf: bytearray, offset: int, ftype: FieldType, order: ByteOrder, value, what: str) -> None:
-    """Write ``value`` (already in raw units) at ``offset``."""
-    if ftype.is_float:
-        code = ("<" if order is ByteOrder.LITTLE else ">") + ("f" if ftype is FieldType.F32 else "d")
-        try:
-            struct.pack_into(code, buf, offset, value)
-        except (OverflowError, struct.error) as exc:
-            raise ValueError(f"encode_frame: {what} = {value!r} does not fit type {ftype.value} ({exc})") from None
-        return
-    if not math.isfinite(value):
-        raise ValueError(f"encode_frame: {what} = {value!r} is not finite (expected a finite value for type {ftype.value})")
-    raw = round(value)
-    lo, hi = _int_range(ftype)
-    if not lo <= raw <= hi:
-        raise ValueError(f"encode_frame: {what} = {value!r} raw counts is outside the range of {ftype.value} [{lo}, {hi}]")
-    buf[offset : offset + ftype.size] = raw.to_bytes(ftype.size, order.value, signed=ftype.signed)
-
-
-def _triple(value, name: str) -> tuple[float, float, float]:
-    try:
-        vals = tuple(float(v) for v in value)
-    except TypeError:
-        raise ValueError(f"encode_frame: {name} = {value!r} is not a sequence of 3 numbers (x, y, z)") from None
-    if len(vals) != 3:
-        raise ValueError(f"encode_frame: {name} has {len(vals)} values (expected 3: x, y, z)")
-    return vals
-
-
-def encode_frame(
-    profile: FrameProfile,
-    gyro,
-    accel,
-    sequence: int = 0,
-    status: int | None = None,
-    temperature: float = 0.0,
-    *,
-    fields: Mapping[str, float] | None = None,
-) -> bytes:
-    """Build one frame (bytes, or an ASCII line) from SI values: the decoder's inverse.
-
-    Parameters
-    ----------
-    profile : FrameProfile
-    gyro : sequence of 3 float
-        x, y, z gyro output in SI: rad/s if the profile's gyro meaning is
-        ``rate``, rad if ``delta_angle``.
-    accel : sequence of 3 float
-        x, y, z accelerometer output: m/s^2 (``accel``) or m/s (``delta_velocity``).
-    sequence : int
-        Frame counter; written modulo the profile's ``sequence.modulo``
-        (ignored if the profile has no sequence).
-    status : int, optional
-        Raw status word; ``None`` writes the profile's ``status.default``
-        (ignored if the profile has no status).
-    temperature : float
-        [degC], written to the temperature field if the profile has one.
-    fields : mapping of str to float, optional
-        SI values for other fields by name (e.g. the STIM300 ``latency`` in s);
-        may also override the gyro/accel/temperature fields.  Unlisted
-        fields are written as 0.
-
-    Returns
-    -------
-    bytes
-        The frame, ``profile.length`` bytes with the checksum filled in; for
-        ASCII profiles one line ending in ``"\\n"``.
-
-    Raises
-    ------
-    ValueError
-        If a value does not fit its field (integer range after dividing by
-        the field's SI factor and rounding to the nearest count, float32
-        range), ``gyro``/``accel`` are not 3 values, ``status`` is out of
-        range or ``fields`` names an unknown field.
-
-    Notes
-    -----
-    Integer fields are quantised to ``round(value / si_factor)`` counts, so
-    decoding returns the value to within half a count (``si_factor / 2``).
-    """
-    g = _triple(gyro, "gyro")
-    a = _triple(accel, "accel")
-    values = {f.name: 0.0 for f in profile.fields}
-    for spec, v in zip(profile.gyro_fields, g):
-        values[spec.name] = v
-    for spec, v in zip(profile.accel_fields, a):
-        values[spec.name] = v
-    temp = profile.temperature_field
-    if temp is not None:
-        values[temp.name] = float(temperature)
-    if fields:
-        for key, v in fields.items():
-            if key not in values:
-                raise ValueError(f"encode_frame: fields[{key!r}] names no field of profile {profile.name!r} (expected one of {', '.join(values)})")
-            values[key] = float(v)
-    st = None
-    if profile.status is not None:
-        st = profile.status.default if status is None else status
-        bits = profile.status.type.bits if profile.status.type is not None else 32
-        if isinstance(st, bool) or not isinstance(st, int) or not 0 <= st < 2**bits:
-            raise ValueError(f"encode_frame: status = {st!r} is not an integer in [0, {2**bits - 1}]")
-    seq = None
-    if profile.sequence is not None:
-        if isinstance(sequence, bool) or not isinstance(sequence, int):
-            raise ValueError(f"encode_frame: sequence = {sequence!r} is not an integer")
-        seq = sequence % profile.sequence.modulo
-
-    if profile.kind is FrameKind.ASCII:
-        width = max(list(profile.columns.values()) + [s.column for s in (profile.status, profile.sequence) if s is not None]) + 1
-        parts = [""] * width
-        for f in profile.fields:
-            v = values[f.name] / f.si_factor
-            if not math.isfinite(v):
-                raise ValueError(f"encode_frame: field {f.name!r} = {values[f.name]!r} is not finite")
-            parts[f.column] = repr(v)
-        if st is not None:
-            parts[profile.status.column] = str(st)
-        if seq is not None:
-            parts[profile.sequence.column] = str(seq)
-        return (profile.delimiter.join(parts) + "\n").encode("ascii")
-
-    buf = bytearray(profile.length)
-    buf[: len(profile.header)] = profile.header
-    for f in profile.fields:
-        v = values[f.name]
-        raw = v if f.si_factor == 1.0 else v / f.si_factor
-        _put(buf, f.offset, f.type, f.byte_order, raw, f"field {f.name!r} ({v!r} SI)")
-    if st is not None:
-        _put(buf, profile.status.offset, profile.status.type, profile.status.byte_order, st, "status")
-    if seq is not None:
-        _put(buf, profile.sequence.offset, profile.sequence.type, profile.sequence.byte_order, seq, "sequence")
-    ck = profile.checksum
-    if ck.kind is not ChecksumKind.NONE:
-        buf[ck.offset : ck.offset + ck.size] = ck.compute(buf).to_bytes(ck.size, ck.byte_order.value)
-    return bytes(buf)
+        return encode_frame
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
