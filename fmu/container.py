@@ -12,7 +12,7 @@ used here).  The container exposes
 * parameters ``platform_heading_deg`` (the true heading of the static platform),
   ``latitude_deg`` (set on FogImu and Gyrocompass together) and ``seed``
   (FogImu), plus every other setting of the chain as ``<alias>_<variable>``
-  (``imu_profile``, ``compass_method``, ``platform_pitch_deg``, ...), each with
+  (``imu_noise_profile``, ``compass_method``, ``platform_pitch_deg``, ...), each with
   the value given to :func:`build_chain_container` as its start value.
 
 Stepping: Jacobi, one internal step of delay per connection
@@ -105,7 +105,7 @@ def build_chain_container(fmu_dir, output, **chain_kwargs) -> Path:
         The container FMU to write (its folder is created).
     **chain_kwargs
         The settings of :func:`fogcompass.fmu.cosim.chain_spec` (``heading_deg``,
-        ``latitude_deg``, ``seed``, ``profile``, ``method``, ``step``, ``stop``,
+        ``latitude_deg``, ``seed``, ``noise_profile``, ``method``, ``step``, ``stop``,
         ``platform={...}``, ...): ``step`` [s] becomes the container's fixed
         internal step (and default experiment step), ``stop`` [s] the default
         experiment stop time, the rest the start values of the container

@@ -89,7 +89,7 @@ PLATFORM = (
 )
 
 FOG_IMU = (
-    Var("profile", "string", "parameter", "imu500", "noise profile: " + ", ".join(_NOISE_PROFILES),
+    Var("noise_profile", "string", "parameter", "imu500", "noise profile: " + ", ".join(_NOISE_PROFILES),
         choices=_NOISE_PROFILES),
     Var("seed", "integer", "parameter", 0, "random seed", None, 0, 2147483647),
     Var("sample_rate_hz", "real", "parameter", 100.0,
@@ -97,7 +97,7 @@ FOG_IMU = (
     Var("latitude_deg", "real", "parameter", 21.0278, "site latitude", "deg", -90.0, 90.0),
     Var("height_m", "real", "parameter", 0.0, "ellipsoidal height", "m", -1e4, 1e5),
     Var("source", "string", "parameter", "simulated",
-        "simulated | serial:<url>?profile=<p>&baud=<b> | replay:<path>?profile=<p> (see fogcompass.hw.source)"),
+        "simulated | serial:<url>?frame_profile=<p>&baud=<b> | replay:<path>?frame_profile=<p> (see fogcompass.hw.source)"),
     Var("arw_deg_sqrt_h", "real", "parameter", -1.0, "override ARW (-1: profile value)", "deg/sqrt(h)", -1.0, 1e3),
     Var("bias_instability_deg_h", "real", "parameter", -1.0, "override bias instability (-1: profile value)", "deg/h",
         -1.0, 1e4),
@@ -167,7 +167,7 @@ GYROCOMPASS = (
         0.0, 180.0),
     Var("settling_s", "real", "parameter", 120.0, "filter settling time (okf/swakf)", "s", 1e-6, 1e7),
     Var("swakf_window_s", "real", "parameter", 10.0, "SWAKF Sage window", "s", 1e-6, 1e5),
-    Var("profile", "string", "parameter", "imu500", "noise prior: a profile name or none",
+    Var("noise_profile", "string", "parameter", "imu500", "noise prior: a profile name or none",
         choices=_NOISE_PROFILES + ("none",)),
     Var("update_interval_s", "real", "parameter", 1.0, "heading/sigma recomputation interval", "s", 0.0, 1e7),
     _SAMPLE_RATE,

@@ -7,7 +7,7 @@ paths relative to the file)::
     fmu     imu       FogImu.fmu
     fmu     compass   Gyrocompass.fmu
     set     platform.heading_deg = 30          # parameter / start value
-    set     imu.profile = imu500               # strings need no quotes
+    set     imu.noise_profile = imu500         # strings need no quotes
     connect platform.roll_deg -> imu.roll_deg  # output -> input
     record  compass.heading_deg                # recorded at every communication point
     step    1.0                                # communication step [s]
@@ -34,10 +34,13 @@ import math
 import shutil
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from fogcompass.model import site
 
 __all__ = ["SystemSpec", "CosimError", "CosimResult", "CoSimulation", "run_system", "chain_spec"]
 
@@ -492,22 +495,30 @@ CHAIN_CONNECTIONS = (
 )
 
 
-def chain_spec(fmu_dir, *, heading_deg=30.0, pitch_deg=0.0, roll_deg=0.0, latitude_deg=21.0278, profile="imu500",
-               seed=0, sample_rate_hz=100.0, method="best", formula="atan2", step=1.0, stop=600.0,
-               platform=None, imu=None, compass=None, records=None) -> SystemSpec:
+def chain_spec(fmu_dir, *, heading_deg=30.0, pitch_deg=0.0, roll_deg=0.0, latitude_deg=site.LATITUDE_DEG,
+               noise_profile="imu500", seed=0, sample_rate_hz=100.0, method="best", formula="atan2", step=1.0,
+               stop=600.0, platform=None, imu=None, compass=None, records=None, profile=None) -> SystemSpec:
     """The Platform -> FogImu -> Gyrocompass chain as a :class:`SystemSpec`.
 
+    ``noise_profile``: the FogImu's noise profile and the Gyrocompass's noise prior (``none`` for
+    ``ideal``); ``profile`` is its deprecated old name (a DeprecationWarning).
     ``platform``, ``imu``, ``compass``: extra ``{variable: value}`` settings.
     """
+    if profile is not None:
+        warnings.warn("chain_spec: the keyword profile is deprecated, use noise_profile", DeprecationWarning,
+                      stacklevel=2)
+        noise_profile = profile
     d = Path(fmu_dir)
     spec = SystemSpec(fmus={"platform": d / "Platform.fmu", "imu": d / "FogImu.fmu", "compass": d / "Gyrocompass.fmu"},
                       step=float(step), stop=float(stop))
     params = [("platform", "heading_deg", heading_deg), ("platform", "pitch_deg", pitch_deg),
               ("platform", "roll_deg", roll_deg),
-              ("imu", "profile", profile), ("imu", "seed", seed), ("imu", "sample_rate_hz", sample_rate_hz),
+              ("imu", "noise_profile", noise_profile), ("imu", "seed", seed),
+              ("imu", "sample_rate_hz", sample_rate_hz),
               ("imu", "latitude_deg", latitude_deg),
               ("compass", "latitude_deg", latitude_deg), ("compass", "method", method),
-              ("compass", "formula", formula), ("compass", "profile", profile if profile != "ideal" else "none"),
+              ("compass", "formula", formula),
+              ("compass", "noise_profile", noise_profile if noise_profile != "ideal" else "none"),
               ("compass", "sample_rate_hz", sample_rate_hz)]
     for alias, extra in (("platform", platform), ("imu", imu), ("compass", compass)):
         for k, v in (extra or {}).items():

@@ -15,7 +15,7 @@ libcosim passes at the first step) is skipped, so every master feeds the same
 samples.
 
 The heading and its sigma are recomputed every ``update_interval_s`` (and at
-least every step when the step is longer); the noise prior (``profile``) sets the
+least every step when the step is longer); the noise prior (``noise_profile``) sets the
 filters and the GLS and supplies bias instability, rate random walk and
 run-to-run bias to sigma, the data the white level.  Every method is recursive:
 O(1) memory and time per sample, every sample used, no duration limit (the
@@ -118,9 +118,9 @@ class Gyrocompass(FogcompassSlave):
 def _stream(p):
     """(GyrocompassConfig, GyrocompassStream) of parameters ``p``."""
     check_latitude(math.radians(p.latitude_deg))
-    prior = None if p.profile == "none" else get_profile(p.profile).gyro[0]
+    prior = None if p.noise_profile == "none" else get_profile(p.noise_profile).gyro[0]
     require(not (prior is None and p.method in ("okf", "swakf")),
-            f"method = {p.method!r} needs a noise prior to set up its filter: profile = 'none'")
+            f"method = {p.method!r} needs a noise prior to set up its filter: noise_profile = 'none'")
     config = GyrocompassConfig(
         latitude=math.radians(p.latitude_deg), method=p.method, formula=p.formula,
         required_accuracy=None if p.required_accuracy_deg == 0 else math.radians(p.required_accuracy_deg),

@@ -29,8 +29,11 @@ Modules (one concept each)
     :class:`Emulator`: a real-time IMU on a pseudo-terminal, driven by the noise
     model, with fault injection (:class:`FaultConfig`).
 :mod:`~fogcompass.hw.source`
-    The FogImu FMU's ``source`` strings (:func:`parse_source`) and
-    :class:`LiveSource` (serial or replay, step by step).
+    The FogImu FMU's sources, one class per scheme behind one interface
+    (:class:`Source`), selected by :func:`source_for_url` like pyserial's
+    ``serial_for_url``: :class:`SimulatedSource` (``simulated``, the noise
+    model), :class:`SerialSource` (``serial:``) and :class:`ReplaySource`
+    (``replay:``); the ``source`` string grammar (:func:`parse_source`).
 
 Errors
 ------
@@ -83,7 +86,13 @@ _EXPORTS = {
     # source
     "SourceSpec": "source",
     "parse_source": "source",
+    "Source": "source",
+    "SOURCES": "source",
+    "source_for_url": "source",
+    "SimulatedSource": "source",
     "LiveSource": "source",
+    "SerialSource": "source",
+    "ReplaySource": "source",
     "FrameIndexer": "source",
 }
 

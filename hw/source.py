@@ -1,4 +1,19 @@
-"""Sources of IMU data for the FogImu FMU: the source string and the live/replay source.
+"""Sources of IMU data for the FogImu FMU: strategies behind one interface, selected by scheme.
+
+Like pyserial's ``serial_for_url``, the FogImu's ``source`` string names a scheme and the
+registry :data:`SOURCES` maps each scheme to one class; every class has the interface of
+:class:`Source` (``open``/``close``, ``step(t, h, inputs) -> StepResult``, ``frames_lost``,
+``port_status``, ``get_state``/``restore`` for the FMU state), so the FMU asks
+:func:`source_for_url` for its source and only marshals variables:
+
+============= ====================== ==========================================================
+scheme        class                  data
+============= ====================== ==========================================================
+``simulated`` :class:`SimulatedSource` the noise model of the FogImu's ``noise_profile``, driven by
+                                     the platform inputs interpolated over each step
+``serial:``   :class:`SerialSource`  a live IMU on a serial port (a reader thread)
+``replay:``   :class:`ReplaySource`  a recording made with ``fogcompass record``
+============= ====================== ==========================================================
 
 Source string grammar
 ---------------------
@@ -17,24 +32,25 @@ record``).  The first ``?`` starts the query, so neither may contain ``?``.
 
 Keys (all optional):
 
-=========== ===================================================================
-``profile`` frame profile: a built-in name or a ``.toml`` path (serial
-            default ``kvh1750-a``; replay default: the profile named in the
-            recording)
-``baud``    serial: baud rate (default the profile's)
-``rate``    nominal frame rate the unit is configured for [Hz] (default
-            ``profile.data_rate_hz``)
-``timeout`` [s]: the longest silence a step waits through before it gives up
-            (default ``profile.timeout_s``)
-``queue``   serial: reader queue capacity [frames] (default 100000)
-=========== ===================================================================
+================= =============================================================
+``frame_profile`` frame profile (``docs/frame-profiles.md``): a built-in name or a
+                  ``.toml`` path (serial default ``kvh1750-a``; replay default: the
+                  profile named in the recording).  ``profile`` is a deprecated alias
+                  (a :class:`DeprecationWarning`, and one warning in the FMU log)
+``baud``          serial: baud rate (default the profile's)
+``rate``          nominal frame rate the unit is configured for [Hz] (default
+                  ``profile.data_rate_hz``)
+``timeout``       [s]: the longest silence a step waits through before it gives up
+                  (default ``profile.timeout_s``)
+``queue``         serial: reader queue capacity [frames] (default 100000)
+================= =============================================================
 
 For a pyserial URL (``scheme://``) any other key is left in the URL for
 pyserial (``loop://?logging=debug``); for a device path or a replay an
 unknown key is an error.  Examples::
 
-    serial:/dev/ttyUSB0?profile=kvh1750-a&baud=921600
-    serial:socket://192.168.1.20:4001?profile=stim300-93&rate=500
+    serial:/dev/ttyUSB0?frame_profile=kvh1750-a&baud=921600
+    serial:socket://192.168.1.20:4001?frame_profile=stim300-93&rate=500
     replay:runs/2025-01-05.fcrec
 
 Frame timing of a live source
@@ -63,46 +79,64 @@ counter.
 
 from __future__ import annotations
 
+import abc
 import collections
 import enum
 import math
 import time
 import urllib.parse
+import warnings
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Callable, ClassVar, NamedTuple
+
+import numpy as np
 
 from fogcompass.hw.reader import PortStatus, SerialReader, as_profile
 from fogcompass.model import units
+from fogcompass.model.angles import wrap_deg
+from fogcompass.model.earth import ideal_imu_sequential
+from fogcompass.model.noise import ImuModel, get_profile
+from fogcompass.model.signals import PLATFORM_NAMES
 
 __all__ = [
     "SourceKind",
     "SourceSpec",
     "parse_source",
+    "DEPRECATED_KEYS",
     "FrameIndexer",
     "group_chunks",
     "frame_rates",
     "status_ok",
-    "LiveSource",
     "StepResult",
+    "SourceInputError",
+    "Source",
+    "SOURCES",
+    "register_source",
+    "source_class",
+    "source_for_url",
+    "restore_source",
+    "SimulatedSource",
+    "noise_model",
+    "LiveSource",
+    "SerialSource",
+    "ReplaySource",
     "DEFAULT_SERIAL_PROFILE",
 ]
 
-#: frame profile of a serial source without ``profile=`` (the KVH 1750 Format A, see frame-formats.md)
+#: frame profile of a serial source without ``frame_profile=`` (the KVH 1750 Format A, see frame-formats.md)
 DEFAULT_SERIAL_PROFILE = "kvh1750-a"
 
 
 class SourceKind(str, enum.Enum):
-    """The three source kinds (equal to their strings)."""
+    """The three source kinds (equal to their strings): the schemes of :data:`SOURCES`."""
 
     SIMULATED = "simulated"
     SERIAL = "serial"
     REPLAY = "replay"
 
 
-_KEYS = {
-    SourceKind.SERIAL: ("profile", "baud", "rate", "timeout", "queue"),
-    SourceKind.REPLAY: ("profile", "rate", "timeout"),
-}
+#: deprecated query key -> the key it is an alias of
+DEPRECATED_KEYS = {"profile": "frame_profile"}
 
 
 @dataclass(frozen=True)
@@ -115,7 +149,7 @@ class SourceSpec:
         ``simulated``, ``serial`` or ``replay``.
     target : str
         Port URL (with pyserial's own query options) or recording path; '' for simulated.
-    profile : str or None
+    frame_profile : str or None
         Frame profile name/path (None: the default).
     baud : int or None
     rate_hz : float or None
@@ -123,21 +157,29 @@ class SourceSpec:
     queue_frames : int or None
     text : str
         The source string as given.
+    deprecated : tuple of str
+        The deprecated keys the string used (see :data:`DEPRECATED_KEYS`).
     """
 
     kind: SourceKind
     target: str = ""
-    profile: str | None = None
+    frame_profile: str | None = None
     baud: int | None = None
     rate_hz: float | None = None
     timeout_s: float | None = None
     queue_frames: int | None = None
     text: str = field(default="", compare=False)
+    deprecated: tuple = field(default=(), compare=False)
 
 
 def _bad(text, why):
-    return ValueError(f"source = {text!r}: {why}; expected 'simulated', 'serial:<port>?profile=<p>&baud=<b>' "
-                      "or 'replay:<path>?profile=<p>'")
+    return ValueError(f"source = {text!r}: {why}; expected 'simulated', 'serial:<port>?frame_profile=<p>&baud=<b>' "
+                      "or 'replay:<path>?frame_profile=<p>'")
+
+
+def _deprecation(text: str, key: str) -> str:
+    return (f"source = {text!r}: key {key!r} is deprecated, use {DEPRECATED_KEYS[key]!r} (the frame profile; the "
+            "FogImu's noise profile is its parameter noise_profile)")
 
 
 def parse_source(text: str) -> SourceSpec:
@@ -148,6 +190,11 @@ def parse_source(text: str) -> SourceSpec:
     ValueError
         Naming the source string and what is wrong (unknown kind, empty port
         or path, unknown key, bad number, repeated key).
+
+    Warns
+    -----
+    DeprecationWarning
+        For the key ``profile`` (read as ``frame_profile``).
     """
     if not isinstance(text, str):
         raise ValueError(f"source = {text!r} is not a string")
@@ -165,18 +212,24 @@ def parse_source(text: str) -> SourceSpec:
         pairs = urllib.parse.parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query))
     except ValueError:
         raise _bad(text, f"query {query!r} is not key=value pairs joined by '&'") from None
+    keys = SOURCES[kind].keys
     values = {}
     passthrough = []
+    deprecated = []
     is_url = "://" in target
     for key, value in pairs:
-        if key in _KEYS[kind]:
+        if key in DEPRECATED_KEYS and DEPRECATED_KEYS[key] in keys:
+            warnings.warn(_deprecation(text, key), DeprecationWarning, stacklevel=2)
+            deprecated.append(key)
+            key = DEPRECATED_KEYS[key]
+        if key in keys:
             if key in values:
                 raise _bad(text, f"key {key!r} given twice")
             values[key] = value
         elif kind == SourceKind.SERIAL and is_url:
             passthrough.append((key, value))
         else:
-            raise _bad(text, f"unknown key {key!r} (expected {', '.join(_KEYS[kind])})")
+            raise _bad(text, f"unknown key {key!r} (expected {', '.join(keys)})")
 
     def number(key, conv, what):
         if key not in values:
@@ -193,12 +246,12 @@ def parse_source(text: str) -> SourceSpec:
     rate = number("rate", float, "a number > 0 [Hz]")
     timeout = number("timeout", float, "a number > 0 [s]")
     queue = number("queue", int, "a positive integer [frames]")
-    profile = values.get("profile")
-    if profile is not None and not profile:
-        raise _bad(text, "profile is empty")
+    frame_profile = values.get("frame_profile")
+    if frame_profile is not None and not frame_profile:
+        raise _bad(text, "frame_profile is empty")
     if passthrough:
         target = target + "?" + urllib.parse.urlencode(passthrough)
-    return SourceSpec(kind, target, profile, baud, rate, timeout, queue, text)
+    return SourceSpec(kind, target, frame_profile, baud, rate, timeout, queue, text, tuple(deprecated))
 
 
 # --- per-frame helpers ------------------------------------------------------------------------
@@ -411,17 +464,19 @@ def group_chunks(items):
 
 
 class StepResult(NamedTuple):
-    """Outputs of one :meth:`LiveSource.step`.
+    """Outputs of one :meth:`Source.step`.
 
-    gyro_deg_h : (3,) mean angular rate over the step's frames [deg/h] (None: no frame, hold)
-    accel_m_s2 : (3,) mean specific force [m/s^2] (None: no frame)
-    frames : frames averaged
-    expected : frames due in the step by the nominal rate
-    missing : frames due in the step that did not arrive (lost or not yet received)
-    invalid : frames with a bad status word (not averaged)
+    gyro_deg_h : (3,) mean angular rate over the step's samples or frames [deg/h] (None: none, hold)
+    accel_m_s2 : (3,) mean specific force [m/s^2] (None: none, hold)
+    frames : samples or frames averaged
+    expected : samples or frames due in the step by the sample clock or the nominal frame rate
+    missing : frames due in the step that did not arrive (lost or not yet received; simulated: 0)
+    invalid : frames with a bad status word (not averaged; simulated: 0)
     sensor_ok : every due frame arrived with a good status and the port is not silent/disconnected
-    frames_dropped : frames due so far that have not arrived (lost by the counter or a silence, or still missing)
-    time_s : end of the last due frame since the start [s]
+        (simulated: the inputs were finite); a step with nothing due holds the last value
+    frames_dropped : frames due so far that have not arrived (lost by the counter or a silence, or still
+        missing; simulated: 0)
+    time_s : end of the last due sample or frame since the start [s]
     """
 
     gyro_deg_h: tuple | None
@@ -435,8 +490,363 @@ class StepResult(NamedTuple):
     time_s: float
 
 
-class LiveSource:
-    """A serial or replayed frame stream consumed step by step (the FogImu FMU's live source).
+class SourceInputError(ValueError):
+    """A platform input of a step is not finite: the step's outputs are held and ``sensor_ok`` is false."""
+
+
+#: ``log(message, warning)``: where a source reports what the FMU logs (``warning`` False: an ok message)
+LogFunction = Callable[[str, bool], None]
+
+
+# --- the interface and the registry ---------------------------------------------------------
+class Source(abc.ABC):
+    """The interface of every FogImu source (one class per scheme, see :data:`SOURCES`).
+
+    Parameters
+    ----------
+    spec : SourceSpec or str
+        The source string or its parsed form (its scheme must be the class's).
+    start_time : float
+        Simulation time at power-on, the first sample or frame [s].
+    params : object, optional
+        The FogImu parameters as attributes (``params.noise_profile``, ``params.seed``, ...); the
+        simulated source builds its noise model from them, the frame streams ignore them.
+    log : callable, optional
+        ``log(message, warning)`` for what the FMU logs (port state changes, missing frames,
+        deprecated keys); None: nothing is logged.
+
+    Notes
+    -----
+    ``open(inputs)`` starts the source (``inputs``: the platform inputs at initialisation, in
+    :data:`fogcompass.model.signals.PLATFORM_NAMES` order); ``step(t, h, inputs)`` returns the
+    outputs of the communication step from ``t`` to ``t + h`` [s]; ``close()`` stops it
+    (idempotent).  ``get_state()`` is the source's part of the FMU state (plain numbers and
+    arrays), ``restore`` rebuilds a source from it.
+    """
+
+    #: the scheme (the registry key)
+    scheme: ClassVar[SourceKind]
+    #: how the scheme is written, for error messages
+    usage: ClassVar[str]
+    #: the query keys of the source string
+    keys: ClassVar[tuple[str, ...]] = ()
+    #: the ``source`` tag of its FMU state
+    state_tag: ClassVar[str]
+
+    def __init__(self, spec, *, start_time: float = 0.0, params=None, log: LogFunction | None = None):
+        self.spec = parse_source(spec) if isinstance(spec, str) else spec
+        if self.spec.kind != self.scheme:
+            raise ValueError(f"source = {self.spec.text!r}: {type(self).__name__} needs a {self.usage} source")
+        self.start_time = float(start_time)
+        self.params = params
+        self._log = log
+
+    @abc.abstractmethod
+    def open(self, inputs=None) -> "Source":
+        """Start the source; ``inputs``: the platform inputs at initialisation (used by the simulated source)."""
+
+    def close(self) -> None:
+        """Stop the source (idempotent)."""
+
+    @abc.abstractmethod
+    def step(self, t: float, h: float, inputs=None) -> StepResult:
+        """The outputs of the communication step ``(t, t + h]`` [s]; ``inputs``: the platform inputs at ``t + h``."""
+
+    @property
+    def frames_lost(self) -> int:
+        """Frames lost so far (0 for a source without frames)."""
+        return 0
+
+    @property
+    def port_status(self):
+        """The :class:`~fogcompass.hw.reader.PortStatus` of the port, or None (no port)."""
+        return None
+
+    @abc.abstractmethod
+    def get_state(self) -> dict:
+        """The source's part of the FMU state: ``{"source": state_tag, ...}`` (plain values and arrays)."""
+
+    @classmethod
+    @abc.abstractmethod
+    def restore(cls, internal: dict, params, *, current: "Source | None", text: str,
+                log: LogFunction | None = None) -> "Source":
+        """The source that continues from the FMU state ``internal`` (see :func:`restore_source`)."""
+
+    def __enter__(self):
+        return self.open()
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+#: scheme -> source class (:func:`register_source`)
+SOURCES: dict[SourceKind, type[Source]] = {}
+
+
+def register_source(cls: type[Source]) -> type[Source]:
+    """Add a :class:`Source` class to :data:`SOURCES` under its ``scheme`` (a class decorator)."""
+    SOURCES[SourceKind(cls.scheme)] = cls
+    return cls
+
+
+def _known() -> str:
+    usages = [f"'{c.usage}'" for c in SOURCES.values()]
+    return ", ".join(usages[:-1]) + " or " + usages[-1] if len(usages) > 1 else usages[0]
+
+
+def source_class(text: str) -> type[Source]:
+    """The class of :data:`SOURCES` whose scheme starts ``text`` (``simulated`` exactly, ``serial:...``, ...).
+
+    Raises
+    ------
+    ValueError
+        If no scheme fits; the message names the string and the known schemes.
+    """
+    if isinstance(text, str):
+        for kind, cls in SOURCES.items():
+            if (text == kind.value) if not cls.keys else text.startswith(kind.value + ":"):
+                return cls
+    raise ValueError(f"source = {text!r} is not {_known()} (known schemes: {', '.join(k.value for k in SOURCES)})")
+
+
+def source_for_url(text: str, *, start_time: float = 0.0, params=None, log: LogFunction | None = None) -> Source:
+    """The source for the source string ``text``, not yet opened: the class of its scheme (:func:`source_class`).
+
+    Parameters
+    ----------
+    text : str
+        The FogImu ``source`` (grammar in the module docstring).
+    start_time, params, log
+        As for :class:`Source`.
+
+    Raises
+    ------
+    ValueError
+        Naming the source string: an unknown scheme (with the known ones) or a bad query.
+    """
+    return source_class(text)(text, start_time=start_time, params=params, log=log)
+
+
+def restore_source(internal: dict, params, *, current: Source | None, text: str,
+                   log: LogFunction | None = None) -> Source:
+    """The source that continues from the FMU state ``internal`` (the dict of :meth:`Source.get_state`).
+
+    Parameters
+    ----------
+    internal : dict
+        The state's internal part; its ``"source"`` tag selects the class.
+    params : object
+        The restored FogImu parameters as attributes (``params.source`` the restored source string).
+    current : Source or None
+        The source the FMU is using now (a live stream cannot be rewound: it is kept).
+    text : str
+        The FMU's source string now.
+    log : callable, optional
+
+    Raises
+    ------
+    ValueError
+        If the state does not fit the parameters or the source (the message says why).
+    """
+    tag = internal.get("source")
+    for cls in dict.fromkeys(SOURCES.values()):
+        if cls.state_tag == tag:
+            return cls.restore(internal, params, current=current, text=text, log=log)
+    raise ValueError(f"the FMU state's source {tag!r} does not fit source = {params.source!r}")
+
+
+# --- simulated: the noise model driven by the platform inputs ---------------------------------
+#: samples generated per chunk of a long step
+_CHUNK = 65536
+
+#: the FogImu noise overrides: parameter -> what it overrides (-1: the noise profile's value)
+_OVERRIDES = ("arw_deg_sqrt_h", "bias_instability_deg_h", "rrw_deg_h_sqrt_h", "turn_on_bias_sigma_deg_h")
+
+
+def noise_model(params) -> ImuModel:
+    """The noise model of the FogImu parameters ``params``: ``noise_profile`` with the overrides.
+
+    ``params`` has the attributes ``noise_profile``, ``sample_rate_hz`` [Hz], ``seed``, the
+    overrides ``arw_deg_sqrt_h``, ``bias_instability_deg_h``, ``rrw_deg_h_sqrt_h``,
+    ``turn_on_bias_sigma_deg_h`` (-1: the profile's value) and ``override_theta`` /
+    ``ma1_theta``.
+
+    Raises
+    ------
+    ValueError
+        For an override below 0 other than -1, naming it.
+    """
+    profile = get_profile(params.noise_profile)
+    overrides = {}
+    for name in _OVERRIDES:
+        v = getattr(params, name)
+        if not (v >= 0 or v == -1.0):
+            raise ValueError(f"{name} = {v:g} must be >= 0 (or -1 for the profile value)")
+        if v >= 0:
+            overrides[name] = float(v)
+    if params.override_theta:
+        overrides["ma1_theta"] = float(params.ma1_theta)
+    if overrides:
+        profile = profile.with_gyro(**overrides)
+    return ImuModel(profile, float(params.sample_rate_hz), int(params.seed))
+
+
+def _fmu_helpers():
+    # the FMU build's summation order and state-field checks (fogcompass.fmu.slavebase imports pythonfmu,
+    # so it is loaded only when a simulated source runs, i.e. inside the FogImu FMU)
+    from fogcompass.fmu import slavebase
+
+    return slavebase
+
+
+@register_source
+class SimulatedSource(Source):
+    """The FOG IMU noise model on its own sample clock, driven by the platform inputs.
+
+    The inputs (attitude, body rates; :data:`~fogcompass.model.signals.PLATFORM_NAMES`) are
+    interpolated linearly over each communication step, from the value at the previous
+    communication point (at the first step: the value at initialisation) to the current one; the
+    heading along the shorter way round.  The sensor samples at ``params.sample_rate_hz`` from
+    power-on (``start_time``), whatever steps the master takes: a step from t to t + h produces
+    the samples whose intervals end in (t, t + h] -- none skipped, none doubled -- and its outputs
+    are the MEAN of those samples, summed in sample order (the native FogImu adds the same way).
+    A step with no new sample holds the outputs.  The samples come from
+    :class:`fogcompass.model.noise.ImuModel` (:func:`noise_model`) on the true readings of
+    :func:`fogcompass.model.earth.ideal_imu_sequential` at ``params.latitude_deg`` [deg] and
+    ``params.height_m`` [m].
+    """
+
+    scheme = SourceKind.SIMULATED
+    usage = "simulated"
+    keys = ()
+    state_tag = "simulated"
+
+    def __init__(self, spec, *, start_time: float = 0.0, params=None, log: LogFunction | None = None):
+        super().__init__(spec, start_time=start_time, params=params, log=log)
+        if params is None:
+            raise ValueError("the simulated source needs the FogImu parameters (params = None)")
+        self.model = None
+        self._prev = None
+        self._generated = 0
+        self._last_ok = True
+
+    def _site(self, params) -> None:
+        self._latitude_rad = math.radians(params.latitude_deg)
+        self._height_m = params.height_m
+
+    def open(self, inputs=None) -> "SimulatedSource":
+        """Build the noise model and take the initial platform ``inputs``.
+
+        Raises
+        ------
+        ValueError
+            For a bad noise override, or an initial input that is not finite (naming it).
+        """
+        model = noise_model(self.params)
+        prev = np.asarray(inputs, dtype=float)
+        if not np.all(np.isfinite(prev)):
+            i = int(np.flatnonzero(~np.isfinite(prev))[0])
+            raise ValueError(f"input {PLATFORM_NAMES[i]} = {prev[i]:g} at initialisation is not finite")
+        self._site(self.params)
+        self.model, self._generated, self._prev = model, 0, prev
+        return self
+
+    def step(self, t: float, h: float, inputs=None) -> StepResult:
+        """The mean of the samples due in ``(t, t + h]`` (see the class notes).
+
+        Raises
+        ------
+        SourceInputError
+            If an input is not finite (the outputs are held).
+        """
+        if self.model is None:
+            raise RuntimeError("SimulatedSource.step before open()")
+        now = np.asarray(inputs, dtype=float)
+        if not np.all(np.isfinite(now)):
+            self._last_ok = False
+            i = int(np.flatnonzero(~np.isfinite(now))[0])
+            raise SourceInputError(f"input {PLATFORM_NAMES[i]} = {now[i]:g} at t = {t:g} s is not finite; "
+                                   "outputs held, sensor_ok = false")
+        prev = self._prev
+        fs = self.model.sample_rate_hz
+        t_end = t + h - self.start_time
+        total = int(math.floor(t_end * fs + 1e-7))
+        n = total - self._generated
+        self._prev = now
+        if n <= 0:
+            return StepResult(None, None, 0, 0, 0, 0, self._last_ok, 0, self._generated / fs)
+        # sample k covers [k/fs, (k+1)/fs): the inputs are interpolated at its mid-time; generated and summed
+        # in chunks, so a step of any length runs in bounded memory
+        accumulate_rows = _fmu_helpers().accumulate_rows
+        t_step0 = t - self.start_time
+        d_heading = wrap_deg(now[2] - prev[2])
+        acc = np.zeros(6)
+        for lo in range(self._generated, total, _CHUNK):
+            k = np.arange(lo, min(lo + _CHUNK, total))
+            mid = (k + 0.5) / fs
+            frac = np.clip((mid - t_step0) / h, 0.0, 1.0) if h > 0 else np.ones(k.size)
+            att = prev[None, :] + frac[:, None] * (now - prev)[None, :]
+            att[:, 2] = prev[2] + frac * d_heading
+            truth = ideal_imu_sequential(self._latitude_rad, att, self._height_m)
+            rec = self.model.generate(truth.gyro, truth.accel)
+            accumulate_rows(acc, rec.gyro, rec.accel)  # in sample order: the native FogImu adds the same way
+            self._generated = int(k[-1]) + 1
+        gyro = acc[:3] / n / units.DEG_PER_H
+        accel = acc[3:] / n
+        self._last_ok = True
+        return StepResult(tuple(float(v) for v in gyro), tuple(float(v) for v in accel), int(n), int(n), 0, 0, True,
+                          0, float(total / fs))
+
+    def get_state(self) -> dict:
+        """``{"source": "simulated", "t0", "prev", "generated", "model"}``: the sample clock, the last inputs and
+        the noise model's state."""
+        m = self.model.get_state()
+        return {"source": "simulated", "t0": self.start_time, "prev": np.asarray(self._prev, dtype=float),
+                "generated": int(self._generated),
+                "model": {k: (np.asarray(v) if isinstance(v, np.ndarray) else v) for k, v in m.items()}}
+
+    @classmethod
+    def restore(cls, internal: dict, params, *, current: Source | None, text: str,
+                log: LogFunction | None = None) -> "SimulatedSource":
+        """A new simulated source at the state ``internal``, its noise model built from ``params``.
+
+        Raises
+        ------
+        ValueError
+            If ``params.source`` is not ``simulated``, or the state is damaged or does not fit the
+            parameters (another seed, a sample count that is not the model's).
+        """
+        if params.source != SourceKind.SIMULATED.value:
+            raise ValueError(f"the FMU state's source {internal.get('source')!r} does not fit source = {params.source!r}")
+        helpers = _fmu_helpers()
+        model = noise_model(params)
+        ms = internal.get("model")
+        if not isinstance(ms, dict):
+            raise ValueError("the FMU state lacks the noise model's state")
+        ref = model.get_state()
+        clean = {}
+        for key, value in ref.items():
+            if key in ("k", "seed"):
+                clean[key] = helpers.state_number(ms, key, int, 0)
+            else:
+                clean[key] = helpers.state_array(ms, key, np.shape(value))
+        if clean["seed"] != int(params.seed):
+            raise ValueError(f"the FMU state's noise seed {clean['seed']} is not seed = {params.seed}")
+        model.set_state(clean)
+        generated = helpers.state_number(internal, "generated", int, 0)
+        if generated != clean["k"]:
+            raise ValueError(f"the FMU state has {generated} samples generated but a model at sample {clean['k']}")
+        src = cls(SourceKind.SIMULATED.value, start_time=helpers.state_number(internal, "t0"), params=params, log=log)
+        src._prev = helpers.state_array(internal, "prev", (len(PLATFORM_NAMES),))
+        src._site(params)
+        src.model, src._generated, src._last_ok = model, generated, bool(params.sensor_ok)
+        return src
+
+
+# --- frame streams: serial and replay -----------------------------------------------------------
+class LiveSource(Source):
+    """A serial or replayed frame stream consumed step by step (base of :class:`SerialSource` and
+    :class:`ReplaySource`; ``LiveSource(spec)`` gives the one of the spec's scheme).
 
     Parameters
     ----------
@@ -444,31 +854,42 @@ class LiveSource:
         ``serial:...`` or ``replay:...`` (see :func:`parse_source`).
     start_time : float
         Simulation time of the first frame [s].
+    params, log
+        As for :class:`Source` (``params`` is not used).
 
     Notes
     -----
     :meth:`open` starts the reader (serial) or opens the recording (replay).
     :meth:`step` consumes the frames due in ``(t, t + h]`` by the nominal
     rate -- waiting for them (serial) while frames keep arriving, giving up
-    after ``timeout`` s without one -- and returns their mean.  Frames that
-    arrive beyond the step stay queued for the next one; frames that arrive
-    after their step gave up are averaged into the next step, so no frame that
-    arrived is lost.
+    after ``timeout`` s without one -- and returns their mean; the inputs are
+    ignored.  Frames that arrive beyond the step stay queued for the next one;
+    frames that arrive after their step gave up are averaged into the next
+    step, so no frame that arrived is lost.  The state of a stream cannot be
+    serialised: a restored FMU state keeps reading it (hardware cannot be rewound).
     """
 
-    def __init__(self, spec, *, start_time: float = 0.0):
-        self.spec = parse_source(spec) if isinstance(spec, str) else spec
-        if self.spec.kind not in (SourceKind.SERIAL, SourceKind.REPLAY):
-            raise ValueError(f"source = {self.spec.text!r}: LiveSource needs a serial: or replay: source")
-        self._profile_name = self.spec.profile
+    state_tag = "live"
+
+    def __new__(cls, spec, **kwargs):
+        if cls is LiveSource:
+            if isinstance(spec, SourceSpec):
+                kind, text = spec.kind, spec.text
+            else:
+                kind, text = str(spec).strip().partition(":")[0], spec
+            sub = SOURCES.get(kind)
+            if sub is None:
+                parse_source(spec)  # raises, naming what is wrong
+            if sub is None or not issubclass(sub, LiveSource):
+                raise ValueError(f"source = {text!r}: LiveSource needs a serial: or replay: source")
+            cls = sub
+        return super().__new__(cls)
+
+    def __init__(self, spec, *, start_time: float = 0.0, params=None, log: LogFunction | None = None):
+        super().__init__(spec, start_time=start_time, params=params, log=log)
         self.profile = None
         self.rate_hz = None
         self.timeout_s = None
-        self.start_time = float(start_time)
-        self.reader = None
-        self.replay = None
-        self._replay_it = None
-        self._replay_done = False
         self._pending = collections.deque()
         self._indexer = None
         self._due = 0
@@ -477,53 +898,40 @@ class LiveSource:
         self.last_status = None
         self._last_ok = True
         self._taken = 0
+        self._port_logged = None
+        self._closed = False
 
     # --- lifecycle ------------------------------------------------------------------------
-    def open(self) -> "LiveSource":
-        """Open the port (start the reader thread) or the recording."""
+    def open(self, inputs=None) -> "LiveSource":
+        """Open the port (start the reader thread) or the recording; ``inputs`` are ignored."""
         spec = self.spec
         text = spec.text or spec.target
-        if spec.kind == SourceKind.SERIAL:
-            try:
-                self.profile = as_profile(spec.profile or DEFAULT_SERIAL_PROFILE)
-            except ValueError as exc:
-                raise ValueError(f"source = {text!r}: {exc}") from None
-            self._setup_timing(text)
-            self.reader = SerialReader(spec.target, self.profile, baud=spec.baud, timeout=self.timeout_s,
-                                       queue_frames=spec.queue_frames or 100_000, reconnect=True)
-            self.reader.start()
-        else:
-            from fogcompass.hw.recorder import FrameReplay, RecordingError
-
-            try:
-                self.replay = FrameReplay(spec.target, profile=spec.profile)
-            except (RecordingError, ValueError) as exc:
-                raise ValueError(f"source = {text!r}: {exc}") from None
-            self.profile = self.replay.profile
-            self._setup_timing(text)
-            self._replay_it = self.replay.iter_chunks()
+        if self._log is not None:
+            for key in spec.deprecated:
+                self._log(_deprecation(text, key), True)
+        self._open_stream(text)
         modulo = self.profile.sequence.modulo if self.profile.sequence is not None else None
         self._indexer = FrameIndexer(self.rate_hz, modulo, self.timeout_s)
         return self
+
+    @abc.abstractmethod
+    def _open_stream(self, text: str) -> None:
+        """Open the stream; set ``profile`` (then :meth:`_setup_timing`)."""
+
+    def close(self) -> None:
+        """Stop the reader or stop reading the recording (idempotent)."""
+        self._closed = True
+        self._close_stream()
+
+    @abc.abstractmethod
+    def _close_stream(self) -> None:
+        """Close the port or the recording (idempotent)."""
 
     def _setup_timing(self, text):
         self.rate_hz = float(self.spec.rate_hz or self.profile.data_rate_hz)
         self.timeout_s = float(self.spec.timeout_s or self.profile.timeout_s)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"source = {text!r}: frame rate {self.rate_hz!r} must be > 0 [Hz]")
-
-    def close(self) -> None:
-        """Stop the reader (idempotent)."""
-        if self.reader is not None:
-            self.reader.close()
-            self.reader = None
-        self._replay_it = None
-
-    def __enter__(self):
-        return self.open()
-
-    def __exit__(self, *exc):
-        self.close()
 
     def __deepcopy__(self, memo):
         # A live stream cannot be copied or rewound: an FMU state shares the one source.
@@ -533,35 +941,39 @@ class LiveSource:
         raise TypeError(f"the state of a live source ({self.spec.text or self.spec.target}) cannot be serialised: "
                         "hardware cannot be rewound")
 
-    # --- frames ---------------------------------------------------------------------------
-    @property
-    def port_status(self):
-        """The reader's :class:`PortStatus` (serial), or None (replay)."""
-        return None if self.reader is None else self.reader.status
+    def get_state(self) -> dict:
+        """``{"source": "live"}``: a stream has no state to save (``{"source": "none"}`` once closed)."""
+        return {"source": "none" if self._closed else "live"}
 
+    @classmethod
+    def restore(cls, internal: dict, params, *, current: Source | None, text: str,
+                log: LogFunction | None = None) -> "LiveSource":
+        """The ``current`` source itself, if it is the stream the state was saved from."""
+        if not isinstance(current, LiveSource) or current._closed or params.source != text:
+            raise ValueError("the FMU state of a serial or replay source can only be restored in the instance "
+                             "that is reading that source (hardware cannot be rewound)")
+        return current
+
+    # --- frames ---------------------------------------------------------------------------
     @property
     def frames_lost(self) -> int:
         """Frames lost so far (sequence counter gaps and silences)."""
         return 0 if self._indexer is None else self._indexer.frames_lost
 
+    @abc.abstractmethod
     def _pull(self, need: int, wait_s: float) -> list:
         """Whole read chunks ``[(t, [frames])]`` with at least ``need`` frames if available."""
-        if self.reader is not None:
-            return group_chunks(self.reader.frames(timeout=wait_s))
-        out = []
-        n = 0
-        while n < need and self._replay_it is not None and not self._replay_done:
-            try:
-                chunk = next(self._replay_it)
-            except StopIteration:
-                self._replay_done = True
-                break
-            if chunk[1]:
-                out.append(chunk)
-                n += len(chunk[1])
-        return out
 
-    def step(self, t: float, h: float) -> StepResult:
+    @abc.abstractmethod
+    def _release_held(self, ix: FrameIndexer) -> list:
+        """The frames ``ix`` holds for confirmation that can be indexed now (nothing new arrived)."""
+
+    @property
+    @abc.abstractmethod
+    def _waits(self) -> bool:
+        """True if a step waits for frames that are due but have not arrived (a live port)."""
+
+    def step(self, t: float, h: float, inputs=None) -> StepResult:
         """Consume the frames due in ``(t, t + h]`` (see the class notes)."""
         if self._indexer is None:
             raise RuntimeError("LiveSource.step before open()")
@@ -586,17 +998,11 @@ class LiveSource:
                 idle_deadline = time.monotonic() + self.timeout_s
                 continue
             if ix.holding:
-                # live: only a read that came back after the held chunk shows the line is quiet (a held-up
-                # reader has not read the rest of a backlog yet); replay: the recording has ended
-                if self.reader is not None:
-                    polled = self.reader.last_poll_time
-                    self._pending.extend(ix.idle(polled) if polled is not None else [])
-                else:
-                    self._pending.extend(ix.flush())
+                self._pending.extend(self._release_held(ix))
                 if self._pending:
                     continue
             now = time.monotonic()
-            if self.reader is None or now >= idle_deadline or now >= hard_deadline:
+            if not self._waits or now >= idle_deadline or now >= hard_deadline:
                 break
         expected = due - prev_due
         in_range = sum(1 for idx, _, _ in taken if idx >= prev_due)
@@ -630,4 +1036,128 @@ class LiveSource:
         else:
             ok = missing == 0 and invalid == 0 and port_ok
         self._last_ok = ok
-        return StepResult(gyro, accel, used, expected, missing, invalid, ok, due - self._taken, due / rate)
+        res = StepResult(gyro, accel, used, expected, missing, invalid, ok, due - self._taken, due / rate)
+        if self._log is not None:
+            self._report(t, res)
+        return res
+
+    def _last_error(self) -> str:
+        return ""
+
+    def _report(self, t: float, res: StepResult) -> None:
+        """Log a change of the port's state and a step with missing or invalid frames."""
+        port = self.last_status
+        if port is not self._port_logged and port is not None:
+            if port is not PortStatus.CONNECTED:
+                why = self._last_error()
+                self._log(f"t = {t:g} s: port {port.value}{': ' + why if why else ''}", True)
+            elif self._port_logged is not None:
+                self._log(f"t = {t:g} s: port connected again", False)
+            self._port_logged = port
+        if res.missing or res.invalid:
+            self._log(f"t = {t:g} s: {res.missing} of {res.expected} frames missing, {res.invalid} with bad "
+                      f"status; frames_dropped = {res.frames_dropped}", True)
+
+
+@register_source
+class SerialSource(LiveSource):
+    """A live IMU on a serial port: a :class:`~fogcompass.hw.reader.SerialReader` thread (``serial:<port>?...``)."""
+
+    scheme = SourceKind.SERIAL
+    usage = "serial:<url>?..."
+    keys = ("frame_profile", "baud", "rate", "timeout", "queue")
+
+    def __init__(self, spec, *, start_time: float = 0.0, params=None, log: LogFunction | None = None):
+        super().__init__(spec, start_time=start_time, params=params, log=log)
+        self.reader = None
+
+    def _open_stream(self, text: str) -> None:
+        spec = self.spec
+        try:
+            self.profile = as_profile(spec.frame_profile or DEFAULT_SERIAL_PROFILE)
+        except ValueError as exc:
+            raise ValueError(f"source = {text!r}: {exc}") from None
+        self._setup_timing(text)
+        self.reader = SerialReader(spec.target, self.profile, baud=spec.baud, timeout=self.timeout_s,
+                                   queue_frames=spec.queue_frames or 100_000, reconnect=True)
+        self.reader.start()
+
+    def _close_stream(self) -> None:
+        if self.reader is not None:
+            self.reader.close()
+            self.reader = None
+
+    @property
+    def port_status(self):
+        """The reader's :class:`~fogcompass.hw.reader.PortStatus`, or None once closed."""
+        return None if self.reader is None else self.reader.status
+
+    def _pull(self, need: int, wait_s: float) -> list:
+        if self.reader is None:
+            return []
+        return group_chunks(self.reader.frames(timeout=wait_s))
+
+    def _release_held(self, ix: FrameIndexer) -> list:
+        if self.reader is None:
+            return ix.flush()
+        # only a read that came back after the held chunk shows the line is quiet (a held-up reader has not
+        # read the rest of a backlog yet)
+        polled = self.reader.last_poll_time
+        return ix.idle(polled) if polled is not None else []
+
+    @property
+    def _waits(self) -> bool:
+        return self.reader is not None
+
+    def _last_error(self) -> str:
+        return self.reader.stats.last_error if self.reader is not None else ""
+
+
+@register_source
+class ReplaySource(LiveSource):
+    """A recording made with ``fogcompass record``, consumed as fast as the steps ask (``replay:<path>?...``)."""
+
+    scheme = SourceKind.REPLAY
+    usage = "replay:<path>?..."
+    keys = ("frame_profile", "rate", "timeout")
+
+    def __init__(self, spec, *, start_time: float = 0.0, params=None, log: LogFunction | None = None):
+        super().__init__(spec, start_time=start_time, params=params, log=log)
+        self.replay = None
+        self._replay_it = None
+        self._replay_done = False
+
+    def _open_stream(self, text: str) -> None:
+        from fogcompass.hw.recorder import FrameReplay, RecordingError
+
+        try:
+            self.replay = FrameReplay(self.spec.target, profile=self.spec.frame_profile)
+        except (RecordingError, ValueError) as exc:
+            raise ValueError(f"source = {text!r}: {exc}") from None
+        self.profile = self.replay.profile
+        self._setup_timing(text)
+        self._replay_it = self.replay.iter_chunks()
+
+    def _close_stream(self) -> None:
+        self._replay_it = None
+
+    def _pull(self, need: int, wait_s: float) -> list:
+        out = []
+        n = 0
+        while n < need and self._replay_it is not None and not self._replay_done:
+            try:
+                chunk = next(self._replay_it)
+            except StopIteration:
+                self._replay_done = True
+                break
+            if chunk[1]:
+                out.append(chunk)
+                n += len(chunk[1])
+        return out
+
+    def _release_held(self, ix: FrameIndexer) -> list:
+        return ix.flush()  # the recording has ended
+
+    @property
+    def _waits(self) -> bool:
+        return False

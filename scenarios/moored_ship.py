@@ -172,12 +172,12 @@ def _fmu_static_task(args):
     params = [("platform", "mode", "sway"), ("platform", "heading_deg", FMU_HEADING_DEG)]
     for ax, a, p in zip(("roll", "pitch", "yaw"), amp, per):
         params += [("platform", f"sway_{ax}_amplitude_deg", a), ("platform", f"sway_{ax}_period_s", p)]
-    params += [("imu", "profile", PROFILE), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
+    params += [("imu", "noise_profile", PROFILE), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
                ("imu", "latitude_deg", PAPER_LATITUDE_DEG)]
     # the first estimate needs 4 samples (t = 4 steps); updating every T - 4 steps puts the last update at T
     first = 4 * FMU_STEP_S
     for m in METHODS:
-        params += [(f"gc_{m}", "method", m), (f"gc_{m}", "profile", PROFILE),
+        params += [(f"gc_{m}", "method", m), (f"gc_{m}", "noise_profile", PROFILE),
                    (f"gc_{m}", "latitude_deg", PAPER_LATITUDE_DEG),
                    (f"gc_{m}", "update_interval_s", float(t_end) - first)]
     spec.parameters = params
@@ -209,7 +209,7 @@ def _study_task(args):
     params = [("platform", "mode", "sway"), ("platform", "heading_deg", FMU_HEADING_DEG)]
     for ax, a, p in zip(("roll", "pitch", "yaw"), amp, per):
         params += [("platform", f"sway_{ax}_amplitude_deg", a), ("platform", f"sway_{ax}_period_s", p)]
-    params += [("imu", "profile", profile), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
+    params += [("imu", "noise_profile", profile), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
                ("imu", "latitude_deg", PAPER_LATITUDE_DEG)]
     spec.parameters = params
     spec.connections = [c for c in CHAIN_CONNECTIONS if c[2] == "imu"]

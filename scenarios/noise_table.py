@@ -160,7 +160,7 @@ def fmu_filter_check(fmu_dir, seconds: float, seed: int = 7) -> dict:
     spec = SystemSpec(fmus={"imu": d / "FogImu.fmu", "okf": d / "Swakf.fmu", "swakf": d / "Swakf.fmu"},
                       step=step, stop=float(seconds))
     g = get_profile(PROFILE).gyro[0]
-    spec.parameters = [("imu", "profile", PROFILE), ("imu", "seed", seed), ("imu", "sample_rate_hz", RATE_HZ),
+    spec.parameters = [("imu", "noise_profile", PROFILE), ("imu", "seed", seed), ("imu", "sample_rate_hz", RATE_HZ),
                        ("imu", "latitude_deg", PAPER_LATITUDE_DEG)]
     for alias in ("okf", "swakf"):
         spec.parameters += [(alias, "method", alias), (alias, "arw_deg_sqrt_h", g.arw_deg_sqrt_h),

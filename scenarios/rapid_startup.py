@@ -108,7 +108,7 @@ def _chain_task(args):
     from fogcompass.fmu.cosim import chain_spec, run_system
 
     fmu_dir, seed, heading_deg, duration_s, rate_hz, profile, method = args
-    spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=PAPER_LATITUDE_DEG, profile=profile, seed=seed,
+    spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=PAPER_LATITUDE_DEG, noise_profile=profile, seed=seed,
                       sample_rate_hz=rate_hz, method=method, step=1.0 / rate_hz, stop=duration_s)
     res = run_system(spec)
     t_al = float(res["compass.alignment_time_s"][-1])

@@ -237,7 +237,7 @@ def _fmu_spec(fmu_dir, seed: int, heading_deg: float):
     """Platform (static) -> FogImu -> one Gyrocompass per (method, formula), 180 s, 1 s step."""
     from fogcompass.fmu.cosim import chain_spec
 
-    spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=PAPER_LATITUDE_DEG, profile=PROFILE, seed=seed,
+    spec = chain_spec(fmu_dir, heading_deg=heading_deg, latitude_deg=PAPER_LATITUDE_DEG, noise_profile=PROFILE, seed=seed,
                       sample_rate_hz=RATE_HZ, method="raw", formula="atan2", step=1.0, stop=WINDOW_S)
     base_params = [(v, val) for a, v, val in spec.parameters if a == "compass" and v not in ("method", "formula")]
     base_conns = [(sa, sv, dv) for sa, sv, da, dv in spec.connections if da == "compass"]

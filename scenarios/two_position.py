@@ -165,7 +165,7 @@ def _fmu_task(args):
     spec.parameters = [("platform", "mode", "turntable"), ("platform", "heading_deg", heading_deg),
                        ("platform", "positions", 2), ("platform", "step_deg", 180.0), ("platform", "dwell_s", dwell),
                        ("platform", "slew_rate_deg_s", SLEW_RATE_DEG_S),
-                       ("imu", "profile", name), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
+                       ("imu", "noise_profile", name), ("imu", "seed", int(seed)), ("imu", "sample_rate_hz", RATE_HZ),
                        ("imu", "latitude_deg", PAPER_LATITUDE_DEG), ("imu", "turn_on_bias_sigma_deg_h", turn_on)]
     spec.connections = [c for c in CHAIN_CONNECTIONS if c[2] == "imu"]
     spec.records = ([("platform", "heading_deg")] + [("imu", f"gyro_{a}_deg_h") for a in "xyz"]

@@ -19,7 +19,7 @@ from fogcompass.fmu.container import build_chain_container
 from fogcompass.fmu.cosim import CosimError, chain_spec, run_system
 
 IMU_OUT = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
-CHAIN = dict(heading_deg=30.0, profile="imu500", seed=3, method="best", step=1.0, stop=120.0)
+CHAIN = dict(heading_deg=30.0, noise_profile="imu500", seed=3, method="best", step=1.0, stop=120.0)
 RECORDS = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("compass", "aligned")] + [
     ("imu", n) for n in IMU_OUT]
 
@@ -51,7 +51,7 @@ def test_container_validates_and_exposes_the_chain(built):
     main = {"platform_heading_deg": "30.0", "latitude_deg": "21.0278", "seed": "3"}
     for name, start in main.items():
         assert v[name].causality == "parameter" and v[name].start == start
-    assert v["imu_profile"].start == "imu500" and v["compass_method"].start == "best"
+    assert v["imu_noise_profile"].start == "imu500" and v["compass_method"].start == "best"
     native = "native" in str(container)
     assert md.coSimulation.needsExecutionTool == (not native)  # nested pythonfmu FMUs need a Python
     with zipfile.ZipFile(container) as z:

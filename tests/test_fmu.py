@@ -74,7 +74,7 @@ def test_noise_free_chain_matches_reference_csv(fmu_dir):
     Provenance of the reference: the closed form -- a noise-free gyrocompass returns the true
     attitude (heading 123.4 deg, pitch 2 deg, roll -1 deg) once it has 4 samples (t >= 5 s at 1 s steps).
     """
-    spec = chain_spec(fmu_dir, heading_deg=123.4, pitch_deg=2.0, roll_deg=-1.0, profile="ideal", step=1.0, stop=60.0)
+    spec = chain_spec(fmu_dir, heading_deg=123.4, pitch_deg=2.0, roll_deg=-1.0, noise_profile="ideal", step=1.0, stop=60.0)
     res = run_system(spec).to_structured()
     res = res[res["time"] >= 5.0]
     ref = read_csv(str(DATA / "chain_ideal_reference.csv"))
@@ -96,7 +96,7 @@ def _slave(fmu_dir, name, tmp, instance="a"):
 @pytest.mark.parametrize("name,setting,pattern", [
     ("Gyrocompass", ("latitude_deg", 85.0), "latitude_deg = 85 is outside the usable range"),
     ("FogImu", ("sample_rate_hz", 0.0), "sample_rate_hz = 0 is outside 1e-06..1e+06"),
-    ("FogImu", ("profile", "nope"), "profile = 'nope' is not one of ideal, imu500, imu500-white, kvh1750"),
+    ("FogImu", ("noise_profile", "nope"), "noise_profile = 'nope' is not one of ideal, imu500, imu500-white, kvh1750"),
     ("Gyrocompass", ("method", "mean"), "method = 'mean' is not one of raw, okf, swakf, best"),
     ("Swakf", ("method", "kalman"), "method = 'kalman' is not one of okf, swakf"),
 ])
@@ -177,7 +177,7 @@ def test_fmu_state_restore_repeats_outputs_bit_for_bit(fmu_dir, tmp_path, serial
     imu.instantiate()
     imu.setupExperiment(startTime=0.0)
     imu.enterInitializationMode()
-    imu.setString([vr["profile"]], ["imu500"])
+    imu.setString([vr["noise_profile"]], ["imu500"])
     imu.exitInitializationMode()
     _run_steps(imu, vr, 0.0, 5, 0.5)
     state = imu.getFMUstate()
@@ -280,7 +280,7 @@ def test_fmus_run_in_a_fresh_venv_without_fogcompass(python_fmu_dir, tmp_path):
     script = textwrap.dedent(f"""
         import fmpy
         r = fmpy.simulate_fmu({str(fmu_dir / 'FogImu.fmu')!r}, stop_time=3, output_interval=1,
-                              start_values={{'heading_deg': 30.0, 'profile': 'ideal'}})
+                              start_values={{'heading_deg': 30.0, 'noise_profile': 'ideal'}})
         print('gyro_x', r['gyro_x_deg_h'][-1])
     """)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}

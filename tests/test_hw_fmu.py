@@ -34,7 +34,7 @@ OPEN = (PortStatus.CONNECTED, PortStatus.SILENT)
 LAT = 21.0278
 #: query of a live test source: the step gives up after 30 s without a frame (the port's own 0.5 s is tested on a
 #: silent port below)
-LIVE = "profile=kvh1750-a&timeout=30"
+LIVE = "frame_profile=kvh1750-a&timeout=30"
 SIGNALS = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
 
 
@@ -58,12 +58,12 @@ def test_fogimu_bundles_the_hardware_adapter_and_validates(fmu_dir):
 # --- source strings ---------------------------------------------------------------------------
 @pytest.mark.parametrize("text,expected", [
     ("simulated", SourceSpec("simulated")),
-    ("serial:/dev/ttyUSB0?profile=kvh1750-a&baud=921600", SourceSpec("serial", "/dev/ttyUSB0", "kvh1750-a", 921600)),
+    ("serial:/dev/ttyUSB0?frame_profile=kvh1750-a&baud=921600", SourceSpec("serial", "/dev/ttyUSB0", "kvh1750-a", 921600)),
     ("serial:/dev/pts/3", SourceSpec("serial", "/dev/pts/3")),
-    ("serial:socket://10.0.0.2:4001?profile=stim300-93&rate=500&timeout=0.2&queue=50",
+    ("serial:socket://10.0.0.2:4001?frame_profile=stim300-93&rate=500&timeout=0.2&queue=50",
      SourceSpec("serial", "socket://10.0.0.2:4001", "stim300-93", None, 500.0, 0.2, 50)),
-    ("serial:loop://?logging=debug&profile=ascii-csv", SourceSpec("serial", "loop://?logging=debug", "ascii-csv")),
-    ("replay:runs/a%20b.fcrec?profile=my%20imu.toml", SourceSpec("replay", "runs/a%20b.fcrec", "my imu.toml")),
+    ("serial:loop://?logging=debug&frame_profile=ascii-csv", SourceSpec("serial", "loop://?logging=debug", "ascii-csv")),
+    ("replay:runs/a%20b.fcrec?frame_profile=my%20imu.toml", SourceSpec("replay", "runs/a%20b.fcrec", "my imu.toml")),
     ("replay:/tmp/x.fcrec", SourceSpec("replay", "/tmp/x.fcrec")),
 ])
 def test_source_strings_parse(text, expected):
@@ -74,15 +74,15 @@ def test_source_strings_parse(text, expected):
     ("serial", "unknown source kind 'serial'"),
     ("usb:/dev/ttyUSB0", "unknown source kind 'usb'"),
     ("serial:", "no port after 'serial:'"),
-    ("replay:?profile=kvh1750-a", "no recording path after 'replay:'"),
-    ("serial:/dev/ttyUSB0?bud=9600", "unknown key 'bud' (expected profile, baud, rate, timeout, queue)"),
-    ("replay:x.fcrec?baud=9600", "unknown key 'baud' (expected profile, rate, timeout)"),
+    ("replay:?frame_profile=kvh1750-a", "no recording path after 'replay:'"),
+    ("serial:/dev/ttyUSB0?bud=9600", "unknown key 'bud' (expected frame_profile, baud, rate, timeout, queue)"),
+    ("replay:x.fcrec?baud=9600", "unknown key 'baud' (expected frame_profile, rate, timeout)"),
     ("serial:/dev/ttyUSB0?baud=fast", "baud = 'fast' must be a positive integer"),
     ("serial:/dev/ttyUSB0?rate=0", "rate = '0' must be a number > 0 [Hz]"),
     ("serial:/dev/ttyUSB0?timeout=-1", "timeout = '-1' must be a number > 0 [s]"),
     ("serial:/dev/ttyUSB0?baud=1&baud=2", "key 'baud' given twice"),
-    ("serial:/dev/ttyUSB0?profile=", "profile is empty"),
-    ("serial:/dev/ttyUSB0?profile", "is not key=value pairs"),
+    ("serial:/dev/ttyUSB0?frame_profile=", "frame_profile is empty"),
+    ("serial:/dev/ttyUSB0?frame_profile", "is not key=value pairs"),
 ])
 def test_bad_source_strings_name_the_source(text, pattern):
     with pytest.raises(ValueError) as err:
@@ -229,7 +229,7 @@ def _system(fmu_dir, source, stop, compass_profile="none", step=1.0):
     spec = SystemSpec(fmus={"imu": fmu_dir / "FogImu.fmu", "compass": fmu_dir / "Gyrocompass.fmu"},
                       step=step, stop=stop)
     spec.parameters = [("imu", "source", source), ("compass", "latitude_deg", LAT),
-                       ("compass", "profile", compass_profile)]
+                       ("compass", "noise_profile", compass_profile)]
     spec.connections = [("imu", n, "compass", n) for n in SIGNALS]
     spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("compass", "pitch_deg"),
                     ("compass", "roll_deg"), ("imu", "sensor_ok"), ("imu", "frames_dropped"),
@@ -374,7 +374,7 @@ def test_replay_source_runs_the_recording_as_fast_as_possible(fmu_dir, tmp_path,
 @pytest.mark.parametrize("source,pattern", [
     ("serial:/dev/ttyUSB0?bud=9600", "source = 'serial:/dev/ttyUSB0?bud=9600': unknown key 'bud'"),
     ("replay:/nonexistent/x.fcrec", "/nonexistent/x.fcrec: cannot open"),
-    ("serial:/dev/ttyUSB0?profile=nope", "neither a built-in profile"),
+    ("serial:/dev/ttyUSB0?frame_profile=nope", "neither a built-in profile"),
     ("usb:/dev/ttyUSB0", "is not 'simulated', 'serial:<url>?...' or 'replay:<path>?...'"),
 ])
 def test_bad_sources_fail_initialisation_with_a_message(fmu_dir, source, pattern):

@@ -21,7 +21,7 @@ except ImportError as exc:  # the only reason to skip: the engine is not availab
     LIBCOSIM_SKIP_REASON = f"libcosimpy cannot be imported on this platform ({exc}); pip install 'fogcompass[cosim]'"
 
 IMU_OUT = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")
-STATIC = dict(heading_deg=30.0, profile="imu500", seed=3, step=1.0, stop=300.0)
+STATIC = dict(heading_deg=30.0, noise_profile="imu500", seed=3, step=1.0, stop=300.0)
 RECORDS = ([("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("compass", "pitch_deg"),
             ("compass", "roll_deg"), ("compass", "aligned"), ("imu", "samples_in_step")]
            + [("imu", n) for n in IMU_OUT])
@@ -78,7 +78,7 @@ def test_every_connection_adds_exactly_one_step(fmu_dir):
     connection's one step is the exact replay in the test above: 2 h from platform to heading.)
     """
     rec = [("platform", "roll_deg"), ("platform", "heading_deg")] + [("imu", n) for n in IMU_OUT]
-    spec = chain_spec(fmu_dir, profile="ideal", seed=3, step=0.5, stop=60.0, platform={"mode": "sway"}, records=rec)
+    spec = chain_spec(fmu_dir, noise_profile="ideal", seed=3, step=0.5, stop=60.0, platform={"mode": "sway"}, records=rec)
     ours = run_system(spec)
     lc = _libcosim()(spec, isolate=False)
     np.testing.assert_array_equal(lc["platform.roll_deg"], ours["platform.roll_deg"])  # the source itself: no delay

@@ -91,7 +91,7 @@ def _matrix_spec(fmu_dir, mode, step, profile, stop=20.0):
     platform = {"mode": mode}
     if mode == "turntable":
         platform.update(dwell_s=6.0, step_deg=40.0, slew_rate_deg_s=20.0, positions=4)
-    spec = chain_spec(fmu_dir, heading_deg=57.0, pitch_deg=1.0, roll_deg=-0.5, profile=profile, seed=21,
+    spec = chain_spec(fmu_dir, heading_deg=57.0, pitch_deg=1.0, roll_deg=-0.5, noise_profile=profile, seed=21,
                       step=step, stop=stop, platform=platform, imu={"height_m": 120.0},
                       compass={"settling_s": 5.0, "swakf_window_s": 1.0, "update_interval_s": 0.5})
     base = [p for p in spec.parameters if p[0] == "compass"]
@@ -238,7 +238,7 @@ def _imu_samples(fmu_dir, tmp, n, fs, **params):
 @pytest.mark.parametrize("fs", [100.0, 1000.0])
 def test_native_fogimu_gives_the_models_samples_for_the_same_seed(nat, py, tmp_path, profile, fs):
     n = 3000
-    params = dict(profile=profile, seed=11, latitude_deg=LAT, height_m=250.0)
+    params = dict(noise_profile=profile, seed=11, latitude_deg=LAT, height_m=250.0)
     native_out = _imu_samples(nat, tmp_path, n, fs, **params)
     truth = ideal_imu(math.radians(LAT), math.radians(-0.3), math.radians(0.5), math.radians(30.0), height=250.0)
     rec = ImuModel(get_profile(profile), fs, 11).generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
@@ -255,7 +255,7 @@ def test_native_fogimu_gives_the_models_samples_for_the_same_seed(nat, py, tmp_p
     dict(turn_on_bias_sigma_deg_h=0.5), dict(override_theta=True, ma1_theta=-0.4)])
 def test_native_fogimu_overrides_equal_the_model(nat, tmp_path, overrides):
     n, fs = 2000, 100.0
-    native_out = _imu_samples(nat, tmp_path, n, fs, profile="imu500", seed=5, **overrides)
+    native_out = _imu_samples(nat, tmp_path, n, fs, noise_profile="imu500", seed=5, **overrides)
     kw = {k: v for k, v in overrides.items() if k != "override_theta"}
     prof = get_profile("imu500").with_gyro(**kw)
     truth = ideal_imu(math.radians(LAT), math.radians(-0.3), math.radians(0.5), math.radians(30.0))
@@ -268,10 +268,10 @@ def test_any_step_sequence_gives_the_samples_of_one_sample_steps(nat, tmp_path):
     """Steps 0.013, 1.7, 0.25, 0.004, 0.5 s ... : each step's mean x count is the sum of the samples the
     0.01 s run produced in that interval (the sensor clock runs from power-on, whatever the master does)."""
     fs, total_s = 100.0, 12.0
-    ref = _imu_samples(nat, tmp_path, int(total_s * fs), fs, profile="imu500", seed=3)
+    ref = _imu_samples(nat, tmp_path, int(total_s * fs), fs, noise_profile="imu500", seed=3)
     cum = np.vstack([np.zeros(6), np.cumsum(ref, axis=0)])
     s = Slave(nat, "FogImu", tmp_path).start(sample_rate_hz=fs, heading_deg=30.0, pitch_deg=0.5, roll_deg=-0.3,
-                                             profile="imu500", seed=3)
+                                             noise_profile="imu500", seed=3)
     rng = np.random.default_rng(8)
     steps = [0.013, 1.7, 0.25, 0.004, 0.5] + list(rng.uniform(0.0005, 0.9, 40))
     t, done = 0.0, 0
@@ -309,7 +309,7 @@ def _native_gyro_x(nat, tmp, seconds, **params):
 def test_native_fogimu_arw_read_off_matches_the_profile(nat, tmp_path, profile):
     """4 h of the profile as it is: the Allan ARW read-off within 5 % (the flicker floor lifts the white
     line by ~3 %; measured +3.2..4.2 % over three seeds)."""
-    terms = read_noise_terms(overlapping_adev(_native_gyro_x(nat, tmp_path, 4 * 3600, profile=profile, seed=2), 1.0,
+    terms = read_noise_terms(overlapping_adev(_native_gyro_x(nat, tmp_path, 4 * 3600, noise_profile=profile, seed=2), 1.0,
                                               taus="octave"))
     assert terms.arw.value / units.DEG_PER_SQRT_H == pytest.approx(get_profile(profile).gyro[0].arw_deg_sqrt_h,
                                                                    rel=0.05)
@@ -319,11 +319,11 @@ def test_native_fogimu_bias_instability_and_rrw_read_offs_match_the_profiles(nat
     """Each term alone (the others overridden to 0), 2e5 s: kvh1750's flicker floor gives B within 10 % (the
     minimum of a noisy flat curve reads a few per cent low; measured -4..-5 % over five seeds) over a flat
     region inside its 10..1e4 s range; imu500's rate random walk gives K within 15 % (measured -1..+2 %)."""
-    b = read_noise_terms(overlapping_adev(_native_gyro_x(nat, tmp_path, 2e5, profile="kvh1750", seed=3,
+    b = read_noise_terms(overlapping_adev(_native_gyro_x(nat, tmp_path, 2e5, noise_profile="kvh1750", seed=3,
                                                          arw_deg_sqrt_h=0.0), 1.0, taus="octave"))
     assert b.bias_instability.value / units.DEG_PER_H == pytest.approx(0.05, rel=0.10)
     assert b.bias_instability.tau_min_s >= 5.0 and b.bias_instability.tau_max_s <= 2e4
-    k = read_noise_terms(overlapping_adev(_native_gyro_x(nat, tmp_path, 2e5, profile="imu500", seed=3,
+    k = read_noise_terms(overlapping_adev(_native_gyro_x(nat, tmp_path, 2e5, noise_profile="imu500", seed=3,
                                                          arw_deg_sqrt_h=0.0, bias_instability_deg_h=0.0), 1.0,
                                           taus="octave"))
     assert k.rrw.value / units.DEG_PER_H_PER_SQRT_H == pytest.approx(get_profile("imu500").gyro[0].rrw_deg_h_sqrt_h,
@@ -338,12 +338,12 @@ def test_native_fogimu_bias_instability_and_rrw_read_offs_match_the_profiles(nat
     ("FogImu", {"sample_rate_hz": 0.0}, "sample_rate_hz = 0 is outside 1e-06..1e+06"),
     ("FogImu", {"sample_rate_hz": 1e9}, "sample_rate_hz = 1e+09 is outside 1e-06..1e+06"),
     ("FogImu", {"height_m": 1e9}, "height_m = 1e+09 is outside -10000..100000"),
-    ("FogImu", {"profile": "nope"}, "profile = 'nope' is not one of ideal, imu500, imu500-white, kvh1750"),
+    ("FogImu", {"noise_profile": "nope"}, "noise_profile = 'nope' is not one of ideal, imu500, imu500-white, kvh1750"),
     ("FogImu", {"arw_deg_sqrt_h": -0.5}, "arw_deg_sqrt_h = -0.5 must be >= 0 (or -1 for the profile value)"),
     ("FogImu", {"source": "serial:/dev/ttyUSB0"}, "the native FogImu has the simulated source only"),
     ("FogImu", {"roll_deg": float("nan")}, "input roll_deg = nan at initialisation is not finite"),
     ("Gyrocompass", {"method": "mean"}, "method = 'mean' is not one of raw, okf, swakf, best"),
-    ("Gyrocompass", {"profile": "none", "method": "okf"}, "method = 'okf' needs a noise prior"),
+    ("Gyrocompass", {"noise_profile": "none", "method": "okf"}, "method = 'okf' needs a noise prior"),
     ("Gyrocompass", {"swakf_window_s": 1e4, "method": "swakf", "sample_rate_hz": 1000.0},
      "swakf_window_s = 10000 s at sample_rate_hz = 1000 Hz is a window of 10000000 samples"),
     ("Swakf", {"method": "kalman"}, "method = 'kalman' is not one of okf, swakf"),
@@ -398,7 +398,7 @@ def test_nan_input_and_call_order_misuse_are_errors_never_crashes(nat, tmp_path)
 
 
 @pytest.mark.parametrize("name,values,inputs", [
-    ("FogImu", {"profile": "imu500", "seed": 3}, {"heading_deg": 40.0}),
+    ("FogImu", {"noise_profile": "imu500", "seed": 3}, {"heading_deg": 40.0}),
     ("Gyrocompass", {"method": "best"}, None),
     ("Gyrocompass", {"method": "swakf", "settling_s": 2.0, "swakf_window_s": 0.5}, None),
     ("Swakf", {"method": "swakf", "start_s": 2.0, "window_s": 0.5}, None),

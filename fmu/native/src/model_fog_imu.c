@@ -38,12 +38,12 @@ static int configure(fc_inst *in, imu_model *m)
 {
     static const int overrides[4] = {VR_arw_deg_sqrt_h, VR_bias_instability_deg_h, VR_rrw_deg_h_sqrt_h,
                                      VR_turn_on_bias_sigma_deg_h};
-    const fc_profile *prof = find_profile(in->s[VR_profile]);
+    const fc_profile *prof = find_profile(in->s[VR_noise_profile]);
     fc_imu_terms t;
     double lat;
     int i, ax;
     if (!prof) {
-        fc_log(in, fmi2Error, "profile = '%s' is not a noise profile", in->s[VR_profile]);
+        fc_log(in, fmi2Error, "noise_profile = '%s' is not a noise profile", in->s[VR_noise_profile]);
         return -1;
     }
     for (i = 0; i < 4; ++i) {

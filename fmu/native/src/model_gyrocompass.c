@@ -40,7 +40,7 @@ static int configure(fc_inst *in, gc_model *m)
 {
     double lat = in->r[VR_latitude_deg] * FC_DEG_TO_RAD, lat_deg = lat * FC_RAD_TO_DEG;
     double fs = in->r[VR_sample_rate_hz], req = in->r[VR_required_accuracy_deg];
-    const char *prof = in->s[VR_profile];
+    const char *prof = in->s[VR_noise_profile];
     int method = method_of(in->s[VR_method]);
     fc_prior prior;
     char why[256];
@@ -59,7 +59,7 @@ static int configure(fc_inst *in, gc_model *m)
             if (strcmp(fc_profiles[i].name, prof) == 0)
                 fc_prior_from_terms(&prior, &fc_profiles[i].gyro[0], fs);
     } else if (method == FC_GC_OKF || method == FC_GC_SWAKF) {
-        fc_log(in, fmi2Error, "method = '%s' needs a noise prior to set up its filter: profile = 'none'",
+        fc_log(in, fmi2Error, "method = '%s' needs a noise prior to set up its filter: noise_profile = 'none'",
                in->s[VR_method]);
         return -1;
     }
