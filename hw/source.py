@@ -91,7 +91,6 @@ from typing import Callable, ClassVar, NamedTuple
 
 import numpy as np
 
-from fogcompass.hw.reader import PortStatus, SerialReader, as_profile
 from fogcompass.model import units
 from fogcompass.model.angles import wrap_deg
 from fogcompass.model.earth import ideal_imu_sequential
@@ -122,6 +121,14 @@ __all__ = [
     "ReplaySource",
     "DEFAULT_SERIAL_PROFILE",
 ]
+
+def _reader():
+    # the serial reader needs pyserial: it is imported by the frame streams only, so a simulated FogImu FMU runs
+    # in a Python without pyserial
+    from fogcompass.hw import reader
+
+    return reader
+
 
 #: frame profile of a serial source without ``frame_profile=`` (the KVH 1750 Format A, see frame-formats.md)
 DEFAULT_SERIAL_PROFILE = "kvh1750-a"
@@ -691,6 +698,15 @@ def noise_model(params) -> ImuModel:
     return ImuModel(profile, float(params.sample_rate_hz), int(params.seed))
 
 
+def _platform_inputs(inputs, what: str) -> np.ndarray:
+    """``inputs`` as a float array of the platform signals (ValueError naming ``what`` otherwise)."""
+    arr = np.asarray([] if inputs is None else inputs, dtype=float)
+    if arr.shape != (len(PLATFORM_NAMES),):
+        raise ValueError(f"{what}: inputs = {inputs!r} is not the {len(PLATFORM_NAMES)} platform inputs "
+                         f"({', '.join(PLATFORM_NAMES)})")
+    return arr
+
+
 def _fmu_helpers():
     # the FMU build's summation order and state-field checks (fogcompass.fmu.slavebase imports pythonfmu,
     # so it is loaded only when a simulated source runs, i.e. inside the FogImu FMU)
@@ -743,7 +759,7 @@ class SimulatedSource(Source):
             For a bad noise override, or an initial input that is not finite (naming it).
         """
         model = noise_model(self.params)
-        prev = np.asarray(inputs, dtype=float)
+        prev = _platform_inputs(inputs, "SimulatedSource.open")
         if not np.all(np.isfinite(prev)):
             i = int(np.flatnonzero(~np.isfinite(prev))[0])
             raise ValueError(f"input {PLATFORM_NAMES[i]} = {prev[i]:g} at initialisation is not finite")
@@ -761,7 +777,7 @@ class SimulatedSource(Source):
         """
         if self.model is None:
             raise RuntimeError("SimulatedSource.step before open()")
-        now = np.asarray(inputs, dtype=float)
+        now = _platform_inputs(inputs, "SimulatedSource.step")
         if not np.all(np.isfinite(now)):
             self._last_ok = False
             i = int(np.flatnonzero(~np.isfinite(now))[0])
@@ -1029,7 +1045,7 @@ class LiveSource(Source):
         self._due = due
         port = self.port_status
         self.last_status = port
-        port_ok = port is None or port is PortStatus.CONNECTED
+        port_ok = port is None or port is _reader().PortStatus.CONNECTED
         self._taken += len(taken)
         if expected == 0 and not taken:
             ok = self._last_ok  # no frame due: like the simulated source, the step holds
@@ -1048,7 +1064,7 @@ class LiveSource(Source):
         """Log a change of the port's state and a step with missing or invalid frames."""
         port = self.last_status
         if port is not self._port_logged and port is not None:
-            if port is not PortStatus.CONNECTED:
+            if port is not _reader().PortStatus.CONNECTED:
                 why = self._last_error()
                 self._log(f"t = {t:g} s: port {port.value}{': ' + why if why else ''}", True)
             elif self._port_logged is not None:
@@ -1074,12 +1090,12 @@ class SerialSource(LiveSource):
     def _open_stream(self, text: str) -> None:
         spec = self.spec
         try:
-            self.profile = as_profile(spec.frame_profile or DEFAULT_SERIAL_PROFILE)
+            self.profile = _reader().as_profile(spec.frame_profile or DEFAULT_SERIAL_PROFILE)
         except ValueError as exc:
             raise ValueError(f"source = {text!r}: {exc}") from None
         self._setup_timing(text)
-        self.reader = SerialReader(spec.target, self.profile, baud=spec.baud, timeout=self.timeout_s,
-                                   queue_frames=spec.queue_frames or 100_000, reconnect=True)
+        self.reader = _reader().SerialReader(spec.target, self.profile, baud=spec.baud, timeout=self.timeout_s,
+                                            queue_frames=spec.queue_frames or 100_000, reconnect=True)
         self.reader.start()
 
     def _close_stream(self) -> None:
