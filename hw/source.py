@@ -537,6 +537,8 @@ class Source(abc.ABC):
     usage: ClassVar[str]
     #: the query keys of the source string
     keys: ClassVar[tuple[str, ...]] = ()
+    #: True: the scheme is the whole source string (no ``:target?query``)
+    bare: ClassVar[bool] = False
     #: the ``source`` tag of its FMU state
     state_tag: ClassVar[str]
 
@@ -611,7 +613,7 @@ def source_class(text: str) -> type[Source]:
     """
     if isinstance(text, str):
         for kind, cls in SOURCES.items():
-            if (text == kind.value) if not cls.keys else text.startswith(kind.value + ":"):
+            if (text == kind.value) if cls.bare else text.startswith(kind.value + ":"):
                 return cls
     raise ValueError(f"source = {text!r} is not {_known()} (known schemes: {', '.join(k.value for k in SOURCES)})")
 
@@ -734,7 +736,7 @@ class SimulatedSource(Source):
 
     scheme = SourceKind.SIMULATED
     usage = "simulated"
-    keys = ()
+    bare = True
     state_tag = "simulated"
 
     def __init__(self, spec, *, start_time: float = 0.0, params=None, log: LogFunction | None = None):
@@ -833,7 +835,8 @@ class SimulatedSource(Source):
             parameters (another seed, a sample count that is not the model's).
         """
         if params.source != SourceKind.SIMULATED.value:
-            raise ValueError(f"the FMU state's source {internal.get('source')!r} does not fit source = {params.source!r}")
+            raise ValueError(f"the FMU state's source {internal.get('source')!r} does not fit "
+                             f"source = {params.source!r}")
         helpers = _fmu_helpers()
         model = noise_model(params)
         ms = internal.get("model")

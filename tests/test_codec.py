@@ -2,15 +2,17 @@
 
 Seeded round trips: random SI values (seed 13) encoded with ``encode_frame`` and decoded with the codec's
 generated binary decoder or its ASCII line parser come back within half a count of every integer field (the
-quantisation of ``round(value / si_factor)``), to float32 precision for ``f32`` fields, exactly for ``f64`` and to 2 ulps for
-ASCII (``repr`` round-trips a float; dividing by the SI factor and multiplying back rounds twice).  The stream decoder (``hw.decoder``) gives the same frames as the codec.
+quantisation of ``round(value / si_factor)``), to float32 precision for ``f32`` fields, exactly for ``f64`` and
+to 2 ulps for ASCII (``repr`` round-trips a float; dividing by the SI factor and multiplying back rounds twice).
+The stream decoder (``hw.decoder``) gives the same frames as the codec.
 """
 
 import numpy as np
 import pytest
 
 from fogcompass.hw import codec, decoder, profiles
-from fogcompass.hw.codec import AsciiLineCodec, Frame, checksum, compile_binary, encode_frame, stored_checksum, verify_frame
+from fogcompass.hw.codec import (AsciiLineCodec, Frame, checksum, compile_binary, encode_frame, stored_checksum,
+                                 verify_frame)
 from fogcompass.hw.decoder import decode_all
 from fogcompass.hw.profiles import UNITS, FieldType, FrameKind, builtin_profiles, load_profile
 from fogcompass.model import units

@@ -50,8 +50,8 @@ def test_fogimu_bundles_the_hardware_adapter_and_validates(fmu_dir):
     fmu = fmu_dir / "FogImu.fmu"
     assert validate_fmu(str(fmu)) == []
     names = set(zipfile.ZipFile(fmu).namelist())
-    for f in ("reader.py", "recorder.py", "emulator.py", "source.py", "decoder.py", "profiles.py", "checksums.py",
-              "__init__.py", "profiles/kvh1750-a.toml", "profiles/stim300-93.toml", "profiles/ascii-csv.toml"):
+    for f in ("reader.py", "recorder.py", "emulator.py", "source.py", "decoder.py", "codec.py", "profiles.py",
+              "checksums.py", "__init__.py", "profiles/kvh1750-a.toml", "profiles/stim300-93.toml", "profiles/ascii-csv.toml"):
         assert f"resources/fogcompass/hw/{f}" in names
 
 

@@ -16,8 +16,9 @@ import pytest
 from fogcompass.hw.codec import encode_frame
 from fogcompass.hw.profiles import load_profile
 from fogcompass.hw.recorder import Recorder
-from fogcompass.hw.source import (SOURCES, LiveSource, ReplaySource, SerialSource, SimulatedSource, Source, SourceInputError,
-                                  SourceKind, StepResult, parse_source, restore_source, source_class, source_for_url)
+from fogcompass.hw.source import (SOURCES, LiveSource, ReplaySource, SerialSource, SimulatedSource, Source,
+                                  SourceInputError, SourceKind, StepResult, parse_source, restore_source, source_class,
+                                  source_for_url)
 from fogcompass.model import earth, units
 from fogcompass.model.noise import ImuModel, get_profile
 from fogcompass.model.site import LATITUDE_DEG
