@@ -155,7 +155,7 @@ def fmu_filter_check(fmu_dir, seconds: float, seed: int = 7) -> dict:
     spec = SystemSpec(fmus={"imu": d / "FogImu.fmu", "okf": d / "Swakf.fmu", "swakf": d / "Swakf.fmu"},
                       step=step, stop=float(seconds))
     g = get_profile(site.NOISE_PROFILE).gyro[0]
-    spec.parameters = [("imu", "profile", site.NOISE_PROFILE), ("imu", "seed", seed),
+    spec.parameters = [("imu", "noise_profile", site.NOISE_PROFILE), ("imu", "seed", seed),
                        ("imu", "sample_rate_hz", site.SAMPLE_RATE_HZ),
                        ("imu", "latitude_deg", site.LATITUDE_DEG)]
     for alias in estimators.names(filtered=True):

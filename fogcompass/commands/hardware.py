@@ -86,7 +86,7 @@ def add_parser(subparsers) -> None:
                               description="Stream frames of a static IMU (the noise model at the given attitude) in "
                                           "real time, with optional fault injection. With --pty the slave path of a "
                                           "new pseudo-terminal is printed on the first line of stdout; point a "
-                                          "reader at it (e.g. FogImu source = serial:<path>?profile=P). Streams "
+                                          "reader at it (e.g. FogImu source = serial:<path>?frame_profile=P). Streams "
                                           "until --duration or Ctrl-C/SIGTERM, then prints a summary on stderr.")
     _add_frame_profile(p, True, "frame profile: a built-in name or a .toml file")
     where = p.add_mutually_exclusive_group(required=True)
