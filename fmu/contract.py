@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
-from fogcompass.model import estimators, signals, units
+from fogcompass.model import estimators, signals, site, units
 from fogcompass.model.noise import profile_names
 
 __all__ = ["Var", "UNITS", "CONTRACTS", "PLATFORM", "FOG_IMU", "SWAKF", "GYROCOMPASS", "check_parameters",
@@ -94,12 +94,12 @@ PLATFORM = (
 )
 
 FOG_IMU = (
-    Var("noise_profile", "string", "parameter", "imu500", "noise profile: " + ", ".join(_NOISE_PROFILES),
+    Var("noise_profile", "string", "parameter", site.NOISE_PROFILE, "noise profile: " + ", ".join(_NOISE_PROFILES),
         choices=_NOISE_PROFILES),
     Var("seed", "integer", "parameter", 0, "random seed", None, 0, 2147483647),
-    Var("sample_rate_hz", "real", "parameter", 100.0,
+    Var("sample_rate_hz", "real", "parameter", site.SAMPLE_RATE_HZ,
         "sensor sample rate (live sources: the frame profile's data rate instead)", "Hz", 1e-6, 1e6),
-    Var("latitude_deg", "real", "parameter", 21.0278, "site latitude", "deg", -90.0, 90.0),
+    Var("latitude_deg", "real", "parameter", site.LATITUDE_DEG, "site latitude", "deg", -90.0, 90.0),
     Var("height_m", "real", "parameter", 0.0, "ellipsoidal height", "m", -1e4, 1e5),
     Var("source", "string", "parameter", "simulated",
         "simulated | serial:<url>?frame_profile=<p>&baud=<b> | replay:<path>?frame_profile=<p> (see fogcompass.hw.source)"),
@@ -121,7 +121,7 @@ FOG_IMU = (
     Var("time_since_power_on_s", "real", "output", 0.0, "end of the last sample interval", "s"),
 )
 
-_SAMPLE_RATE = Var("sample_rate_hz", "real", "parameter", 100.0,
+_SAMPLE_RATE = Var("sample_rate_hz", "real", "parameter", site.SAMPLE_RATE_HZ,
                    "the IMU's sample rate: the sample clock of the estimators (FogImu.sample_rate_hz)", "Hz",
                    1e-6, 1e6)
 _SAMPLES_IN = Var(signals.SAMPLES_IN_STEP.name, "integer", "input", 1,
@@ -133,8 +133,8 @@ SWAKF = (
     Var("arw_deg_sqrt_h", "real", "parameter", 0.8523 / 60.0, "ARW of the input (sets Q and R)", "deg/sqrt(h)",
         1e-12, 1e3),
     Var("ma1_theta", "real", "parameter", 0.0576, "MA(1) theta of the input (AR(5) by eq. 2)", None, -0.999, 0.999),
-    Var("start_s", "real", "parameter", 120.0, "N_start: time after which the Sage window is used", "s", 0.0, 1e7),
-    Var("window_s", "real", "parameter", 10.0, "N_window: Sage window length", "s", 1e-6, 1e5),
+    Var("start_s", "real", "parameter", site.SETTLING_S, "N_start: time after which the Sage window is used", "s", 0.0, 1e7),
+    Var("window_s", "real", "parameter", site.SWAKF_WINDOW_S, "N_window: Sage window length", "s", 1e-6, 1e5),
     Var("q_scaling", "string", "parameter", "allan_1s", "reading of Q: allan_1s | per_sample",
         choices=("allan_1s", "per_sample")),
     Var("residual", "string", "parameter", "posterior", "eq. 8 residual: posterior | prior",
@@ -153,16 +153,16 @@ SWAKF = (
 )
 
 GYROCOMPASS = (
-    Var("latitude_deg", "real", "parameter", 21.0278, "site latitude (|lat| <= 80 deg)", "deg", -90.0, 90.0),
+    Var("latitude_deg", "real", "parameter", site.LATITUDE_DEG, "site latitude (|lat| <= 80 deg)", "deg", -90.0, 90.0),
     Var("method", "string", "parameter", "best", "Earth-rate estimator: " + " | ".join(estimators.names(fmu=True)),
         choices=estimators.names(fmu=True)),
     Var("formula", "string", "parameter", "atan2", "heading formula: atan2 | acos (paper eq. 9)",
         choices=("atan2", "acos")),
     Var("required_accuracy_deg", "real", "parameter", 0.0, "heading requirement; 0: 0.3 deg * sec(latitude)", "deg",
         0.0, 180.0),
-    Var("settling_s", "real", "parameter", 120.0, "filter settling time (okf/swakf)", "s", 1e-6, 1e7),
-    Var("swakf_window_s", "real", "parameter", 10.0, "SWAKF Sage window", "s", 1e-6, 1e5),
-    Var("noise_profile", "string", "parameter", "imu500", "noise prior: a profile name or none",
+    Var("settling_s", "real", "parameter", site.SETTLING_S, "filter settling time (okf/swakf)", "s", 1e-6, 1e7),
+    Var("swakf_window_s", "real", "parameter", site.SWAKF_WINDOW_S, "SWAKF Sage window", "s", 1e-6, 1e5),
+    Var("noise_profile", "string", "parameter", site.NOISE_PROFILE, "noise prior: a profile name or none",
         choices=_NOISE_PROFILES + ("none",)),
     Var("update_interval_s", "real", "parameter", 1.0, "heading/sigma recomputation interval", "s", 0.0, 1e7),
     _SAMPLE_RATE,

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from fogcompass.model import estimators, noise
+from fogcompass.model import estimators, noise, site
 from fogcompass.model.earth import ideal_imu
 from fogcompass.model.estimators import EstimatorInfo, Method, RawMean, WeightTerms, weight_terms
 from fogcompass.model.gyrocompass import GyrocompassConfig, _WhiteLevel, alignment_curve, estimator_design
 
-LAT = math.radians(21.0278)
+LAT = site.latitude()
 FS = 20.0
 SETTLING_S = 30.0
 TIMES_S = (10.0, 45.0, 61.0, 90.0, 150.0)

@@ -12,6 +12,7 @@ import pytest
 
 from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system
+from fogcompass.model import estimators
 
 try:
     import libcosimpy  # noqa: F401
@@ -47,7 +48,7 @@ def _imu(res):
     return np.column_stack([res[f"imu.{n}"] for n in IMU_OUT])
 
 
-@pytest.mark.parametrize("method", ["raw", "okf", "swakf", "best"])
+@pytest.mark.parametrize("method", estimators.names(fmu=True))
 def test_static_chain_heading_equals_master_one_step_later(fmu_dir, method):
     """Static chain (heading 30 deg, imu500, seed 3, h = 1 s, method ...) in libcosim and in our master.
 

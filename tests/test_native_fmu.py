@@ -21,7 +21,7 @@ from fmpy.validation import validate_fmu
 from fogcompass.fmu.build import FMU_NAMES
 from fogcompass.fmu.contract import CONTRACTS
 from fogcompass.fmu.cosim import chain_spec, run_system
-from fogcompass.model import site, units
+from fogcompass.model import estimators, site, units
 from fogcompass.model.angles import wrap_deg
 from fogcompass.model.allan import overlapping_adev, read_noise_terms
 from fogcompass.model.alignment_stream import GyrocompassStream
@@ -35,7 +35,7 @@ from needs import assert_compliant, compliance_checker, require_tool
 
 HERE = Path(__file__).parent
 LAT = site.LATITUDE_DEG
-METHODS = ("raw", "okf", "swakf", "best")
+METHODS = estimators.names(fmu=True)
 FORMULAS = ("atan2", "acos")
 ANGLE_OUTPUTS = {"heading_deg", "pitch_deg", "roll_deg", "heading_sigma_deg"}
 
