@@ -33,7 +33,10 @@ Randomness
 
 Modules
 -------
-units        named unit-conversion constants
+units        named unit-conversion constants and the one unit table (UNITS)
+site         the paper's test setup: latitude, sample rate, settling, Sage window, requirement
+signals      the signal contract: IMU and platform signal names with their units
+angles       angle wrapping (the one wrap)
 rng          counter-based random numbers (Philox4x64-10, ziggurat normals) shared with the native FMUs
 earth        Earth rate, normal gravity, attitude matrices, ideal IMU readings
 noise        per-axis FOG noise model, 3-axis IMU model, named profiles
@@ -43,6 +46,7 @@ kalman       the paper's OKF and SWAKF (eqs. 4-8) and Sage-Husa, batch and strea
 kalman_weights  the filters as linear estimators: gains and sample weights
 covariance   covariance of the FOG noise model, quadratic forms w'Cw
 gls          the `best` estimator: GLS of a constant in the modelled noise
+estimators   the Earth-rate estimators (raw, okf, swakf, best) behind one interface, and their registry
 gyrocompass  levelling, eq. 9 and atan2 headings, estimators, sigma, 'aligned'
 alignment_stream  the gyrocompass updated sample by sample (or block by block) in bounded memory
 evaluation   truth-referenced Monte Carlo against the GLS bound
