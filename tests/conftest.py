@@ -1,27 +1,63 @@
-"""Shared fixtures: the FMUs are built once per test session and binary; no test leaves work running."""
+"""Shared fixtures and markers: the FMUs are built once per test run and binary; no test leaves work running.
 
+Markers (registered in pyproject.toml; the default run runs every test, ``-m`` selects):
+
+* ``fmu``: the test builds or runs FMUs -- given to every test that uses :func:`fmu_builds` (also through
+  ``nat`` / ``py``) by :func:`pytest_collection_modifyitems`, and set by hand where a module builds its own;
+* ``pty``: the test opens a pseudo-terminal (an emulator on a pty, a reader of one);
+* ``slow``: the test (or the module fixture it is the first user of) takes more than about 5 s here.
+
+A fixture decorated with :func:`needs.marks_users` passes its marks to every test that uses it.
+"""
+
+import fcntl
 import os
 import signal
 import threading
 import time
+import warnings
 
 import pytest
 
-from fogcompass.fmu.build import build_fmus
+from fogcompass.fmu.build import BINARIES, build_fmus
 
 #: the two builds of the one contract: the native C FMUs and the pythonfmu slaves behind the shim
 BUILDS = ("native", "shim")
 
 
+def _shared_root(tmp_path_factory):
+    """The temporary folder every process of this run shares.
+
+    Under pytest-xdist each worker has its own base folder (``.../pytest-N/popen-gwK``) below the run's
+    (``.../pytest-N``), which the workers share; without xdist the base folder is the run's own.
+    """
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
 @pytest.fixture(scope="session")
 def fmu_builds(tmp_path_factory):
-    """``fmu_builds(binary)``: a folder with all four FMUs of that binary (built on first use)."""
+    """``fmu_builds(binary)``: a folder with all four FMUs of that binary for this host, built on first use.
+
+    ``binary`` is one of :data:`fogcompass.fmu.build.BINARIES`.  The build happens once per test run: the
+    first process (xdist worker) that asks builds it under an exclusive ``fcntl.flock`` of a lock file in
+    the shared folder, and every other process waits for that lock and then finds the build complete.
+    The folder is shared: tests read the FMUs in it and write nothing there.
+    """
+    root = _shared_root(tmp_path_factory)
     built = {}
 
     def get(binary: str):
+        if binary not in BINARIES:
+            raise ValueError(f"binary must be one of {', '.join(BINARIES)}, got {binary!r}")
         if binary not in built:
-            d = tmp_path_factory.mktemp(f"fmus_{binary}")
-            build_fmus(d, binary=binary, platforms="host")
+            d = root / f"fmus_{binary}"
+            complete = root / f"fmus_{binary}.complete"
+            with open(root / f"fmus_{binary}.lock", "w") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file is closed
+                if not complete.exists():
+                    build_fmus(d, binary=binary, platforms="host")
+                    complete.write_text("", encoding="utf-8")
             built[binary] = d
         return built[binary]
 
@@ -38,6 +74,31 @@ def nat(fmu_builds):
 def py(fmu_builds):
     """The folder of the Python build's FMUs (pythonfmu slaves behind the shim)."""
     return fmu_builds("shim")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark each test with the marks of the fixtures it uses (``fmu`` for :func:`fmu_builds`, and the marks
+    that :func:`needs.marks_users` put on a fixture), then run the modules with a ``slow`` test first.
+
+    The order matters for pytest-xdist (``--dist loadfile`` hands out whole modules in collection order): the
+    long modules start at once instead of being left for the end of the run.  Within a module the order is
+    kept.
+    """
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        names = set()
+        if "fmu_builds" in info.names_closure:
+            names.add("fmu")
+        for name in info.names_closure:
+            for fixturedef in info.name2fixturedefs.get(name, ())[-1:]:
+                names.update(getattr(fixturedef.func, "test_marks", ()))
+        for name in sorted(names):
+            if item.get_closest_marker(name) is None:
+                item.add_marker(name)
+    slow_modules = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow_modules)  # stable: keeps the order otherwise
 
 
 # --- nothing left running ---------------------------------------------------------------------------------
@@ -112,17 +173,32 @@ def _alive_threads() -> set:
 
 
 @pytest.fixture(autouse=True)
-def nothing_left_running():
+def nothing_left_running(request):
     """Fail a test that leaves a thread (daemon or not), a child process or a pseudo-terminal behind.
 
-    Library-owned singletons (``LIBRARY_THREADS``, ``LIBRARY_CHILDREN``) are allowed.  Threads and processes
+    Library-owned singletons (``LIBRARY_THREADS``, ``LIBRARY_CHILDREN``) are allowed.  A test that opens a
+    pseudo-terminal in this process without the ``pty`` mark gets a warning.  Threads and processes
     that are ending get ``GRACE_S`` seconds; a child process still running after that is killed (by its pid)
     so that it cannot disturb the next test.
     """
     threads = _alive_threads()
     children = _running_children()
     ptys = _pty_fds()
-    yield
+    opened = []
+    real_openpty = os.openpty
+
+    def counting_openpty():
+        opened.append(True)
+        return real_openpty()
+
+    os.openpty = counting_openpty  # pty.openpty and the emulator call it through the module
+    try:
+        yield
+    finally:
+        os.openpty = real_openpty
+    if opened and request.node.get_closest_marker("pty") is None:
+        warnings.warn(pytest.PytestWarning(f"{request.node.nodeid} opens a pseudo-terminal but is not marked "
+                                           "pty (add @pytest.mark.pty)"))
     deadline = time.monotonic() + GRACE_S
     left_threads = []
     for t in _alive_threads() - threads:

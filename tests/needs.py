@@ -46,3 +46,17 @@ def assert_compliant(checker, fmu, tmp_path) -> None:
     bad = [ln for ln in text.splitlines() if "[WARNING]" in ln or "[ERROR]" in ln or "[FATAL]" in ln]
     assert bad == [], bad
     assert "0 Warning(s)" in text and "0 Error(s)" in text
+
+
+def marks_users(*marks):
+    """Decorate a fixture function (below ``@pytest.fixture``) so that every test using it gets ``marks``.
+
+    E.g. a module fixture that runs a scenario for a minute: ``@marks_users("slow", "fmu")``; the marks are
+    applied at collection by ``tests/conftest.py`` (``pytest_collection_modifyitems``), so ``-m "not slow"``
+    deselects every test that would set the fixture up.
+    """
+    def decorate(func):
+        func.test_marks = tuple(marks)
+        return func
+
+    return decorate

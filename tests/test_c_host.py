@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 
-from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.cosim import chain_spec, run_system
 from fogcompass.fmu.native.host import compile_host, host_script
 
@@ -20,10 +19,9 @@ HERE = Path(__file__).parent
 
 
 @pytest.fixture(scope="module", params=["native", "shim"])
-def built(request, tmp_path_factory):
-    d = tmp_path_factory.mktemp(f"chost_{request.param}")
-    build_fmus(d / "fmu", binary=request.param, platforms="host")
-    return d, compile_host(d)
+def built(request, fmu_builds, tmp_path_factory):
+    """(the session's FMU folder of that binary, the C host compiled into a folder of this module)."""
+    return fmu_builds(request.param), compile_host(tmp_path_factory.mktemp(f"chost_{request.param}"))
 
 
 def _spec(fmu_dir):
@@ -45,7 +43,7 @@ def _script(spec, root):
 
 def test_all_four_fmus_in_a_c_host_exit_0_and_match_fmpy(built, tmp_path):
     d, exe = built
-    spec = _spec(d / "fmu")
+    spec = _spec(d)
     script = tmp_path / "system.txt"
     script.write_text(_script(spec, tmp_path), encoding="utf-8")
     proc = subprocess.run([str(exe), str(script)], capture_output=True, text=True, env={}, timeout=300)  # env -i
@@ -62,7 +60,7 @@ def test_all_four_fmus_in_a_c_host_exit_0_and_match_fmpy(built, tmp_path):
 
 def test_c_host_sees_fmi2error_for_a_bad_latitude(built, tmp_path):
     d, exe = built
-    spec = chain_spec(d / "fmu", stop=5.0, compass={"latitude_deg": 85.0})
+    spec = chain_spec(d, stop=5.0, compass={"latitude_deg": 85.0})
     script = tmp_path / "bad.txt"
     script.write_text(_script(spec, tmp_path), encoding="utf-8")
     proc = subprocess.run([str(exe), str(script)], capture_output=True, text=True, env={}, timeout=300)

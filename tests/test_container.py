@@ -14,7 +14,6 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.container import build_chain_container
 from fogcompass.fmu.cosim import CosimError, chain_spec, run_system
 
@@ -25,10 +24,9 @@ RECORDS = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("compa
 
 
 @pytest.fixture(scope="module", params=["native", "pythonfmu"])
-def built(request, tmp_path_factory):
+def built(request, fmu_builds, tmp_path_factory):
     d = tmp_path_factory.mktemp(f"container_{request.param}")
-    fmus = d / "fmus"
-    build_fmus(fmus, names=("Platform", "FogImu", "Gyrocompass"), binary=request.param, platforms="host")
+    fmus = fmu_builds(request.param)
     container = build_chain_container(fmus, d / "out" / "FogcompassChain.fmu", **CHAIN)
     return fmus, container
 

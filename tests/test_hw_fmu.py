@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.cosim import CosimError, SystemSpec, run_system
 from fogcompass.hw.emulator import Emulator, FaultConfig
 from fogcompass.hw.profiles import encode_frame, load_profile
@@ -39,10 +38,8 @@ SIGNALS = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "acce
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("hw_fmus")
-    build_fmus(d, names=["FogImu", "Gyrocompass"], binary="shim")  # serial/replay: the Python build
-    return d
+def fmu_dir(fmu_builds):
+    return fmu_builds("shim")  # serial/replay: the Python build
 
 
 # --- the FMU build ----------------------------------------------------------------------------

@@ -10,7 +10,6 @@ ours one step later, exactly.
 import numpy as np
 import pytest
 
-from fogcompass.fmu.build import build_fmus
 from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system
 
 try:
@@ -28,13 +27,11 @@ RECORDS = ([("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("comp
 
 
 @pytest.fixture(scope="module", params=["native", "pythonfmu"])
-def fmu_dir(request, tmp_path_factory):
+def fmu_dir(request, fmu_builds):
     """The native FMUs and the pythonfmu slaves with pythonfmu's stock binary."""
     if LIBCOSIM_SKIP_REASON:
         pytest.skip(LIBCOSIM_SKIP_REASON)
-    d = tmp_path_factory.mktemp(f"fmus_{request.param}")
-    build_fmus(d, names=("Platform", "FogImu", "Gyrocompass"), binary=request.param, platforms="host")
-    return d
+    return fmu_builds(request.param)
 
 
 def _libcosim():
