@@ -76,13 +76,19 @@ def py(fmu_builds):
     return fmu_builds("shim")
 
 
+#: the modules that take longest (--durations on 2 cores, longest first): they are started first, so that
+#: the other modules fill the workers up around them instead of one long module ending the run alone
+LONGEST_MODULES = ("test_scenario_turntable_36.py", "test_scenario_rapid_startup.py", "test_native_fmu.py",
+                   "test_platforms.py", "test_hw_fmu.py", "test_libcosim.py", "test_faults_fmu.py")
+
+
 def pytest_collection_modifyitems(config, items):
     """Mark each test with the marks of the fixtures it uses (``fmu`` for :func:`fmu_builds`, and the marks
-    that :func:`needs.marks_users` put on a fixture), then run the modules with a ``slow`` test first.
+    that :func:`needs.marks_users` put on a fixture), then order the modules: :data:`LONGEST_MODULES`, the
+    other modules with a ``slow`` test, the rest.
 
-    The order matters for pytest-xdist (``--dist loadfile`` hands out whole modules in collection order): the
-    long modules start at once instead of being left for the end of the run.  Within a module the order is
-    kept.
+    The order matters for pytest-xdist (``--dist loadfile --no-loadscope-reorder`` hands out whole modules in
+    collection order).  Within a module the order is kept.
     """
     for item in items:
         info = getattr(item, "_fixtureinfo", None)
@@ -97,8 +103,15 @@ def pytest_collection_modifyitems(config, items):
         for name in sorted(names):
             if item.get_closest_marker(name) is None:
                 item.add_marker(name)
-    slow_modules = {item.path for item in items if item.get_closest_marker("slow") is not None}
-    items.sort(key=lambda item: item.path not in slow_modules)  # stable: keeps the order otherwise
+    slow_modules = {item.path.name for item in items if item.get_closest_marker("slow") is not None}
+
+    def rank(item):
+        name = item.path.name
+        if name in LONGEST_MODULES:
+            return LONGEST_MODULES.index(name)
+        return len(LONGEST_MODULES) + (name not in slow_modules)
+
+    items.sort(key=rank)  # stable: keeps the order within a module and among the other modules
 
 
 # --- nothing left running ---------------------------------------------------------------------------------

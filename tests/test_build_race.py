@@ -10,6 +10,8 @@ from fmpy.validation import validate_fmu
 
 from fogcompass.fmu.build import build_fmu
 
+pytestmark = pytest.mark.fmu  # the builds are what is tested: each into its own folder, not the session's
+
 
 @pytest.mark.parametrize("binary", ["native", "shim"])
 def test_two_concurrent_builds_into_one_folder_both_succeed(tmp_path, binary):

@@ -41,6 +41,7 @@ def _script(spec, root):
     return host_script(spec, root)
 
 
+@pytest.mark.slow
 def test_all_four_fmus_in_a_c_host_exit_0_and_match_fmpy(built, tmp_path):
     d, exe = built
     spec = _spec(d)

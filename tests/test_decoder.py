@@ -315,6 +315,7 @@ def _fuzz_pool(profile, rng, n):
     return [_frame(profile, k, rng) for k in range(n)]
 
 
+@pytest.mark.slow
 def test_fuzz_random_and_corrupted_streams():
     """100 000 seeded streams of good frames, garbage, bit flips, dropped bytes and truncations.
 

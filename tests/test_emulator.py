@@ -83,6 +83,7 @@ def test_ideal_frames_carry_the_true_earth_rate_and_gravity():
     assert all(f.status == 0x77 and f.temperature == 25.0 for f in frames)
 
 
+@pytest.mark.pty
 def test_streams_1khz_kvh_through_a_pty_frame_for_frame():
     """2 s at 1 kHz through a real pseudo-terminal: every frame arrives, intact, in order, and none early.
 
@@ -141,6 +142,7 @@ def test_fault_injection_counters_match_the_log_and_no_intact_frame_is_lost():
     assert st.checksum_failures > 0 and st.frames_dropped > 0
 
 
+@pytest.mark.pty
 def test_faulty_stream_through_a_pty_delivers_exactly_the_intact_frames():
     """The same faults over a real pseudo-terminal and the threaded reader: the bytes read are the bytes written."""
     with Emulator(KVH, noise_profile="imu500", seed=5, faults=FAULTS, log_frames=True, write_timeout_s=WAIT_S) as em:
@@ -241,6 +243,7 @@ def _spawn_emulator(*extra):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.pty
 def test_cli_emulate_prints_the_pty_first_and_stops_cleanly_on_a_signal(sig):
     proc = _spawn_emulator("--json")
     try:
@@ -263,6 +266,7 @@ def test_cli_emulate_prints_the_pty_first_and_stops_cleanly_on_a_signal(sig):
     assert summary["port"] == path and summary["frames_generated"] >= 300 and summary["bit_flips"] == 0
 
 
+@pytest.mark.pty
 def test_cli_emulate_duration_ends_by_itself():
     proc = _spawn_emulator("--duration", "0.5", "--bit-flip-rate", "0.1")
     try:

@@ -86,6 +86,7 @@ _LONG_STEP = textwrap.dedent("""
 
 
 @pytest.mark.parametrize("name", ["FogImu", "Swakf"])
+@pytest.mark.slow
 def test_one_step_of_a_day_and_more_runs_in_bounded_memory(py, tmp_path, name):
     """1e7 samples in one doStep (1e5 s at 100 Hz): 424 bytes per sample at once would be 4.2 GB; in chunks
     of 64k samples the peak resident set stays under 1 GiB (measured ~0.3 GB, most of it the interpreter,

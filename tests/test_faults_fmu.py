@@ -284,6 +284,7 @@ def _damaged(rng, good: bytes, foreign: list, n: int):
 
 @pytest.mark.parametrize("build", BUILDS)
 @pytest.mark.parametrize("name", FMU_NAMES)
+@pytest.mark.slow
 def test_ten_thousand_damaged_states_are_refused_and_change_nothing(unzipped, tmp_path, build, name):
     s = _stepped(unzipped, tmp_path, build, name, "s", 120)
     twin = _stepped(unzipped, tmp_path, build, name, "t", 120)
@@ -381,6 +382,7 @@ def harness(tmp_path_factory):
 
 @pytest.mark.parametrize("build", BUILDS)
 @pytest.mark.parametrize("name", FMU_NAMES)
+@pytest.mark.slow
 def test_a_thousand_instantiate_free_cycles_in_a_c_host_grow_rss_by_less_than_1_mb(unzipped, harness, build, name):
     d, unzip = unzipped(build, name)
     md = read_model_description(str(d / f"{name}.fmu"))

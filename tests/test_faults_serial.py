@@ -109,6 +109,7 @@ STREAMS = [
 
 
 @pytest.mark.parametrize("data,expected,profile,counters", [s[1:] for s in STREAMS], ids=[s[0] for s in STREAMS])
+@pytest.mark.pty
 def test_a_faulty_stream_on_a_pty_gives_exactly_the_intact_frames(pty_pair, data, expected, profile, counters):
     ref_frames, ref = decode_all(load_profile(profile), data)
     with SerialReader(pty_pair["path"], profile, timeout=5.0, reconnect=False) as reader:
@@ -136,6 +137,7 @@ def test_an_unplugged_port_is_disconnected_and_named():
         assert reader.frames() == []
 
 
+@pytest.mark.pty
 def test_a_port_that_goes_silent_is_reported_and_recovers(pty_pair):
     t0 = time.monotonic()
     with SerialReader(pty_pair["path"], KVH, timeout=0.2) as reader:
@@ -153,6 +155,7 @@ def test_a_port_that_goes_silent_is_reported_and_recovers(pty_pair):
     assert (st.frames, st.frames_dropped, st.checksum_failures) == (60, 0, 0)
 
 
+@pytest.mark.pty
 def test_a_pty_that_closes_mid_stream_delivers_every_byte_before_the_close(pty_pair):
     chunks = []
     half = F[30][:20]
@@ -170,6 +173,7 @@ def test_a_pty_that_closes_mid_stream_delivers_every_byte_before_the_close(pty_p
     assert pty_pair["path"] in st.last_error and st.frames == 30
 
 
+@pytest.mark.pty
 def test_record_from_a_pty_that_closes_mid_stream_is_lossless(pty_pair, tmp_path, capsys):
     out = tmp_path / "live.fcrec"
     data = b"".join(F) + F[0][:11]

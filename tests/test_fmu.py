@@ -267,6 +267,7 @@ def test_system_file_round_trip_and_errors(fmu_dir, tmp_path):
         run_system(bad)
 
 
+@pytest.mark.slow
 def test_fmus_run_in_a_fresh_venv_without_fogcompass(python_fmu_dir, tmp_path):
     """The Python FMUs carry the fogcompass.model code: a venv with numpy/scipy/fmpy but no fogcompass runs them."""
     fmu_dir = python_fmu_dir

@@ -174,6 +174,7 @@ def _start_when_reader_opens(em, path, delay=0.2):
         watcher.join()
 
 
+@pytest.mark.pty
 def test_live_source_consumes_exactly_the_frames_due_and_keeps_the_surplus():
     em = Emulator(KVH, noise_profile="kvh1750", seed=9, log_frames=True)
     path = em.open()
@@ -205,6 +206,7 @@ def KVH_decode(raw):
     return decode_all(KVH, raw)[0][0]
 
 
+@pytest.mark.pty
 def test_live_source_on_a_silent_port_gives_up_after_the_timeout():
     em = Emulator(KVH, noise_profile="ideal")
     path = em.open()  # never streams
@@ -249,6 +251,8 @@ def _err(a, b):
     return (a - b + 180.0) % 360.0 - 180.0
 
 
+@pytest.mark.slow
+@pytest.mark.pty
 def test_ideal_live_stream_gives_the_true_heading(fmu_dir):
     """Noise-free unit at heading 123.4, pitch 2, roll -1: the chain returns it to float32 precision, in real time."""
     em = Emulator(KVH, heading_deg=123.4, pitch_deg=2.0, roll_deg=-1.0, latitude_deg=LAT, noise_profile="ideal")
@@ -265,6 +269,8 @@ def test_ideal_live_stream_gives_the_true_heading(fmu_dir):
     assert np.max(np.abs(res["compass.roll_deg"][ok] + 1.0)) < 2e-5
 
 
+@pytest.mark.slow
+@pytest.mark.pty
 def test_noisy_live_stream_heading_within_the_reported_sigma(fmu_dir):
     """kvh1750 noise (ARW 0.012 deg/sqrt(h), BI 0.05 deg/h), 30 s at 1 kHz, true heading 30 deg.
 
@@ -286,6 +292,7 @@ def test_noisy_live_stream_heading_within_the_reported_sigma(fmu_dir):
 FAULTS = FaultConfig(bit_flip_rate=0.01, drop_rate=0.005, truncate_rate=0.005, pause_every_s=6.0, pause_s=0.3, seed=4)
 
 
+@pytest.mark.slow
 def test_faulty_stream_counts_every_lost_frame_and_keeps_the_heading(fmu_dir, tmp_path):
     """Bit flips, dropped bytes, truncations and 0.3 s pauses (more than the 128-frame counter period), exactly.
 
@@ -316,6 +323,8 @@ def test_faulty_stream_counts_every_lost_frame_and_keeps_the_heading(fmu_dir, tm
     assert np.max(np.abs(_err(res["compass.heading_deg"][ok], 250.0))) < 2e-4  # no corrupted frame got through
 
 
+@pytest.mark.slow
+@pytest.mark.pty
 def test_faulty_live_stream_flags_its_losses_and_keeps_the_heading(fmu_dir):
     """The same faults live through a pty.  What holds however the machine schedules the stream: no corrupted frame
     reaches the compass, the pauses are flagged and counted.  (Exact per-step accounting is the test above: a reader
@@ -332,6 +341,8 @@ def test_faulty_live_stream_flags_its_losses_and_keeps_the_heading(fmu_dir):
     assert np.max(np.abs(_err(res["compass.heading_deg"][ok], 250.0))) < 2e-4  # no corrupted frame got through
 
 
+@pytest.mark.slow
+@pytest.mark.pty
 def test_replay_source_runs_the_recording_as_fast_as_possible(fmu_dir, tmp_path, monkeypatch):
     rec_path = tmp_path / "r.fcrec"
     em = Emulator(KVH, heading_deg=77.0, latitude_deg=LAT, noise_profile="ideal")

@@ -315,6 +315,7 @@ def test_native_fogimu_arw_read_off_matches_the_profile(nat, tmp_path, profile):
                                                                    rel=0.05)
 
 
+@pytest.mark.slow
 def test_native_fogimu_bias_instability_and_rrw_read_offs_match_the_profiles(nat, tmp_path):
     """Each term alone (the others overridden to 0), 2e5 s: kvh1750's flicker floor gives B within 10 % (the
     minimum of a noisy flat curve reads a few per cent low; measured -4..-5 % over five seeds) over a flat
@@ -524,6 +525,7 @@ def test_compliance_checker_reports_no_warning_and_no_error(nat, tmp_path):
         assert_compliant(checker, nat / f"{name}.fmu", tmp_path)
 
 
+@pytest.mark.slow
 def test_24_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
     """The C master runs Platform -> FogImu -> Gyrocompass (best, and okf) and Swakf at 100 Hz, one sample
     per step, for 24 simulated hours: the resident set grows by less than 1 MiB between hour 2 and hour 24

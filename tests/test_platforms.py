@@ -31,14 +31,17 @@ from fogcompass.fmu.cosim import chain_spec, run_system
 from fogcompass.fmu.native import COMMON_CFLAGS, NativeBuildError, binfmt, plan_platforms, source_files, stage_sources
 from fogcompass.fmu.native import platforms as plat
 from fogcompass.fmu.native.host import compile_host, find_wine, host_script, parse_output, run_host
-from needs import assert_compliant, compliance_checker, require_tool
+from needs import assert_compliant, compliance_checker, marks_users, require_tool
 
 REPO = Path(__file__).resolve().parents[1]
 #: the wine prefix is kept between runs (creating one takes seconds)
 WINEPREFIX = REPO / "build" / "wine-prefix"
 
+pytestmark = pytest.mark.fmu  # every test here builds FMUs (for each platform: not the session's host build)
+
 
 @pytest.fixture(scope="module")
+@marks_users("slow")
 def portable(tmp_path_factory):
     """All four FMUs with every platform that has a compiler here; (folder, report)."""
     d = tmp_path_factory.mktemp("portable")

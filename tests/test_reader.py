@@ -24,6 +24,7 @@ OPEN = (PortStatus.CONNECTED, PortStatus.SILENT)
 WAIT_S = 30.0
 
 
+@pytest.mark.pty
 def test_pty_frames_arrive_and_counts_match_what_was_sent():
     with Emulator(KVH, noise_profile="imu500", seed=1, log_frames=True, write_timeout_s=WAIT_S) as em:
         path = em.port_name
@@ -81,6 +82,7 @@ def test_url_query_parameters_are_the_readers_and_the_rest_goes_to_pyserial():
     assert issubclass(PortError, HardwareError)
 
 
+@pytest.mark.pty
 def test_overrun_is_counted_when_the_queue_is_tiny():
     with Emulator(KVH, noise_profile="ideal", write_timeout_s=WAIT_S) as em:
         with SerialReader(em.port_name, KVH, queue_frames=10) as reader:
@@ -94,6 +96,7 @@ def test_overrun_is_counted_when_the_queue_is_tiny():
     assert [f.sequence for _, f in frames] == list(range(10))  # the first 10 were kept, later ones counted
 
 
+@pytest.mark.pty
 def test_silent_port_reports_silent_after_the_timeout_and_recovers():
     with Emulator(KVH, noise_profile="ideal") as em:
         t0 = time.monotonic()  # before the reader opens the port: SILENT cannot come earlier than t0 + timeout
@@ -107,6 +110,7 @@ def test_silent_port_reports_silent_after_the_timeout_and_recovers():
             assert len(reader.wait_frames(100, timeout=WAIT_S)) == 100
 
 
+@pytest.mark.pty
 def test_closing_the_pty_master_reports_disconnected():
     em = Emulator(KVH, noise_profile="ideal")
     path = em.open()

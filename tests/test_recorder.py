@@ -49,6 +49,7 @@ def _record(path, em, seconds):
 
 @pytest.mark.parametrize("faults", [None, FaultConfig(bit_flip_rate=0.02, drop_rate=0.02, truncate_rate=0.02,
                                                       pause_every_s=0.5, pause_s=0.1)])
+@pytest.mark.pty
 def test_record_then_replay_gives_exactly_the_bytes_and_frames_sent(tmp_path, faults):
     path = tmp_path / "run.fcrec"
     em = Emulator(KVH, noise_profile="imu500", seed=2, faults=faults, log_frames=True, write_timeout_s=WAIT_S)
@@ -145,6 +146,7 @@ def test_a_recording_killed_mid_write_is_readable_up_to_the_last_complete_record
         assert c.time == float(k) and c.data == bytes([k % 256]) * (1000 + k % 5000)
 
 
+@pytest.mark.pty
 def test_cli_record_killed_by_sigkill_leaves_a_readable_file(tmp_path):
     """`fogcompass record` from a live pty stream, killed with SIGKILL: what is in the file decodes."""
     path = tmp_path / "live.fcrec"
@@ -218,6 +220,7 @@ def test_replay_realtime_is_paced_by_the_receive_times(tmp_path, monkeypatch):
             assert [d for _, d in due] == pytest.approx([(t - 100.0) / speed for t, _ in due], abs=1e-9)
 
 
+@pytest.mark.pty
 def test_cli_record_and_replay_round_trip(tmp_path, capsys):
     """record 1.5 s of an ideal unit at heading 60 deg, replay to CSV, align: the heading comes back."""
     rec_path, csv_path = tmp_path / "r.fcrec", tmp_path / "r.csv"

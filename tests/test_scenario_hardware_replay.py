@@ -2,9 +2,13 @@
 
 import json
 
+import pytest
+
 from fogcompass.scenarios.runner import run_scenario
 
 
+@pytest.mark.slow
+@pytest.mark.fmu
 def test_quick_run_replay_equals_simulated(tmp_path):
     res = run_scenario("hardware_replay", tmp_path, quick=True, workers=2)
     for name in ("results.json", "report.md", "replay_vs_simulated.csv", "replay_vs_simulated.png"):

@@ -6,9 +6,11 @@ import pytest
 
 from fogcompass.scenarios.moored_ship import FMU_STATES, METHODS
 from fogcompass.scenarios.runner import run_scenario
+from needs import marks_users
 
 
 @pytest.fixture(scope="module")
+@marks_users("slow", "fmu")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("moored_ship")
     res = run_scenario("moored_ship", out, quick=True, workers=2)

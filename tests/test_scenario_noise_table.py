@@ -7,9 +7,11 @@ import pytest
 
 from fogcompass.model.noise import get_profile
 from fogcompass.scenarios.runner import run_scenario
+from needs import marks_users
 
 
 @pytest.fixture(scope="module")
+@marks_users("slow", "fmu")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("noise_table")
     res = run_scenario("noise_table", out, quick=True, workers=2)

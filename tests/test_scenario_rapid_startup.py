@@ -16,9 +16,11 @@ import numpy as np
 import pytest
 
 from fogcompass.scenarios.runner import run_scenario
+from needs import marks_users
 
 
 @pytest.fixture(scope="module")
+@marks_users("slow", "fmu")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("rapid_startup")
     result = run_scenario("rapid_startup", out, quick=True, workers=2)

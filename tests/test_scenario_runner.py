@@ -19,6 +19,7 @@ def _tasks(ctx):
     return [(ctx.task_seed(i), 1000) for i in range(12)]
 
 
+@pytest.mark.slow
 def test_map_is_deterministic_over_workers_and_dask(tmp_path):
     from dask.distributed import LocalCluster
 

@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 
 from fogcompass.scenarios.runner import run_scenario
+from needs import marks_users
 from fogcompass.scenarios.turntable_36 import EXT_METHODS, relative_errors
 
 
 @pytest.fixture(scope="module")
+@marks_users("slow", "fmu")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("turntable_36")
     result = run_scenario("turntable_36", out, quick=True, workers=2)

@@ -5,10 +5,12 @@ import json
 import pytest
 
 from fogcompass.scenarios.runner import run_scenario
+from needs import marks_users
 from fogcompass.scenarios.two_position import METHODS, PROFILES
 
 
 @pytest.fixture(scope="module")
+@marks_users("slow", "fmu")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("two_position")
     res = run_scenario("two_position", out, quick=True, workers=2)

@@ -42,6 +42,8 @@ from fogcompass.fmu.shim import (
     python_embedding,
 )
 
+pytestmark = pytest.mark.fmu  # tiny pythonfmu FMUs of its own behind the shim (not the fogcompass FMUs)
+
 FMI_ERROR = 3  # fmi2Error
 
 ADDER_SOURCE = '''
