@@ -16,10 +16,12 @@ import pytest
 
 from fogcompass.model import estimators
 from fogcompass.scenarios.runner import run_scenario
+from needs import marks_users
 from fogcompass.scenarios.turntable_36 import EXT_METHODS, relative_errors
 
 
 @pytest.fixture(scope="module")
+@marks_users("slow", "fmu")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("turntable_36")
     result = run_scenario("turntable_36", out, quick=True, workers=2)
