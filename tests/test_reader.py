@@ -139,6 +139,10 @@ def test_a_missing_device_without_reconnect_stays_disconnected():
         assert reader.wait_frames(1, timeout=0.1) == []
 
 
+#: the test server's pause between accepting a connection and its first frame [s]
+START_DELAY_S = 0.3
+
+
 class _Server:
     """A TCP server on 127.0.0.1 that streams an emulator to whoever connects (:meth:`stop` ends all of it)."""
 
@@ -166,6 +170,10 @@ class _Server:
                 conn.sendall(data)
                 return len(data)
 
+        # pyserial's socket:// open() empties the input buffer right after connecting, so bytes sent at once could
+        # be discarded there (under load, frame 0 was): like a device that starts streaming when it is asked to,
+        # wait a moment after the connection before the first frame
+        time.sleep(START_DELAY_S)
         with self._lock:  # stop() either sees the emulator or prevents it from starting
             self.conn = conn
             if self._stopped:
