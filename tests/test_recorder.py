@@ -291,6 +291,7 @@ def test_hw_subcommands_have_help(capsys):
 
 
 # --- the library functions behind `fogcompass record` and `fogcompass replay` --------------------------------
+@pytest.mark.pty
 def test_record_port_records_a_live_pty_stream_and_reports_progress(tmp_path):
     """record_port on a real pseudo-terminal: every byte the emulator sent is in the file, the result names it,
     progress comes every <= 0.5 s, the metadata holds the port and the caller's fields; replay_record decodes it."""
@@ -323,6 +324,7 @@ def test_record_port_records_a_live_pty_stream_and_reports_progress(tmp_path):
     np.testing.assert_allclose(data.column("gyro_x_deg_h"), truth.gyro[0] / units.DEG_PER_H, rtol=1e-6)
 
 
+@pytest.mark.pty
 def test_record_port_stops_when_told_and_keeps_modes(tmp_path):
     """A set stop event ends the recording at once (an empty, valid file); mode "x" refuses the existing file,
     "a" needs one and appends a segment, "w" replaces it; nothing is touched when the port does not open."""
