@@ -82,6 +82,20 @@ LONGEST_MODULES = ("test_scenario_turntable_36.py", "test_scenario_rapid_startup
                    "test_platforms.py", "test_hw_fmu.py", "test_libcosim.py", "test_faults_fmu.py")
 
 
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto`` (the default, see pyproject.toml): one worker per CPU, plus one.
+
+    About a sixth of the suite's time is spent waiting rather than computing -- real-time pseudo-terminal
+    streams, emulator pacing, reconnect back-offs -- so one worker more than the CPUs keeps every core busy
+    while a worker waits.  ``-n N`` on the command line still chooses N.
+    """
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return cpus + 1
+
+
 def pytest_collection_modifyitems(config, items):
     """Mark each test with the marks of the fixtures it uses (``fmu`` for :func:`fmu_builds`, and the marks
     that :func:`needs.marks_users` put on a fixture), then order the modules: :data:`LONGEST_MODULES`, the

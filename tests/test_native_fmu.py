@@ -527,15 +527,16 @@ def test_compliance_checker_reports_no_warning_and_no_error(nat, tmp_path):
 
 
 @pytest.mark.slow
-def test_24_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
+def test_8_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
     """The C master runs Platform -> FogImu -> Gyrocompass (best, and okf) and Swakf at 100 Hz, one sample
-    per step, for 24 simulated hours: the resident set grows by less than 1 MiB between hour 2 and hour 24
-    (every method is recursive; the okf accumulators are allocated at initialisation), and the okf heading
-    still follows the data at hour 24 (no duration cap)."""
+    per step, for 8 simulated hours: the resident set grows by less than 1 MiB between hour 2 and hour 8
+    (2.16 million steps, so a leak of half a byte per step would show; every method is recursive, the okf
+    accumulators are allocated at initialisation), and the okf heading still follows the data at hour 8 (no
+    duration cap).  Days are measured by ``benchmarks/bench_soak.py``."""
     from fogcompass.fmu.native.host import compile_host, host_script
 
     host = compile_host(tmp_path / "host")
-    spec = chain_spec(nat, sample_rate_hz=100.0, step=0.01, stop=86400.0, seed=5, method="best")
+    spec = chain_spec(nat, sample_rate_hz=100.0, step=0.01, stop=28800.0, seed=5, method="best")
     spec.fmus["okf"] = nat / "Gyrocompass.fmu"
     spec.parameters += [("okf", "method", "okf")]
     spec.connections += [(s, sv, "okf", dv) for s, sv, d, dv in list(spec.connections) if d == "compass"]
@@ -545,12 +546,12 @@ def test_24_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
     spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("okf", "heading_deg"),
                     ("okf", "heading_sigma_deg")]
     script = tmp_path / "soak.txt"
-    script.write_text(host_script(spec, tmp_path) + "rss 7200\nrss 86400\n", encoding="utf-8")
+    script.write_text(host_script(spec, tmp_path) + "rss 7200\nrss 28800\n", encoding="utf-8")
     proc = subprocess.run([str(host), str(script)], capture_output=True, text=True, env={}, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-2000:]
     rss = {float(ln.split()[1]): int(ln.split()[2]) for ln in proc.stdout.splitlines() if ln.startswith("RSS")}
-    assert set(rss) == {7200.0, 86400.0}
-    assert rss[86400.0] - rss[7200.0] < 1024, rss
+    assert set(rss) == {7200.0, 28800.0}
+    assert rss[28800.0] - rss[7200.0] < 1024, rss
     results = {ln.split()[1]: float(ln.split()[2]) for ln in proc.stdout.splitlines() if ln.startswith("RESULT")}
     err = wrap_deg(results["compass.heading_deg"] - 30.0)
     assert abs(err) < 4.0 * results["compass.heading_sigma_deg"]
