@@ -73,3 +73,29 @@ def test_every_estimator_has_a_plot_colour_in_registry_order():
     assert list(METHOD_COLORS) == list(estimators.names())
     assert len(set(METHOD_COLORS.values())) == len(METHOD_COLORS)
     assert method_color("okf_settled") == METHOD_COLORS["okf"] and method_color("other") == "C7"
+
+
+_CALLS = []
+
+
+def _impure_task(x):
+    """A task whose result depends on what ran before it in the same process (a hidden counter)."""
+    _CALLS.append(x)
+    return {"x": x, "value": np.full(2, float(len(_CALLS)))}
+
+
+def test_rerun_alone_finds_a_task_that_depends_on_its_process(tmp_path):
+    """The scenario tests' worker-count check (tests/scenario_maps.py) records every Context.map call and re-runs
+    tasks alone: a pure task passes, one that depends on the tasks run before it in its process is reported."""
+    from scenario_maps import recorded_maps, rerun_alone, same
+
+    ctx = Context(out_dir=tmp_path, workers=1, seed=3)
+    with recorded_maps() as maps:
+        ctx.map(_task, _tasks(ctx), label="pure")
+    assert [label for label, *_ in maps] == ["pure"] and rerun_alone(maps) == []
+    _CALLS.clear()
+    with recorded_maps() as maps:
+        ctx.map(_impure_task, [1, 2, 3], label="impure")
+    assert rerun_alone(maps) == [("impure", 2), ("impure", 0)]
+    assert same({"a": [1.0, np.array([np.nan])]}, {"a": [1.0, np.array([np.nan])]})
+    assert not same((1.0,), [1.0]) and not same(np.zeros(2), np.zeros(3)) and not same({"a": 1}, {"b": 1})
