@@ -276,7 +276,8 @@ def test_fmus_run_in_a_fresh_venv_without_fogcompass(python_fmu_dir, tmp_path):
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", "numpy", "scipy", "fmpy"],
+    subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-compile", "numpy", "scipy",
+                    "fmpy"],
                    check=True, timeout=600)
     probe = subprocess.run([str(py), "-c", "import fogcompass"], capture_output=True, text=True, cwd=tmp_path)
     assert probe.returncode != 0  # really not installed there
