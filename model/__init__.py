@@ -54,4 +54,5 @@ parallel     single-threaded worker processes for Monte Carlo work
 platform     platform motion: static, turntable, sway
 swaying      inertial-frame alignment on a swaying base (moored ship)
 indexing     two-position (180 deg indexed) heading and bias estimation
+rotation     turning-table gyrocompass: the dense GLS reference of heading and bias (issue 14, first part)
 """
