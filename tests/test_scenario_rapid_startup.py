@@ -115,10 +115,26 @@ def test_results_do_not_depend_on_the_worker_count(quick):
     assert rerun_alone(MAPS) == []
 
 
-def test_demo_is_the_quick_scenarios_fmu_case(quick, tmp_path):
+def test_demo_is_the_quick_scenarios_fmu_case(quick, tmp_path, monkeypatch):
+    """The demo's FMU chain runs are the quick run's first FMU case: the same chain tasks (FMU folder, seed,
+    heading, duration, rate, method -- asserted), so their simulations are taken from that run instead of
+    being repeated (the README's first command runs the demo for real); the demo's own code prints and plots."""
     from fogcompass.demo import run_demo
+    from fogcompass.scenarios import rapid_startup
 
     out, result = quick
+    ((_, chain_func, chain_tasks, chain_results),) = [m for m in MAPS if m[0] == "FMU chain runs"]
+    real, replayed = rapid_startup.run_fmu_chains, []
+
+    def from_the_quick_run(*args, **kwargs):
+        def mapper(func, tasks):
+            tasks = list(tasks)
+            assert func is chain_func and tasks == chain_tasks[:len(tasks)]
+            replayed.append(len(tasks))
+            return chain_results[:len(tasks)]
+        return real(*args, **dict(kwargs, mapper=mapper))
+
+    monkeypatch.setattr(rapid_startup, "run_fmu_chains", from_the_quick_run)
     buf = io.StringIO()
     with redirect_stdout(buf):
         assert run_demo(tmp_path / "demo", seed=2025, fmu_dir=out / "fmu") == 0
@@ -130,3 +146,4 @@ def test_demo_is_the_quick_scenarios_fmu_case(quick, tmp_path):
     assert case["fogimu_seed"] == 2025 and case["true_heading_deg"] == 30.0
     assert f"{case['methods']['raw']['heading_10min_deg']:8.3f}" in row10
     assert f"{case['methods']['swakf']['heading_10min_deg']:8.3f}" in row10
+    assert replayed == [len(estimators.names())]
