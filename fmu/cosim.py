@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES, SAMPLES_IN_STEP
+from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES, SAMPLES_IN_STEP, TABLE_ANGLE
 from fogcompass.model import site
 
 __all__ = ["SystemSpec", "CosimError", "CosimResult", "CoSimulation", "run_system", "chain_spec"]
@@ -494,6 +494,7 @@ def run_system(spec: SystemSpec, timing: bool = False) -> CosimResult:
 CHAIN_CONNECTIONS = (
     [("platform", n, "imu", n) for n in PLATFORM_NAMES]
     + [("imu", n, "compass", n) for n in IMU_NAMES + (SAMPLES_IN_STEP.name,)]
+    + [("platform", TABLE_ANGLE.name, "compass", TABLE_ANGLE.name)]
 )
 
 

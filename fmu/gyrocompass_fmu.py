@@ -22,6 +22,13 @@ O(1) memory and time per sample, every sample used, no duration limit (the
 SWAKF's accumulators grow with the square of its window and are allocated, and
 checked against a memory budget, at initialisation).  ``alignment_time_s`` is -1
 until the first time ``aligned`` becomes true.
+
+``table_angle_deg`` is the IMU's angle on its table at the end of the step (an encoder; connect
+Platform.table_angle_deg, 0 when unconnected).  Method ``indexed``
+(:class:`fogcompass.model.rotation.IndexedGyrocompass`) estimates the Earth rate and the gyro bias
+from the turning IMU, the angle of each sample interpolated from the previous step's angle; the
+other methods take the angle as a fixed mount angle.  ``heading_deg`` is always the vehicle's
+heading, the table's zero mark: the IMU's heading minus the table angle.
 """
 
 from __future__ import annotations
@@ -36,16 +43,18 @@ from fogcompass.model import estimators, units
 from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.gyrocompass import GyrocompassConfig, check_latitude
 from fogcompass.model.noise import get_profile
-from fogcompass.model.signals import IMU_NAMES
+from fogcompass.model.rotation import IndexedGyrocompass
+from fogcompass.model.signals import IMU_NAMES, TABLE_ANGLE
 
-_IN = IMU_NAMES
+_IN = IMU_NAMES + (TABLE_ANGLE.name,)
+_IN_ALL = _IN
 
 
 class Gyrocompass(FogcompassSlave):
     """Static gyrocompass: heading, its sigma and the 'aligned' decision."""
 
-    description = (f"fogcompass Gyrocompass: levelling, {'/'.join(estimators.names(fmu=True))} Earth-rate estimates, "
-                   "atan2 or eq. 9 heading")
+    description = (f"fogcompass Gyrocompass: levelling, {'/'.join(estimators.names(fmu=True, table=None))} "
+                   "Earth-rate estimates, atan2 or eq. 9 heading")
     VARIABLES = contract.GYROCOMPASS
 
     def __init__(self, **kwargs):
@@ -60,7 +69,9 @@ class Gyrocompass(FogcompassSlave):
 
     def exit_initialization_mode(self):
         self.check_declared()
-        self._config, self._stream = _stream(self)
+        angle = float(getattr(self, TABLE_ANGLE.name))
+        require(math.isfinite(angle), f"input {TABLE_ANGLE.name} = {angle:g} at initialisation is not finite")
+        self._config, self._stream = _stream(self, math.radians(angle))
         self._last_update = None
         self.alignment_time_s = -1.0
         self.aligned = False
@@ -71,7 +82,7 @@ class Gyrocompass(FogcompassSlave):
         if not np.all(np.isfinite(x)):
             self.status_ok = False
             self.aligned = False
-            bad = _IN[int(np.flatnonzero(~np.isfinite(x))[0])]
+            bad = _IN_ALL[int(np.flatnonzero(~np.isfinite(x))[0])]
             raise ValueError(f"input {bad} = {getattr(self, bad):g} at t = {current_time:g} s is not finite; "
                              "aligned = false")
         m = int(self.samples_in_step)
@@ -87,13 +98,18 @@ class Gyrocompass(FogcompassSlave):
             raise ValueError(f"samples_in_step inputs add up to {self._stream.received + m} samples by t = {t:g} s, "
                              f"more than sample_rate_hz = {self.sample_rate_hz:g} allows ({due}): set sample_rate_hz "
                              "to the IMU's sample rate")
-        self._stream.push_block(x[:3] * units.DEG_PER_H, x[3:], m)
+        mount = math.radians(x[6])
+        if isinstance(self._stream, IndexedGyrocompass):
+            self._stream.push_block(x[:3] * units.DEG_PER_H, x[3:6], m, mount)
+            mount = 0.0  # the indexed heading is the vehicle's already
+        else:
+            self._stream.push_block(x[:3] * units.DEG_PER_H, x[3:6], m)
         due = self._last_update is None or t - self._last_update >= self.update_interval_s - 1e-9 * max(1.0, t)
         if due:
             res = self._stream.result()
             if res is not None:
                 self._last_update = t
-                self.heading_deg = math.degrees(res.heading)
+                self.heading_deg = math.degrees((res.heading - mount) % (2.0 * math.pi)) % 360.0
                 self.heading_sigma_deg = math.degrees(res.heading_sigma)
                 self.pitch_deg = math.degrees(res.pitch)
                 self.roll_deg = math.degrees(res.roll)
@@ -109,7 +125,7 @@ class Gyrocompass(FogcompassSlave):
         return {"stream": self._stream.get_state(), "last_update": self._last_update, "t0": self._t0}
 
     def build_from_state(self, p, internal):
-        config, stream = _stream(p)
+        config, stream = _stream(p, 0.0)
         stream.set_state(internal.get("stream"))
         last = internal.get("last_update")
         if last is not None:
@@ -117,8 +133,9 @@ class Gyrocompass(FogcompassSlave):
         return {"_config": config, "_stream": stream, "_last_update": last, "_t0": state_number(internal, "t0")}
 
 
-def _stream(p):
-    """(GyrocompassConfig, GyrocompassStream) of parameters ``p``."""
+def _stream(p, table_angle):
+    """(GyrocompassConfig, stream) of parameters ``p``: a GyrocompassStream, or for method indexed an
+    IndexedGyrocompass starting at ``table_angle`` [rad]."""
     check_latitude(math.radians(p.latitude_deg))
     prior = None if p.noise_profile == "none" else get_profile(p.noise_profile).gyro[0]
     require(not (prior is None and estimators.get(p.method).filtered),
@@ -128,4 +145,9 @@ def _stream(p):
         required_accuracy=None if p.required_accuracy_deg == 0 else math.radians(p.required_accuracy_deg),
         settling_s=p.settling_s, swakf_window_s=p.swakf_window_s, noise=prior, on_motion="ignore",
     )
+    if estimators.get(p.method).table:
+        require(prior is not None, f"method = {p.method!r} needs a noise prior to design its filter: "
+                "noise_profile = 'none'")
+        return config, IndexedGyrocompass(config, float(p.sample_rate_hz),
+                                          bias_sigma=p.bias_prior_deg_h * units.DEG_PER_H, initial_angle=table_angle)
     return config, GyrocompassStream(config, float(p.sample_rate_hz))

@@ -1,10 +1,13 @@
-"""Platform FMU: static base, turntable or swaying (moored-ship) motion.
+"""Platform FMU: static base, turntable or swaying (moored-ship) motion, with a table turning the IMU.
 
 Outputs the attitude and the body rates (FRD, relative to NED) at the end of
 every communication step.  ``roll_deg``, ``pitch_deg`` and ``heading_deg`` are
 outputs with ``initial="exact"``: their start values, settable before
 initialisation, are the platform's mean (static/sway) or first (turntable)
-attitude.
+attitude.  ``table_mode`` puts a table on the platform turning the IMU about the vehicle's z axis
+(:class:`fogcompass.model.table.TableSchedule`: static, ``table_positions`` indexed positions or a
+continuous rotation); the attitude outputs are then the IMU's and ``table_angle_deg`` the table
+encoder's reading, 0..360 deg.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import numpy as np
 from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import FogcompassSlave, require, state_array, state_number
 from fogcompass.model.platform import PlatformConfig, PlatformMode, platform_motion
+from fogcompass.model.signals import TABLE_ANGLE
+from fogcompass.model.table import TableKind, TableSchedule
 
 _D = math.radians
 
@@ -48,6 +53,7 @@ class Platform(FogcompassSlave):
         self.pitch_deg = math.degrees(float(m.pitch[0]))
         self.heading_deg = math.degrees(float(m.heading[0]))
         self.rate_x_deg_s, self.rate_y_deg_s, self.rate_z_deg_s = (math.degrees(float(v)) for v in m.body_rate[0])
+        setattr(self, TABLE_ANGLE.name, math.degrees(float(m.table_angle[0])) % 360.0)
 
     def do_step(self, current_time, step_size):
         self._publish(current_time + step_size)
@@ -73,4 +79,16 @@ def _config(p, attitude_deg) -> PlatformConfig:
         dwell_s=p.dwell_s, slew_rate=_D(p.slew_rate_deg_s), positions=int(p.positions),
         sway_amplitude=(_D(p.sway_roll_amplitude_deg), _D(p.sway_pitch_amplitude_deg), _D(p.sway_yaw_amplitude_deg)),
         sway_period_s=(p.sway_roll_period_s, p.sway_pitch_period_s, p.sway_yaw_period_s),
+        table=_table(p),
     )
+
+
+def _table(p) -> TableSchedule | None:
+    """The table of parameters ``p`` (None for table_mode = static)."""
+    kind = TableKind(p.table_mode)
+    if kind is TableKind.STATIC:
+        return None
+    require(kind is not TableKind.CONTINUOUS or p.table_rate_deg_s != 0,
+            "table_rate_deg_s = 0 is not a rotation: table_mode = 'continuous' needs a non-zero rate")
+    return TableSchedule(kind, positions=int(p.table_positions), dwell_s=float(p.table_dwell_s),
+                         slew_rate=_D(p.table_slew_rate_deg_s), rate=_D(p.table_rate_deg_s))

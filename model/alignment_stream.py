@@ -515,6 +515,9 @@ class GyrocompassStream:
                              "settling_s); GyrocompassStream takes the white level for them from the noise prior")
         method = config.method
         self._info = info = estimators.get(method)
+        if info.table:
+            raise ValueError(f"method {info.name} needs the table angle: use "
+                             "fogcompass.model.rotation.IndexedGyrocompass")
         prior = config.noise
         if info.filtered and prior is None:
             raise ValueError(f"method {method.value} needs a noise prior (config.noise) to set up its filter "

@@ -10,7 +10,13 @@ adding an estimator is one :class:`Estimator` subclass here plus its registry en
           filtered signal after the settling time
 ``swakf`` the same with the SWAKF (eqs. 4-8)
 ``best``  the GLS (best linear unbiased) estimate of a constant in the modelled noise
+``indexed`` the GLS of the Earth rate and the gyro bias from an IMU on a turning table of
+          known angle (:mod:`fogcompass.model.rotation`; needs the table angle)
 ========  ==========================================================================
+
+``indexed`` is not a weighted mean of one record (its measurement model turns with the table):
+its registry entry has ``table=True`` and no :class:`Estimator` class, and :func:`names` leaves it
+out unless asked (``table=None`` or ``True``) -- the static comparisons list the others.
 
 The interface
 -------------
@@ -83,6 +89,7 @@ class Method(str, enum.Enum):
     OKF = "okf"
     SWAKF = "swakf"
     BEST = "best"
+    INDEXED = "indexed"
 
 
 class WeightTerms(NamedTuple):
@@ -346,7 +353,8 @@ class EstimatorInfo:
         may only be reported aligned) after twice the settling time, and it needs a noise
         prior (or the data's first settling time) to design its filter
     fmu : offered by the Gyrocompass FMU (both builds)
-    estimator : the :class:`Estimator` subclass that implements it
+    estimator : the :class:`Estimator` subclass that implements it (None for ``indexed``)
+    table : needs the table angle (:mod:`fogcompass.model.rotation`)
     """
 
     name: str
@@ -354,6 +362,7 @@ class EstimatorInfo:
     filtered: bool
     fmu: bool = True
     estimator: type | None = None
+    table: bool = False
 
 
 #: estimator name -> its description, in the order tables and plots list them
@@ -366,13 +375,17 @@ REGISTRY = {
                                       estimator=SwakfMean),
     Method.BEST.value: EstimatorInfo(Method.BEST.value, "GLS of a constant in the modelled noise", filtered=False,
                                      estimator=GlsMean),
+    Method.INDEXED.value: EstimatorInfo(Method.INDEXED.value, "GLS of Earth rate and bias on a turning table",
+                                        filtered=False, table=True),
 }
 
 
-def names(*, filtered: bool | None = None, fmu: bool | None = None) -> tuple:
-    """Estimator names in registry order, optionally only the (un)filtered or FMU ones."""
+def names(*, filtered: bool | None = None, fmu: bool | None = None, table: bool | None = False) -> tuple:
+    """Estimator names in registry order, optionally only the (un)filtered or FMU ones; the table methods
+    (``indexed``) only with ``table=None`` (all) or ``True``."""
     return tuple(k for k, v in REGISTRY.items()
-                 if (filtered is None or v.filtered == filtered) and (fmu is None or v.fmu == fmu))
+                 if (filtered is None or v.filtered == filtered) and (fmu is None or v.fmu == fmu)
+                 and (table is None or v.table == table))
 
 
 def get(name) -> EstimatorInfo:
@@ -391,5 +404,14 @@ def get(name) -> EstimatorInfo:
 
 
 def prepare(name, gyro, design: EstimatorDesign) -> Estimator:
-    """The estimator ``name`` (a string or a :class:`Method`) prepared on ``gyro`` (shape (n, 3) [rad/s])."""
-    return get(name).estimator.prepare(gyro, design)
+    """The estimator ``name`` (a string or a :class:`Method`) prepared on ``gyro`` (shape (n, 3) [rad/s]).
+
+    Raises
+    ------
+    ValueError
+        For ``indexed``, which needs the table angle (:class:`fogcompass.model.rotation.IndexedGyrocompass`).
+    """
+    info = get(name)
+    if info.estimator is None:
+        raise ValueError(f"method {info.name} needs the table angle: use fogcompass.model.rotation")
+    return info.estimator.prepare(gyro, design)

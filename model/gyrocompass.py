@@ -615,6 +615,9 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
     accel = accel[:n_max]
     notes = []
     info = estimators.get(config.method)
+    if info.table:
+        raise ValueError(f"method {info.name} needs the table angle: use align(..., table_angle=...) or "
+                         "fogcompass.model.rotation.IndexedGyrocompass")
     settle_n = int(round(config.settling_s * fs))
 
     white = _WhiteLevel(gyro)
@@ -669,7 +672,8 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
                           t_aligned, tuple(notes))
 
 
-def align(gyro, accel, sample_rate_hz: float, config: GyrocompassConfig, duration_s: float | None = None) -> Alignment:
+def align(gyro, accel, sample_rate_hz: float, config: GyrocompassConfig, duration_s: float | None = None,
+          table_angle=None) -> Alignment:
     """Gyrocompass alignment from the first ``duration_s`` seconds of a static record.
 
     Parameters
@@ -683,15 +687,55 @@ def align(gyro, accel, sample_rate_hz: float, config: GyrocompassConfig, duratio
     config : GyrocompassConfig
     duration_s : float, optional
         Alignment time [s]; default the whole record.
+    table_angle : array_like, shape (n,), optional
+        Angle of the IMU on its table at each sample [rad] (clockwise seen from above, 0 at the vehicle's
+        forward mark).  Required by method ``indexed``; with another method it must be constant (one
+        position) and the heading returned is the vehicle's, the IMU's minus that angle.
 
     Returns
     -------
     Alignment
+        ``heading`` is the vehicle's (the table's zero mark) when ``table_angle`` is given.
+
+    Raises
+    ------
+    ValueError
+        On a bad record, ``indexed`` without ``table_angle``, or a turning table with a static method.
     """
     gyro, accel = _check_record(gyro, accel, sample_rate_hz)
+    n_total = gyro.shape[0]
     if duration_s is None:
-        duration_s = gyro.shape[0] / sample_rate_hz
-    return _alignment(alignment_curve(gyro, accel, sample_rate_hz, config, [duration_s]), config)
+        duration_s = n_total / sample_rate_hz
+    info = estimators.get(config.method)
+    theta = None
+    if table_angle is not None:
+        theta = np.asarray(table_angle, dtype=float).reshape(-1)
+        if theta.shape != (n_total,):
+            raise ValueError(f"table_angle must have one angle per sample ({n_total}), got shape {theta.shape}")
+        if not np.all(np.isfinite(theta)):
+            i = int(np.flatnonzero(~np.isfinite(theta))[0])
+            raise ValueError(f"table_angle is {theta[i]} at sample {i}; it must be finite")
+    if info.table:
+        if theta is None:
+            raise ValueError(f"method {info.name} needs the table angle of each sample (table_angle; the CSV "
+                             "column table_angle_deg)")
+        from fogcompass.model.rotation import IndexedGyrocompass
+
+        n = int(round(duration_s * sample_rate_hz))
+        if not 4 <= n <= n_total:
+            raise ValueError(f"duration_s must lie in [{4 / sample_rate_hz:g}, {n_total / sample_rate_hz:g}] s for "
+                             f"this record, got {duration_s!r}")
+        stream = IndexedGyrocompass(config, sample_rate_hz, initial_angle=float(theta[0]))
+        stream.push(gyro[:n], accel[:n], theta[:n])
+        return stream.result()
+    res = _alignment(alignment_curve(gyro, accel, sample_rate_hz, config, [duration_s]), config)
+    if theta is None:
+        return res
+    spread = float(np.max(np.abs(_wrap(theta - theta[0]))))
+    if spread > 1e-9:
+        raise ValueError(f"the table turns ({math.degrees(spread):.3g} deg from its first angle): method "
+                         f"{info.name} needs one position; use method indexed")
+    return replace(res, heading=float((res.heading - theta[0]) % (2.0 * math.pi)))
 
 
 def _alignment(curve: AlignmentCurve, config: GyrocompassConfig) -> Alignment:

@@ -1,4 +1,4 @@
-"""Platform motion: static, a turntable stepping in heading, or a swaying (moored) base.
+"""Platform motion: static, a turntable stepping in heading, or a swaying (moored) base; a table on it.
 
 Attitude and body rates [rad, rad/s] as functions of time, for the Platform FMU
 and the scenarios.  Body rates are the angular rate of the body relative to the
@@ -12,6 +12,14 @@ Turntable: ``positions`` headings ``heading + k step``, each held ``dwell_s``,
 the table slewing between them at ``slew_rate`` (a smooth cosine profile, so
 the rate is continuous).  Sway: sinusoidal roll, pitch and yaw oscillations
 ``A sin(2 pi t / T + phase)`` about the mean attitude.
+
+Table: any of these motions may carry a table turning the IMU about the vehicle's z (down) axis by the
+angle theta of a :class:`~fogcompass.model.table.TableSchedule` (clockwise seen from above, 0 at the
+vehicle's forward mark).  The IMU's attitude is then ``C_b^n = C_v^n Rz(theta)`` (the vehicle's attitude
+above, the table's on top; roll, pitch, heading are the IMU's, from that matrix) and its body rate
+``Rz(theta)^T w_v + [0, 0, theta']``.  On a tilted vehicle the IMU's own roll and pitch change as the table
+turns.  (The ``turntable`` mode instead turns the platform itself about the local vertical: its heading
+output is the turntable's, its table angle 0.)
 
 References
 ----------
@@ -27,6 +35,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+
+from fogcompass.model.earth import dcm_body_to_nav, euler_from_dcm
+from fogcompass.model.table import TableKind, TableSchedule
 
 __all__ = ["PlatformMode", "PlatformConfig", "Motion", "platform_motion", "body_rates_from_euler"]
 
@@ -62,6 +73,8 @@ class PlatformConfig:
         Roll, pitch, yaw periods [s].
     sway_phase : (3,) tuple
         Phases [rad].
+    table : TableSchedule or None
+        A table on the platform turning the IMU about the vehicle's z axis (None: no table).
     """
 
     mode: PlatformMode = PlatformMode.STATIC
@@ -75,6 +88,7 @@ class PlatformConfig:
     sway_amplitude: tuple = (math.radians(2.0), math.radians(1.0), math.radians(0.5))
     sway_period_s: tuple = (8.0, 6.0, 15.0)
     sway_phase: tuple = (0.0, 0.0, 0.0)
+    table: TableSchedule | None = None
 
     def __post_init__(self):
         try:
@@ -99,6 +113,8 @@ class PlatformConfig:
                 raise ValueError(f"{name} must be three finite numbers, got {v!r}")
         if any(p <= 0 for p in self.sway_period_s):
             raise ValueError(f"sway_period_s must be > 0, got {self.sway_period_s!r}")
+        if self.table is not None and not isinstance(self.table, TableSchedule):
+            raise ValueError(f"table must be a TableSchedule or None, got {self.table!r}")
 
     @property
     def slew_time_s(self) -> float:
@@ -112,12 +128,18 @@ class PlatformConfig:
 
 
 class Motion(NamedTuple):
-    """Attitude [rad] and body rate relative to NED in body axes [rad/s]; shapes (n,) and (n, 3)."""
+    """Attitude of the IMU [rad] and its body rate relative to NED in body axes [rad/s]; shapes (n,), (n, 3).
+
+    table_angle : (n,) unwrapped table angle [rad] (zeros without a table)
+    vehicle_heading : (n,) heading of the vehicle, the table's zero mark [rad, 0..2 pi)
+    """
 
     roll: np.ndarray
     pitch: np.ndarray
     heading: np.ndarray
     body_rate: np.ndarray
+    table_angle: np.ndarray | None = None
+    vehicle_heading: np.ndarray | None = None
 
 
 def body_rates_from_euler(roll, pitch, d_roll, d_pitch, d_heading) -> np.ndarray:
@@ -172,4 +194,20 @@ def platform_motion(config: PlatformConfig, t) -> Motion:
         d_pitch = amp[1] * w[1] * np.cos(arg[:, 1])
         d_heading = amp[2] * w[2] * np.cos(arg[:, 2])
     rate = body_rates_from_euler(roll, pitch, d_roll, d_pitch, d_heading)
-    return Motion(roll, pitch, np.mod(heading, 2.0 * math.pi), rate)
+    heading = np.mod(heading, 2.0 * math.pi)
+    table = config.table
+    if table is None or table.kind is TableKind.STATIC:
+        return Motion(roll, pitch, heading, rate, np.zeros(n), heading)
+    theta = table.angle(t)
+    theta_rate = table.rate_at(t)
+    c, s = np.cos(theta), np.sin(theta)
+    rz = np.zeros((n, 3, 3))
+    rz[:, 0, 0] = c
+    rz[:, 0, 1] = -s
+    rz[:, 1, 0] = s
+    rz[:, 1, 1] = c
+    rz[:, 2, 2] = 1.0
+    imu = euler_from_dcm(dcm_body_to_nav(roll, pitch, heading) @ rz)  # C_b^n = C_v^n Rz(theta)
+    body = np.einsum("nji,nj->ni", rz, rate)  # Rz^T w_v
+    body[:, 2] += theta_rate
+    return Motion(imu.roll, imu.pitch, imu.heading, body, theta, heading)

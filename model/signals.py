@@ -31,6 +31,7 @@ __all__ = [
     "PLATFORM",
     "PLATFORM_NAMES",
     "SAMPLES_IN_STEP",
+    "TABLE_ANGLE",
     "UNIT_SUFFIX",
     "by_name",
 ]
@@ -81,7 +82,10 @@ PLATFORM_NAMES = tuple(s.name for s in PLATFORM)
 #: samples behind the IMU outputs of one communication step (0: none, outputs held)
 SAMPLES_IN_STEP = Signal("samples_in_step", None, "samples behind the outputs of the last step")
 
-_ALL = {s.name: s for s in (TIME, *IMU, *PLATFORM, SAMPLES_IN_STEP)}
+#: the angle of the IMU on its table (an encoder): clockwise seen from above, 0 at the vehicle's forward mark
+TABLE_ANGLE = Signal("table_angle_deg", "deg", "IMU angle on its table, clockwise from the vehicle's forward mark")
+
+_ALL = {s.name: s for s in (TIME, *IMU, *PLATFORM, SAMPLES_IN_STEP, TABLE_ANGLE)}
 
 
 def by_name(name: str) -> Signal:
