@@ -73,7 +73,7 @@ except ImportError:  # pragma: no cover - only where numba is missing
 
 __all__ = ["MAX_SAMPLES", "TableEstimate", "noise_matrix", "table_gls", "DEFAULT_BIAS_SIGMA",
            "DEFAULT_COUPLING_SIGMA", "RATE_PRIOR_SCALE", "TableDesign", "table_design", "TableFilter",
-           "block_ticks", "IndexedGyrocompass", "indexed_alignment"]
+           "block_ticks", "IndexedGyrocompass", "indexed_alignment", "vertical_rate"]
 
 #: default prior 1-sigma of the body-fixed horizontal gyro bias b of the indexed method [rad/s] (1 deg/h:
 #: uninformative for a navigation-grade FOG, whose run-to-run bias is ~0.01-0.1 deg/h)
@@ -621,40 +621,70 @@ class IndexedGyrocompass:
         self._cached = None
 
 
+def vertical_rate(h, f_mean, latitude: float) -> float:
+    """The vehicle-frame z component of the Earth rate that makes the levelled vertical ``-U sin(lat)``.
+
+    The z gyro cannot give it on a turning table: it reads the table rate too, and its scale-factor error
+    times the table rate (100 ppm of 6 deg/s = 2.2 deg/h) or a one-sample timing slip would leak into the
+    levelled horizontal components through the tilt.  The vertical Earth rate is known from the latitude;
+    with the vehicle's roll and pitch from ``f_mean`` (3,) [m/s^2] and the horizontal components ``h`` (2,)
+    [rad/s] it fixes w_z [rad/s] (the inverse of the levelling rotation's last row).
+    """
+    from fogcompass.model.gyrocompass import level
+
+    roll, pitch = (float(a) for a in level(f_mean))
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    z1 = (-EARTH_RATE * math.sin(latitude) + sp * float(h[0])) / cp  # z2 = -sp w_x + cp z1 = -U sin(lat)
+    return (z1 - sr * float(h[1])) / cr                                 # z1 = sr w_y + cr w_z
+
+
 def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovariance):
     """The :class:`~fogcompass.model.gyrocompass.Alignment` of the indexed estimate.
 
     h (2,) vehicle-frame horizontal Earth rate [rad/s] and p (2, 2) its covariance; sums (9,) the ticks'
-    [n, sum z gyro, sum table rate, sum f_v (3), sum f_v^2 (3)].
+    [n, sum z gyro, sum table rate, sum f_v (3), sum f_v^2 (3)].  The vehicle-frame vertical rate comes from
+    the known vertical Earth rate (:func:`vertical_rate`), not from the z gyro; sigma propagates the 2 x 2
+    covariance of h and the variances of the mean specific force (white scatter of the de-rotated samples
+    over n, plus ``config.accel_bias_sigma``) through the heading formula by central differences.
     """
-    from fogcompass.model.gyrocompass import Alignment, Formula, _heading, _heading_sigma, heading_acos, level
+    from fogcompass.model.gyrocompass import Alignment, Formula, _heading, heading_acos, level
 
     n = float(sums[0])
-    w_z = (sums[1] - sums[2]) / n
     f_mean = sums[3:6] / n
     f_var = np.maximum(sums[6:9] / n - f_mean * f_mean, 0.0) / n + config.accel_bias_sigma**2
-    rate = np.array([h[0], h[1], w_z])
     lat = config.latitude
-    heading = _heading(config.formula, rate, f_mean, lat)
-    # the horizontal rate's full 2 x 2 covariance through the heading formula, the levelling's variances
+
+    def heading_of(hxy, f):
+        return _heading(config.formula, np.array([hxy[0], hxy[1], vertical_rate(hxy, f, lat)]), f, lat)
+
+    h = np.asarray(h, dtype=float)
+    heading = heading_of(h, f_mean)
+
+    def diff(a, b):
+        return (a - b + math.pi) % (2.0 * math.pi) - math.pi
+
     step = 1e-3 * EARTH_RATE
     jac = np.zeros(2)
     for i in range(2):
-        up, dn = rate.copy(), rate.copy()
+        up, dn = h.copy(), h.copy()
         up[i] += step
         dn[i] -= step
-        d = (_heading(config.formula, up, f_mean, lat) - _heading(config.formula, dn, f_mean, lat) + math.pi) \
-            % (2.0 * math.pi) - math.pi
-        jac[i] = d / (2.0 * step)
-    z_var = cov.white_density**2 / (n / sample_rate_hz) + cov.turn_on_sigma**2
-    level_sigma = _heading_sigma(config.formula, rate, f_mean, lat, np.array([0.0, 0.0, z_var]), f_var)
-    sigma = math.sqrt(max(float(jac @ p @ jac), 0.0) + level_sigma**2)
-    if not math.isfinite(heading):
-        sigma = math.inf
+        jac[i] = diff(heading_of(up, f_mean), heading_of(dn, f_mean)) / (2.0 * step)
+    var = max(float(jac @ p @ jac), 0.0)
+    f_step = 1e-6 * 9.8
+    for i in range(3):
+        if f_var[i] > 0:
+            up, dn = f_mean.copy(), f_mean.copy()
+            up[i] += f_step
+            dn[i] -= f_step
+            var += (diff(heading_of(h, up), heading_of(h, dn)) / (2.0 * f_step)) ** 2 * f_var[i]
+    sigma = math.sqrt(var) if math.isfinite(heading) else math.inf
     roll, pitch = level(f_mean)
+    rate = np.array([h[0], h[1], vertical_rate(h, f_mean, lat)])
     aligned = bool(math.isfinite(heading) and sigma <= config.requirement)
     acos = heading_acos(rate, float(roll), float(pitch), lat) if config.formula is Formula.ACOS else None
-    rate_sigma = np.sqrt(np.array([max(p[0, 0], 0.0), max(p[1, 1], 0.0), z_var]))
+    rate_sigma = np.sqrt(np.array([max(p[0, 0], 0.0), max(p[1, 1], 0.0), 0.0]))
     return Alignment(float(heading), float(sigma), float(roll), float(pitch), aligned, "indexed",
                      config.formula.value, n / sample_rate_hz, rate, rate_sigma, True, config.requirement, acos,
                      ("the motion test is not applied by the indexed method (the table turns)",))

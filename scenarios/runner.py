@@ -36,7 +36,8 @@ from fogcompass.datafile import write_columns_csv
 
 __all__ = ["SCENARIO_NAMES", "Context", "ScenarioResult", "run_scenario", "list_scenarios", "load_paper_results"]
 
-SCENARIO_NAMES = ("rapid_startup", "turntable_36", "noise_table", "moored_ship", "two_position", "hardware_replay")
+SCENARIO_NAMES = ("rapid_startup", "turntable_36", "noise_table", "moored_ship", "two_position", "hardware_replay",
+                  "rotation_startup")
 _HERE = Path(__file__).resolve().parent
 
 
