@@ -628,15 +628,18 @@ def vertical_rate(h, f_mean, latitude: float) -> float:
     times the table rate (100 ppm of 6 deg/s = 2.2 deg/h) or a one-sample timing slip would leak into the
     levelled horizontal components through the tilt.  The vertical Earth rate is known from the latitude;
     with the vehicle's roll and pitch from ``f_mean`` (3,) [m/s^2] and the horizontal components ``h`` (2,)
-    [rad/s] it fixes w_z [rad/s] (the inverse of the levelling rotation's last row).
+    [rad/s] it fixes w_z [rad/s] (the inverse of the levelling rotation's last row).  Shapes (..., 2) and
+    (..., 3) broadcast; a float for single vectors.
     """
     from fogcompass.model.gyrocompass import level
 
-    roll, pitch = (float(a) for a in level(f_mean))
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    z1 = (-EARTH_RATE * math.sin(latitude) + sp * float(h[0])) / cp  # z2 = -sp w_x + cp z1 = -U sin(lat)
-    return (z1 - sr * float(h[1])) / cr                                 # z1 = sr w_y + cr w_z
+    h = np.asarray(h, dtype=float)
+    roll, pitch = level(f_mean)
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    z1 = (-EARTH_RATE * math.sin(latitude) + sp * h[..., 0]) / cp  # z2 = -sp w_x + cp z1 = -U sin(lat)
+    w_z = (z1 - sr * h[..., 1]) / cr                                 # z1 = sr w_y + cr w_z
+    return float(w_z) if np.ndim(w_z) == 0 else w_z
 
 
 def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovariance):

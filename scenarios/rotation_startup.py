@@ -44,7 +44,8 @@ from fogcompass.model.gls import GlsEstimator
 from fogcompass.model.gyrocompass import GyrocompassConfig, heading_atan2, level
 from fogcompass.model.noise import ImuModel, get_profile
 from fogcompass.model.platform import PlatformConfig, platform_motion
-from fogcompass.model.rotation import IndexedGyrocompass, TableFilter, indexed_alignment, table_design
+from fogcompass.model.rotation import (IndexedGyrocompass, TableFilter, indexed_alignment, table_design,
+                                        vertical_rate)
 from fogcompass.model.table import TableSchedule
 from fogcompass.scenarios.runner import ScenarioResult
 
@@ -74,6 +75,8 @@ STATIC_T_S = 1500.0
 STATIC_T_QUICK_S = 300.0
 BATCH = 100
 FMU_STEP_S = 1.0
+#: length of the FMU-chain runs [s] (compared with the model twin at GOAL_TIME_S)
+FMU_STOP_S = 300.0
 FMU_HEADING_DEG = 30.0
 #: the schedule and seed of the demo's rotating start-up (the first FMU-chain case of the scenario)
 DEMO_SCHEDULE = "cont_6"
@@ -126,10 +129,9 @@ def _indexed_headings(gyro, accel, angle, rate, design, snaps):
     fv = np.stack([c * accel[:, :, 0] - s * accel[:, :, 1], s * accel[:, :, 0] + c * accel[:, :, 1], accel[:, :, 2]],
                   axis=2)
     cf = np.cumsum(fv, axis=1)[:, snaps]
-    cz = np.cumsum(gyro[:, :, 2] - rate[None, :], axis=1)[:, snaps]
     cnt = (snaps + 1.0)[None, :]
     f_mean = cf / cnt[..., None]
-    w = np.stack([h[..., 0], h[..., 1], cz / cnt], axis=-1)
+    w = np.stack([h[..., 0], h[..., 1], vertical_rate(h, f_mean, site.latitude())], axis=-1)
     roll, pitch = level(f_mean)
     return heading_atan2(w, roll, pitch), h, p
 
@@ -272,7 +274,7 @@ def _fmu_task(args):
     from fogcompass.fmu.cosim import chain_spec, run_system
 
     table = dict((k, t) for k, _, t, _ in schedules(BUDGETS_S))[key]
-    stop = GOAL_TIME_S
+    stop = FMU_STOP_S
     platform = {"table_mode": table.kind.value, "table_positions": table.positions, "table_dwell_s": table.dwell_s,
                 "table_slew_rate_deg_s": math.degrees(table.slew_rate), "table_rate_deg_s": math.degrees(table.rate)}
     spec = chain_spec(fmu_dir, heading_deg=FMU_HEADING_DEG, pitch_deg=PITCH_DEG, roll_deg=ROLL_DEG,
@@ -282,16 +284,20 @@ def _fmu_task(args):
                                ("compass", "heading_sigma_deg"), ("compass", "aligned"),
                                ("compass", "alignment_time_s")])
     res = run_system(spec)
-    twin = _model_twin(name, turn_on, table, int(seed), stop)
-    fmu_heading = float(res["compass.heading_deg"][-1])
-    return {"time_s": np.asarray(res.time, dtype=float).tolist(),
+    twin = _model_twin(name, turn_on, table, int(seed), GOAL_TIME_S)
+    i_goal = int(np.argmin(np.abs(np.asarray(res.time) - GOAL_TIME_S)))
+    fmu_heading = float(res["compass.heading_deg"][i_goal])
+    return {"title": dict((k, t) for k, t, *_ in schedules(BUDGETS_S))[key],
+            "time_s": np.asarray(res.time, dtype=float).tolist(),
             "error_arcmin": (wrap_deg(np.asarray(res["compass.heading_deg"]) - FMU_HEADING_DEG) * 60.0).tolist(),
             "sigma_arcmin": (np.asarray(res["compass.heading_sigma_deg"]) * 60.0).tolist(),
             "schedule": key, "profile": label(name, turn_on), "seed": int(seed), "T_s": stop,
             "fmu_heading_deg": fmu_heading, "model_heading_deg": twin.heading_deg,
             "fmu_minus_model_arcsec": float(wrap_deg(fmu_heading - twin.heading_deg) * 3600.0),
             "fmu_error_arcmin": float(wrap_deg(fmu_heading - FMU_HEADING_DEG) * 60.0),
-            "fmu_sigma_arcmin": float(res["compass.heading_sigma_deg"][-1] * 60.0),
+            "fmu_sigma_arcmin": float(res["compass.heading_sigma_deg"][i_goal] * 60.0),
+            "fmu_error_end_arcmin": float(wrap_deg(res["compass.heading_deg"][-1] - FMU_HEADING_DEG) * 60.0),
+            "fmu_sigma_end_arcmin": float(res["compass.heading_sigma_deg"][-1] * 60.0),
             "model_sigma_arcmin": twin.sigma_arcmin,
             "fmu_alignment_time_s": float(res["compass.alignment_time_s"][-1]),
             "model_alignment_time_s": twin.alignment_time_s,
@@ -386,13 +392,40 @@ def _plot_errors(summary, sched, path):
         ax.plot(st["times_s"], s["white_arcmin_static"], color="0.6", ls="-.", lw=1.0, label="white limit N/(U cos φ √T)")
         ax.axvline(GOAL_TIME_S, color="r", lw=0.8, ls="--", label=f"{GOAL_TIME_S:g} s goal")
         ax.axvline(180.0, color="0.4", lw=0.8, ls=":", label="paper's 3-min claim")
-        ax.set_xlim(0, 600)
+        ax.set_xlim(0, min(900.0, float(st["times_s"][-1])))
         ax.set_ylim(0, 90)
         ax.set_xlabel("time after power-on [s]")
         ax.set_ylabel("heading error [arcmin] (thin: the estimator's σ)")
         ax.set_title(nm)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, loc="upper right")
+    return P.save(fig, path)
+
+
+def plot_demo(static_time_s, static_error_arcmin, static_sigma_arcmin, rot: dict, path):
+    """The demo's second figure: the static (best) and the rotating (indexed) start-up through the FMU chain."""
+    from fogcompass.scenarios import _plotting as P
+
+    fig, ax = P.new_figure(1, 1, figsize=(9.0, 5.2))
+    req = site.requirement(site.latitude()) / units.ARCMIN
+    ax.axhspan(-req, req, color="tab:green", alpha=0.08, label=f"requirement ±{req:.2f}′ (0.3° sec φ)")
+    ts, es, ss = (np.asarray(v, dtype=float) for v in (static_time_s, static_error_arcmin, static_sigma_arcmin))
+    ax.plot(ts, es, "k-", lw=1.2, label="static, best: error")
+    ax.fill_between(ts, -ss, ss, color="k", alpha=0.08, label="static: ±σ")
+    tr, er, sr = (np.asarray(rot[k], dtype=float) for k in ("time_s", "error_arcmin", "sigma_arcmin"))
+    keep = sr < 170.0 * 60.0
+    ax.plot(tr[keep], er[keep], "tab:red", lw=1.5, label=f"rotating table ({rot['title']}), indexed: error")
+    ax.fill_between(tr[keep], -sr[keep], sr[keep], color="tab:red", alpha=0.12, label="rotating: ±σ")
+    for t, c, name in ((rot["fmu_alignment_time_s"], "tab:red", "rotating"),):
+        if t >= 0:
+            ax.axvline(t, color=c, ls="--", lw=0.9, label=f"{name}: aligned at {t:g} s")
+    ax.set_ylim(-4.0 * req, 4.0 * req)
+    ax.set_xlim(0.0, float(max(ts[-1], tr[-1])))
+    ax.set_xlabel("time after power-on [s]")
+    ax.set_ylabel("heading error [arcmin]")
+    ax.set_title("Rapid start-up through the FMU chain: one position vs a rotating table")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
     return P.save(fig, path)
 
 
@@ -565,6 +598,10 @@ def _goal(s) -> dict:
     return out
 
 
+def _secs(v) -> str:
+    return f"{v:.0f}" if np.isfinite(v) else "not in the record"
+
+
 def _report(summary, sched, fmu, goal, ctx, runs, static_runs) -> str:
     from fogcompass.scenarios._plotting import markdown_table
 
@@ -589,7 +626,7 @@ def _report(summary, sched, fmu, goal, ctx, runs, static_runs) -> str:
             pr = e["per_run_time_to_spec_s"]
             rows.append([e["title"], g["rms_arcmin"], g["p95_arcmin"], g["sigma_arcmin"], g["efficiency"],
                          g["coverage_1sigma"], e["time_to_spec_rms_s"], e["time_to_spec_sigma_s"],
-                         f"{pr['median']:.0f} / {pr['p95']:.0f} ({100 * pr['reached_fraction']:.0f} %)"])
+                         f"{_secs(pr['median'])} / {_secs(pr['p95'])} ({100 * pr['reached_fraction']:.0f} %)"])
         lines += [f"### {nm}", "",
                   f"At {GOAL_TIME_S:g} s after power-on (white limit {_white_limit(scenario_profile(s['profile'], s['turn_on_bias_sigma_deg_h']), GOAL_TIME_S) / units.ARCMIN:.2f}′); "
                   "times to the requirement from the RMS curve, from σ (the estimator's own 'aligned'), and per run "
@@ -606,8 +643,8 @@ def _report(summary, sched, fmu, goal, ctx, runs, static_runs) -> str:
     lines += ["## FMU chain", "",
               f"Platform (`table_mode`, vehicle heading {FMU_HEADING_DEG:g}°, pitch {PITCH_DEG:g}°, roll {ROLL_DEG:g}°) "
               f"→ FogImu → Gyrocompass (`method = indexed`, `table_angle_deg` connected) through `fogcompass.fmu.cosim` "
-              f"at a {FMU_STEP_S:g} s step for {GOAL_TIME_S:g} s; the model twin feeds the same samples to "
-              "`IndexedGyrocompass` block by block.", "",
+              f"at a {FMU_STEP_S:g} s step for {FMU_STOP_S:g} s; the model twin feeds the same samples to "
+              f"`IndexedGyrocompass` block by block; compared at {GOAL_TIME_S:g} s.", "",
               markdown_table(["schedule", "profile", "seed", "FMU error [′]", "FMU σ [′]", "FMU − model [″]",
                               "FMU aligned at [s]", "model aligned at [s]"], frows), ""]
     gname = label(*GOAL_PROFILE)

@@ -63,7 +63,9 @@ def test_the_contract_units_are_the_unit_table():
 
 def test_the_chain_connects_the_signals():
     conns = cosim.CHAIN_CONNECTIONS
-    assert [c for c in conns if c[0] == "platform"] == [("platform", n, "imu", n) for n in signals.PLATFORM_NAMES]
+    assert [c for c in conns if c[0] == "platform"] == (
+        [("platform", n, "imu", n) for n in signals.PLATFORM_NAMES]
+        + [("platform", signals.TABLE_ANGLE.name, "compass", signals.TABLE_ANGLE.name)])
     assert [c for c in conns if c[0] == "imu"] == (
         [("imu", n, "compass", n) for n in signals.IMU_NAMES + (signals.SAMPLES_IN_STEP.name,)])
     for src, out, dst, inp in conns:  # every connection joins an output to an input of the same name
