@@ -301,9 +301,9 @@ class CsvWriter:
         return False
 
 
-def _imu_block(time_s, gyro, accel) -> np.ndarray:
+def _imu_block(time_s, gyro, accel, *extra) -> np.ndarray:
     return np.column_stack([np.asarray(time_s, dtype=float), np.asarray(gyro) / units.DEG_PER_H,
-                            np.asarray(accel, dtype=float)])
+                            np.asarray(accel, dtype=float), *(np.asarray(c, dtype=float) for c in extra)])
 
 
 def check_sidecar(csv_path) -> Path:
@@ -404,12 +404,14 @@ def write_imu_csv(path, record, metadata: dict | None = None) -> Path:
     return write_imu_csv_chunks(path, [(record.time_s, record.gyro, record.accel)], metadata)
 
 
-def write_imu_csv_chunks(path, chunks, metadata: dict | None = None) -> Path:
+def write_imu_csv_chunks(path, chunks, metadata: dict | None = None, extra_columns=()) -> Path:
     """Write an IMU record given as an iterable of ``(time_s, gyro [rad/s], accel)`` chunks, in bounded memory.
 
     The CSV and its JSON sidecar (if ``metadata``) are renamed into place together once every chunk is written;
     on an error or Ctrl-C neither an existing CSV nor its sidecar is touched.  ``metadata`` may be a callable
-    of the number of rows written (for counts known only at the end).
+    of the number of rows written (for counts known only at the end).  ``extra_columns`` names columns written
+    after the IMU's (``table_angle_deg``, say); each chunk then carries one (n,) array per extra column after
+    ``accel``, already in the column's unit.
     """
     from fogcompass.atomic import atomic_path
 
@@ -417,9 +419,9 @@ def write_imu_csv_chunks(path, chunks, metadata: dict | None = None) -> Path:
     side = check_sidecar(path) if metadata is not None else None
     with contextlib.ExitStack() as stack:
         side_tmp = stack.enter_context(atomic_path(side)) if side is not None else None
-        w = stack.enter_context(CsvWriter(path, IMU_COLUMNS))
-        for time_s, gyro, accel in chunks:
-            w.write(_imu_block(time_s, gyro, accel))
+        w = stack.enter_context(CsvWriter(path, (*IMU_COLUMNS, *extra_columns)))
+        for chunk in chunks:
+            w.write(_imu_block(*chunk))
         if side_tmp is not None:
             meta = metadata(w.rows) if callable(metadata) else metadata
             side_tmp.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
