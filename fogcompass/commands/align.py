@@ -83,7 +83,7 @@ def table_angle(data, path, method: str):
     return None
 
 
-def indexed_alignment(gyro, accel, theta, sample_rate_hz: float, config, duration_s: float, bias_sigma: float):
+def align_indexed(gyro, accel, theta, sample_rate_hz: float, config, duration_s: float, bias_sigma: float):
     """:func:`fogcompass.model.gyrocompass.align`'s ``indexed`` alignment, with the bias prior ``bias_sigma``
     [rad/s]: :class:`~fogcompass.model.rotation.IndexedGyrocompass` fed the first ``duration_s`` [s] sample by
     sample (the table rate from the angle's change between samples)."""
@@ -140,6 +140,8 @@ def _print_text(res, out) -> None:
         c = out["acos_candidates_deg"]
         print(f"{'acos':<18} candidates {c[0]:.3f} / {c[1]:.3f} deg, x-gyro error gain 1/|sin psi| = "
               f"{res.acos.gain:.3g}")
+    if "bias_prior_deg_h" in out:
+        print(f"{'bias_prior_deg_h':<18} {out['bias_prior_deg_h']:g}   (prior 1-sigma of each horizontal gyro bias)")
     if "true_heading_deg" in out:
         print(f"{'true_heading_deg':<18} {out['true_heading_deg']:g}   error {out['heading_error_deg']:+.4f} deg")
     for note in res.warnings:
@@ -186,14 +188,17 @@ def run(args) -> int:
             accel_bias_sigma=accel_sigma, settling_s=site.SETTLING_S if args.settling is None else args.settling,
             required_accuracy=None if args.required_accuracy is None else args.required_accuracy * units.DEG,
         )
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", MotionWarning)
             if indexed:
                 bias = DEFAULT_BIAS_SIGMA if args.bias_prior is None else args.bias_prior * units.DEG_PER_H
-                res = indexed_alignment(gyro, accel, theta, data.sample_rate_hz, cfg, duration, bias)
+                res = align_indexed(gyro, accel, theta, data.sample_rate_hz, cfg, duration, bias)
             else:
                 res = align(gyro, accel, data.sample_rate_hz, cfg, duration, table_angle=theta)
-    except ValueError as exc:
+    except ValueError as exc:  # a record that does not fit the method (a turning table for a static one, say)
         raise CliError(f"{args.file}: {exc}" if theta is not None else str(exc)) from None
     for w in caught:
         print(f"fogcompass align: warning: {w.message}", file=sys.stderr)

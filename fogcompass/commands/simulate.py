@@ -65,7 +65,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=seed, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, metavar="FILE.csv", help="output CSV file")
     t = p.add_argument_group("turning table", "the IMU on a table turning about the vehicle's down axis "
-                                              "(clockwise seen from above from the vehicle's forward mark)")
+                                              "(angles clockwise seen from above, 0 at the vehicle's forward mark)")
     t.add_argument("--table", choices=_TABLE_CHOICES, default=TableKind.STATIC.value,
                    help="static: one position, no table_angle_deg column (default); positions: indexed "
                         "positions 0, 360/N, ... deg, turning the same way (a carousel); continuous: a constant "
