@@ -113,10 +113,10 @@ def test_a_noise_free_fast_table_is_exact(tmp_path, capsys, rate):
     assert abs(out["heading_error_deg"]) < 1e-6
 
 
-@pytest.mark.xfail(strict=True, reason="model/rotation.py IndexedGyrocompass.push takes the first sample's table "
-                                       "rate as 0, so the z rate it removes is short by rate/n, which a tilted IMU's "
-                                       "levelling turns into a heading error (-91' here)")
 def test_a_noise_free_tilted_vehicle_on_a_turning_table_is_exact(tmp_path, capsys):
+    """The vehicle's vertical rate comes from the known vertical Earth rate, not from the z gyro minus the table
+    rate (which a first sample without a rate, or a z scale-factor error, would bias by a fraction of 6 deg/s,
+    -91' here through the 2 deg tilt before that was fixed)."""
     ideal = ["--noise-profile", "ideal", "--duration", "120", "--rate", "10", "--latitude", LAT, "--heading", "123",
              "--pitch", "2", "--roll", "-1"]
     path = _simulate(tmp_path / "tilt.csv", "--table", "continuous", "--table-rate", "6", record=ideal)
