@@ -51,8 +51,10 @@ gyrocompass  levelling, eq. 9 and atan2 headings, estimators, sigma, 'aligned'
 alignment_stream  the gyrocompass updated sample by sample (or block by block) in bounded memory
 evaluation   truth-referenced Monte Carlo against the GLS bound
 parallel     single-threaded worker processes for Monte Carlo work
-platform     platform motion: static, turntable, sway
+table        table schedules: the angle of a table turning the IMU (static, positions, continuous, user)
+platform     platform motion: static, turntable, sway, with a table on it
 swaying      inertial-frame alignment on a swaying base (moored ship)
 indexing     two-position (180 deg indexed) heading and bias estimation
-rotation     turning-table gyrocompass: the dense GLS reference of heading and bias (issue 14, first part)
+rotation     turning-table gyrocompass (method indexed): recursive GLS of Earth rate, bias and table-rate
+             coupling, its dense reference, the stream the Gyrocompass FMU runs
 """
