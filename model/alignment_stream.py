@@ -117,7 +117,7 @@ try:  # numba is a declared dependency; plain Python gives the same numbers with
 except ImportError:  # pragma: no cover - only where numba is missing
     numba = None
 
-__all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES"]
+__all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES", "check_block", "check_samples"]
 
 #: most memory the okf/swakf accumulators may take (bytes); more is refused when the stream is made
 MEMORY_BUDGET_BYTES = 2 * 1024**3
@@ -129,6 +129,50 @@ _SEG_SLOTS = 2 * MOTION_SEGMENTS
 
 def _jit(func):
     return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
+
+
+def check_block(gyro_mean, accel_mean, count, received: int) -> tuple:
+    """The block inputs of a stream's ``push_block`` as arrays (3,), (3,) and an int, checked.
+
+    Raises
+    ------
+    ValueError
+        A wrong shape, a count that is not an integer >= 1, or a non-finite value (named with the sample
+        number ``received`` it would have been).
+    """
+    z = np.asarray(gyro_mean, dtype=float).reshape(-1)
+    f = np.asarray(accel_mean, dtype=float).reshape(-1)
+    if z.shape != (3,) or f.shape != (3,):
+        raise ValueError(f"gyro_mean and accel_mean must have shape (3,), got {z.shape} and {f.shape}")
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise ValueError(f"count must be an integer >= 1, got {count!r}")
+    for name, arr in (("gyro", z), ("accel", f)):
+        if not np.all(np.isfinite(arr)):
+            j = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise ValueError(f"{name}_{'xyz'[j]} input is {float(arr[j])} at sample {received}; "
+                             "all inputs must be finite")
+    return z, f, int(count)
+
+
+def check_samples(gyro, accel, received: int) -> tuple:
+    """The sample inputs of a stream's ``push`` as arrays (m, 3), checked (a non-finite value named with its
+    sample number counted from ``received``).
+
+    Raises
+    ------
+    ValueError
+        A wrong shape or a non-finite value.
+    """
+    g = np.atleast_2d(np.asarray(gyro, dtype=float))
+    a = np.atleast_2d(np.asarray(accel, dtype=float))
+    if g.ndim != 2 or g.shape[1] != 3 or a.shape != g.shape:
+        raise ValueError(f"gyro and accel must both have shape (3,) or (m, 3), got {g.shape} and {a.shape}")
+    for name, arr in (("gyro", g), ("accel", a)):
+        if not np.all(np.isfinite(arr)):
+            i, j = np.argwhere(~np.isfinite(arr))[0]
+            raise ValueError(f"{name}_{'xyz'[int(j)]} input is {float(arr[i, j])} at sample "
+                             f"{received + int(i)}; all inputs must be finite")
+    return g, a
 
 
 @_jit
@@ -635,18 +679,7 @@ class GyrocompassStream:
         ValueError
             On a non-finite value or a bad count (nothing is added then).
         """
-        z = np.asarray(gyro_mean, dtype=float).reshape(-1)
-        f = np.asarray(accel_mean, dtype=float).reshape(-1)
-        if z.shape != (3,) or f.shape != (3,):
-            raise ValueError(f"gyro_mean and accel_mean must have shape (3,), got {z.shape} and {f.shape}")
-        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-            raise ValueError(f"count must be an integer >= 1, got {count!r}")
-        for name, arr in (("gyro", z), ("accel", f)):
-            if not np.all(np.isfinite(arr)):
-                j = int(np.flatnonzero(~np.isfinite(arr))[0])
-                raise ValueError(f"{name}_{'xyz'[j]} input is {float(arr[j])} at sample {self.received}; "
-                                 "all inputs must be finite")
-        m = int(count)
+        z, f, m = check_block(gyro_mean, accel_mean, count, self.received)
         ic = self._s["ic"]
         ic[1] += m
         if self._filter is not None:
@@ -664,15 +697,7 @@ class GyrocompassStream:
         ValueError
             On a non-finite value (nothing of the call is added then) or a wrong shape.
         """
-        g = np.atleast_2d(np.asarray(gyro, dtype=float))
-        a = np.atleast_2d(np.asarray(accel, dtype=float))
-        if g.ndim != 2 or g.shape[1] != 3 or a.shape != g.shape:
-            raise ValueError(f"gyro and accel must both have shape (3,) or (m, 3), got {g.shape} and {a.shape}")
-        for name, arr in (("gyro", g), ("accel", a)):
-            if not np.all(np.isfinite(arr)):
-                i, j = np.argwhere(~np.isfinite(arr))[0]
-                raise ValueError(f"{name}_{'xyz'[int(j)]} input is {float(arr[i, j])} at sample "
-                                 f"{self.received + int(i)}; all inputs must be finite")
+        g, a = check_samples(gyro, accel, self.received)
         for i in range(g.shape[0]):
             self.push_block(g[i], a[i], 1)
 

@@ -504,20 +504,11 @@ class IndexedGyrocompass:
         ValueError
             On a non-finite value or a bad count (nothing is added then).
         """
-        z = np.asarray(gyro_mean, dtype=float).reshape(-1)
-        f = np.asarray(accel_mean, dtype=float).reshape(-1)
-        if z.shape != (3,) or f.shape != (3,):
-            raise ValueError(f"gyro_mean and accel_mean must have shape (3,), got {z.shape} and {f.shape}")
-        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-            raise ValueError(f"count must be an integer >= 1, got {count!r}")
-        for name, arr in (("gyro", z), ("accel", f)):
-            if not np.all(np.isfinite(arr)):
-                j = int(np.flatnonzero(~np.isfinite(arr))[0])
-                raise ValueError(f"{name}_{'xyz'[j]} input is {float(arr[j])} at sample {self.received}; "
-                                 "all inputs must be finite")
+        from fogcompass.model.alignment_stream import check_block
+
+        z, f, m = check_block(gyro_mean, accel_mean, count, self.received)
         if not math.isfinite(table_angle):
             raise ValueError(f"table_angle input is {table_angle} at sample {self.received}; it must be finite")
-        m = int(count)
         angle, rate, end = block_ticks(self._angle, float(table_angle), m, self.sample_rate_hz)
         self._ticks(np.tile(z, (m, 1)), np.tile(f, (m, 1)), angle, rate)
         self._angle = end
@@ -533,17 +524,12 @@ class IndexedGyrocompass:
         ValueError
             On a non-finite value or a wrong shape (nothing of the call is added then).
         """
-        g = np.atleast_2d(np.asarray(gyro, dtype=float))
-        a = np.atleast_2d(np.asarray(accel, dtype=float))
+        from fogcompass.model.alignment_stream import check_samples
+
+        g, a = check_samples(gyro, accel, self.received)
         th = np.atleast_1d(np.asarray(table_angle, dtype=float))
-        if g.ndim != 2 or g.shape[1] != 3 or a.shape != g.shape or th.shape != (g.shape[0],):
-            raise ValueError(f"gyro, accel and table_angle must have shapes (n, 3), (n, 3), (n,), got {g.shape}, "
-                             f"{a.shape} and {th.shape}")
-        for name, arr in (("gyro", g), ("accel", a)):
-            if not np.all(np.isfinite(arr)):
-                i, j = np.argwhere(~np.isfinite(arr))[0]
-                raise ValueError(f"{name}_{'xyz'[int(j)]} input is {float(arr[i, j])} at sample "
-                                 f"{self.received + int(i)}; all inputs must be finite")
+        if th.shape != (g.shape[0],):
+            raise ValueError(f"table_angle must have shape ({g.shape[0]},), one angle per sample, got {th.shape}")
         if not np.all(np.isfinite(th)):
             i = int(np.flatnonzero(~np.isfinite(th))[0])
             raise ValueError(f"table_angle input is {th[i]} at sample {self.received + i}; it must be finite")

@@ -31,7 +31,6 @@ the circle:
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -136,14 +135,23 @@ def _indexed_headings(gyro, accel, angle, rate, design, snaps):
     return heading_atan2(w, roll, pitch), h, p
 
 
+def _children(seed_seq, n: int) -> list:
+    """``n`` child seeds of ``seed_seq`` without changing it (``spawn`` counts on the object it is called on,
+    so a task run twice in one process would draw other children the second time)."""
+    fresh = np.random.SeedSequence(seed_seq.entropy, spawn_key=seed_seq.spawn_key, pool_size=seed_seq.pool_size)
+    return fresh.spawn(n)
+
+
+def _task_setup(p_i: int, quick: bool) -> tuple:
+    """(profile, sample rate [Hz], latitude [rad]) of profile index ``p_i`` of the run."""
+    name, turn_on = (PROFILES_QUICK if quick else PROFILES)[p_i]
+    return scenario_profile(name, turn_on), site.SAMPLE_RATE_HZ, site.latitude()
+
+
 def _run_task(args):
     """One batch of runs of one profile: heading errors (schedules, runs, S) [rad] and the sigma of run 0."""
     seed_seq, p_i, quick, n_runs, first_run = args
-    plist = PROFILES_QUICK if quick else PROFILES
-    name, turn_on = plist[p_i]
-    prof = scenario_profile(name, turn_on)
-    fs = site.SAMPLE_RATE_HZ
-    lat = site.latitude()
+    prof, fs, lat = _task_setup(p_i, quick)
     sched = schedules(BUDGETS_QUICK_S if quick else BUDGETS_S)
     t_max = max(GOAL_TIME_S + 10.0, *(b for *_, b in sched if b is not None)) + 10.0
     n = int(round(t_max * fs))
@@ -151,7 +159,7 @@ def _run_task(args):
     snaps = np.round(times * fs).astype(np.int64) - 1
     t_mid = (np.arange(n) + 0.5) / fs
     headings = np.radians((np.arange(first_run, first_run + n_runs) * 137.50776405) % 360.0)  # golden-angle spread
-    children = seed_seq.spawn(n_runs)
+    children = _children(seed_seq, n_runs)
     ag, aa = _linear_map(prof)
     errs = np.empty((n_runs, n, 3))
     errs_a = np.empty((n_runs, n, 3))
@@ -207,17 +215,13 @@ def _fv(accel, angle):
 def _static_task(args):
     """Static single-position runs (method best): heading errors (runs, S) [rad] and sigma (S,)."""
     seed_seq, p_i, quick, n_runs, first_run = args
-    plist = PROFILES_QUICK if quick else PROFILES
-    name, turn_on = plist[p_i]
-    prof = scenario_profile(name, turn_on)
-    fs = site.SAMPLE_RATE_HZ
-    lat = site.latitude()
+    prof, fs, lat = _task_setup(p_i, quick)
     t_max = STATIC_T_QUICK_S if quick else STATIC_T_S
     n = int(round(t_max * fs))
     times = np.arange(STATIC_STEP_S, t_max + 1e-9, STATIC_STEP_S)
     snaps = np.round(times * fs).astype(int) - 1
     headings = np.radians((np.arange(first_run, first_run + n_runs) * 137.50776405) % 360.0)
-    children = seed_seq.spawn(n_runs)
+    children = _children(seed_seq, n_runs)
     gls = [GlsEstimator(NoiseCovariance.from_gyro_noise(prof.gyro[ax], fs), n) for ax in range(3)]
     errors = np.empty((n_runs, len(times)))
     for r in range(n_runs):

@@ -141,6 +141,12 @@ def test_demo_is_the_quick_scenarios_fmu_case(quick, tmp_path, monkeypatch):
     text = buf.getvalue()
     assert "true heading 30 deg; requirement 0.3 deg * sec(lat) = 0.3214 deg" in text
     assert (tmp_path / "demo" / "rapid_startup.png").stat().st_size > 0
+    # the rotating start-up (the rotation_startup scenario's first FMU case, run here through the native chain)
+    assert "rotating start-up, continuous 6 deg/s" in text and "true vehicle heading 30 deg" in text
+    line = next(ln for ln in text.splitlines() if "time to 'aligned' (sigma <= requirement)" in ln)
+    rot_t = float(re.search(r"rotating table indexed ([0-9.]+) s", line).group(1))
+    assert 60.0 < rot_t < 180.0
+    assert (tmp_path / "demo" / "rotation_startup.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     row10 = next(ln for ln in text.splitlines() if ln.strip().startswith("10 "))
     case = result.results["fmu_chain"]["cases"][0]
     assert case["fogimu_seed"] == 2025 and case["true_heading_deg"] == 30.0
