@@ -626,35 +626,50 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
 
     h (2,) vehicle-frame horizontal Earth rate [rad/s] and p (2, 2) its covariance; sums (9,) the ticks'
     [n, sum z gyro, sum table rate, sum f_v (3), sum f_v^2 (3)].
+
+    The vehicle-frame z rate is not the z gyro minus the table rate: the encoder gives the table's angle, not
+    its rate, and a FogImu sample sees the platform's rate interpolated between step ends, so over a slew
+    the two differ by a few deg/h (3.3 deg/h over 150 s of 4-position indexing in 1 s steps), which a
+    tilted vehicle turns into a heading error (17' at 2 deg roll, 1 deg pitch).  It is taken instead from
+    the levelled vertical Earth rate, -U sin(lat) at the known latitude; ``sums[1:3]`` are kept for
+    information.  ``cov`` is not used (kept for the signature).
     """
-    from fogcompass.model.gyrocompass import Alignment, Formula, _heading, _heading_sigma, heading_acos, level
+    from fogcompass.model.gyrocompass import Alignment, Formula, _heading, _wrap, heading_acos, level
 
     n = float(sums[0])
-    w_z = (sums[1] - sums[2]) / n
     f_mean = sums[3:6] / n
     f_var = np.maximum(sums[6:9] / n - f_mean * f_mean, 0.0) / n + config.accel_bias_sigma**2
-    rate = np.array([h[0], h[1], w_z])
     lat = config.latitude
-    heading = _heading(config.formula, rate, f_mean, lat)
-    # the horizontal rate's full 2 x 2 covariance through the heading formula, the levelling's variances
-    step = 1e-3 * EARTH_RATE
-    jac = np.zeros(2)
-    for i in range(2):
-        up, dn = rate.copy(), rate.copy()
-        up[i] += step
-        dn[i] -= step
-        d = (_heading(config.formula, up, f_mean, lat) - _heading(config.formula, dn, f_mean, lat) + math.pi) \
-            % (2.0 * math.pi) - math.pi
-        jac[i] = d / (2.0 * step)
-    z_var = cov.white_density**2 / (n / sample_rate_hz) + cov.turn_on_sigma**2
-    level_sigma = _heading_sigma(config.formula, rate, f_mean, lat, np.array([0.0, 0.0, z_var]), f_var)
-    sigma = math.sqrt(max(float(jac @ p @ jac), 0.0) + level_sigma**2)
+    vertical = -EARTH_RATE * math.sin(lat)
+
+    def rate_of(v):
+        """[h_x, h_y, w_z] of v = [h_x, h_y, f_x, f_y, f_z], w_z making the levelled down rate -U sin(lat)."""
+        roll, pitch = level(v[2:])
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        return np.array([v[0], v[1], (vertical + sp * v[0] - sr * cp * v[1]) / (cr * cp)])
+
+    def heading_of(v):
+        return _heading(config.formula, rate_of(v), v[2:], lat)
+
+    v0 = np.concatenate([np.asarray(h, dtype=float), f_mean])
+    rate = rate_of(v0)
+    heading = heading_of(v0)
+    # the horizontal rate's full 2 x 2 covariance and the levelling's variances through the heading formula
+    steps = np.array([1e-3 * EARTH_RATE] * 2 + [1e-6 * 9.8] * 3)
+    jac = np.zeros(5)
+    for i in range(5):
+        up, dn = v0.copy(), v0.copy()
+        up[i] += steps[i]
+        dn[i] -= steps[i]
+        jac[i] = float(_wrap(heading_of(up) - heading_of(dn))) / (2.0 * steps[i])
+    sigma = math.sqrt(max(float(jac[:2] @ p @ jac[:2]), 0.0) + float(jac[2:] ** 2 @ f_var))
     if not math.isfinite(heading):
         sigma = math.inf
     roll, pitch = level(f_mean)
     aligned = bool(math.isfinite(heading) and sigma <= config.requirement)
     acos = heading_acos(rate, float(roll), float(pitch), lat) if config.formula is Formula.ACOS else None
-    rate_sigma = np.sqrt(np.array([max(p[0, 0], 0.0), max(p[1, 1], 0.0), z_var]))
+    dz = np.array([math.sin(pitch), -math.sin(roll) * math.cos(pitch)]) / (math.cos(roll) * math.cos(pitch))
+    rate_sigma = np.sqrt(np.array([max(p[0, 0], 0.0), max(p[1, 1], 0.0), max(float(dz @ p @ dz), 0.0)]))
     return Alignment(float(heading), float(sigma), float(roll), float(pitch), aligned, "indexed",
                      config.formula.value, n / sample_rate_hz, rate, rate_sigma, True, config.requirement, acos,
                      ("the motion test is not applied by the indexed method (the table turns)",))
