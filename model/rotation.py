@@ -525,8 +525,9 @@ class IndexedGyrocompass:
 
     def push(self, gyro, accel, table_angle) -> None:
         """Add samples one by one: shapes (n, 3), (n, 3) [rad/s], [m/s^2] and (n,) the table angle of each
-        sample [rad] (the rate of sample k is its angle's change from sample k - 1 times the sample rate;
-        0 for the first sample after power-on).
+        sample [rad], at the sample's mid-time (the rate of sample k is its angle's change from sample k - 1
+        times the sample rate; the first sample after power-on takes the second's, or 0 alone in its call).
+        One sample per call of :meth:`push_block` with the angle at the sample's end gives the same ticks.
 
         Raises
         ------
@@ -552,6 +553,8 @@ class IndexedGyrocompass:
         prev = th[0] if self._received == 0 else self._angle
         steps = (np.diff(np.concatenate([[prev], th])) + math.pi) % (2.0 * math.pi) - math.pi
         angle = prev + np.cumsum(steps)
+        if self._received == 0 and steps.size > 1:
+            steps[0] = steps[1]  # the rate at power-on: the first change (the table may turn from the start)
         self._ticks(g, a, angle, steps * self.sample_rate_hz)
         self._angle = float(angle[-1])
         self._received += g.shape[0]
