@@ -185,3 +185,75 @@ def test_white_from_moments_is_the_ma1_root_of_identify():
         s_e, theta = white_from_moments(2.5, float(rho) * 2.5, n, n)
         assert theta == pytest.approx(ma1_theta_from_r1(max(-0.49, min(0.49, float(rho)))), rel=1e-14, abs=0.0)
         assert s_e**2 * ((1.0 + theta) ** 2 * n - 2.0 * theta * n) == pytest.approx(2.5, rel=1e-12)
+
+
+# --- the table angle (issue 14) ---------------------------------------------------------------------------
+def test_indexed_needs_the_table_angle_and_the_static_interfaces_refuse_it():
+    from fogcompass.model.alignment_stream import GyrocompassStream
+
+    prof = noise.get_profile("imu500")
+    rec = noise.simulate_static(prof, 30.0, 20.0, LAT, heading=1.0, rng=3)
+    cfg = GyrocompassConfig(latitude=LAT, method="indexed", noise=prof.gyro[0])
+    with pytest.raises(ValueError, match=r"method indexed needs the table angle of each sample \(table_angle; the CSV "
+                                         r"column table_angle_deg\)"):
+        align(rec.gyro, rec.accel, 20.0, cfg)
+    with pytest.raises(ValueError, match=r"method indexed needs the table angle: use align\(\.\.\., table_angle=\.\.\.\)"):
+        alignment_curve(rec.gyro, rec.accel, 20.0, cfg, [10.0])
+    with pytest.raises(ValueError, match=r"method indexed needs the table angle: use "
+                                         r"fogcompass.model.rotation.IndexedGyrocompass"):
+        GyrocompassStream(cfg, 20.0)
+    n = rec.gyro.shape[0]
+    with pytest.raises(ValueError, match=rf"table_angle must have one angle per sample \({n}\), got shape \({n - 1},\)"):
+        align(rec.gyro, rec.accel, 20.0, cfg, table_angle=np.zeros(n - 1))
+    bad = np.zeros(n)
+    bad[5] = np.nan
+    with pytest.raises(ValueError, match=r"table_angle is nan at sample 5; it must be finite"):
+        align(rec.gyro, rec.accel, 20.0, cfg, table_angle=bad)
+    with pytest.raises(ValueError, match=r"duration_s must lie in \[0.2, 30\] s for this record, got 31"):
+        align(rec.gyro, rec.accel, 20.0, cfg, duration_s=31, table_angle=np.zeros(n))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_constant_table_angle_gives_the_vehicle_heading_with_a_static_method(method):
+    """The IMU at 100 deg on a table at 70 deg (vehicle heading 30 deg), noise-free: every static method returns
+    the vehicle's heading, the IMU's minus the table angle -- the same as without the angle, 70 deg less."""
+    rec = noise.simulate_static(noise.get_profile("ideal"), 300.0, 10.0, LAT, heading=math.radians(100.0), rng=0)
+    cfg = GyrocompassConfig(latitude=LAT, method=method, noise=noise.get_profile("imu500").gyro[0])
+    theta = np.full(rec.gyro.shape[0], math.radians(70.0 + 360.0))  # unwrapped angles are fine
+    plain = align(rec.gyro, rec.accel, 10.0, cfg)
+    mounted = align(rec.gyro, rec.accel, 10.0, cfg, table_angle=theta)
+    assert _err_deg(plain.heading, math.radians(100.0)) == pytest.approx(0.0, abs=1e-9)
+    assert _err_deg(mounted.heading, math.radians(30.0)) == pytest.approx(0.0, abs=1e-9)
+    assert 0.0 <= mounted.heading < 2 * math.pi
+    assert mounted.heading_sigma == plain.heading_sigma and mounted.roll == plain.roll
+
+
+def test_a_turning_table_is_refused_by_a_static_method():
+    rec = noise.simulate_static(noise.get_profile("ideal"), 30.0, 10.0, LAT, heading=1.0, rng=0)
+    cfg = GyrocompassConfig(latitude=LAT, method="best", noise=noise.get_profile("imu500").gyro[0])
+    theta = np.zeros(rec.gyro.shape[0])
+    theta[-1] = math.radians(2.5)
+    with pytest.raises(ValueError, match=r"the table turns \(2.5 deg from its first angle\): method best needs one "
+                                         r"position; use method indexed"):
+        align(rec.gyro, rec.accel, 10.0, cfg, table_angle=theta)
+
+
+def test_align_indexed_is_the_indexed_stream_over_the_duration():
+    """align(..., method indexed, table_angle) equals IndexedGyrocompass.push of the first duration_s seconds."""
+    from fogcompass.model.platform import PlatformConfig, platform_motion
+    from fogcompass.model.rotation import IndexedGyrocompass
+    from fogcompass.model.table import TableSchedule
+
+    fs = 50.0
+    t = (np.arange(int(120 * fs)) + 0.5) / fs
+    m = platform_motion(PlatformConfig(heading=0.4, table=TableSchedule("continuous", rate=math.radians(6.0))), t)
+    truth = ideal_imu(LAT, m.roll, m.pitch, m.heading, m.body_rate)
+    prof = noise.get_profile("imu500")
+    rec = noise.ImuModel(prof, fs, 8).generate(truth.gyro, truth.accel)
+    cfg = GyrocompassConfig(latitude=LAT, method="indexed", noise=prof.gyro[0])
+    res = align(rec.gyro, rec.accel, fs, cfg, duration_s=90.0, table_angle=m.table_angle)
+    stream = IndexedGyrocompass(cfg, fs)
+    stream.push(rec.gyro[:4500], rec.accel[:4500], m.table_angle[:4500])
+    ref = stream.result()
+    assert (res.heading, res.heading_sigma, res.duration_s) == (ref.heading, ref.heading_sigma, 90.0)
+    assert abs(_err_deg(res.heading, 0.4)) < 3 * math.degrees(res.heading_sigma)
