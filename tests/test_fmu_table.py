@@ -112,8 +112,8 @@ def test_python_chain_indexed_equals_the_model_fed_the_same_samples(py, mode):
 
 def test_noise_free_chain_on_a_tilted_vehicle_gives_the_vehicle_attitude(py):
     """Ideal FogImu, roll 2, pitch 1, heading 30 deg, 4-position table: the indexed compass (imu500 prior) ends
-    within 0.05' of the heading (the vertical rate from the latitude; taken as z gyro minus the encoder's rate it
-    was 17' off) and 0.5' of roll and pitch (measured 0.26', 0.13'; 0.003' at 0.1 s steps): the FogImu interpolates
+    within 0.05' of the heading (the vertical rate from the latitude; taken as z gyro minus the encoder's rate, as
+    at d6cf3d9, it was 84' off) and 0.5' of roll and pitch (measured 0.26', 0.13'; 0.003' at 0.1 s steps): the FogImu interpolates
     the IMU's attitude linearly over a step, the compass turns each step's mean accel back by the ticks' angles, so
     a step turning by delta [rad] shrinks the levelled tilt by a fraction of order delta^2 / 6 (up to 15 deg per
     step in these slews)."""
