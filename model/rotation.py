@@ -28,7 +28,8 @@ is the GLS of (h, b) recursively: the noise of each horizontal gyro is the model
 walk r (zero before sample 0) and the MA(1) white noise ``e_k + theta e_{k-1}`` exactly, by the state
 ``s_k = theta e_k`` whose process noise is correlated with the measurement noise e_k (the predictor form of
 the filter with correlated noises [2]) -- so with a diffuse prior on h (:data:`RATE_PRIOR_SCALE` U) and b
-(``bias_sigma``) it reproduces :func:`table_gls` (the tests hold them to 1e-6), and its covariance is the
+(``bias_sigma``) it reproduces :func:`table_gls` (the tests hold estimate and covariance to 1e-6 of the sigmas
+with h at 100 U and b at 1000 deg/h; the default 10 U shrinks h by ~4e-5 sigma), and its covariance is the
 GLS covariance: the bound the estimate attains when the noise model is right.  One filter step is O(D^2)
 in the D = 6 + 2 (M + 2) states (22 for imu500) and memory is O(D^2) whatever the record length.
 

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from fogcompass.model import site, units
 from fogcompass.model.covariance import NoiseCovariance
@@ -18,6 +19,14 @@ from fogcompass.model.table import TableKind, TableSchedule
 
 FS = 10.0
 LAT = site.latitude()
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    """The dense n x n solves of table_gls are small: threaded BLAS on a busy machine made the 400-run
+    calibration take 24 s instead of 1 s here (oversubscribed cores)."""
+    with threadpool_limits(1):
+        yield
 
 
 def _table(n, rate_deg_s=6.0):
