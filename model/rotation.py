@@ -638,7 +638,8 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
     the levelled vertical Earth rate, -U sin(lat) at the known latitude; ``sums[1:3]`` are kept for
     information.  ``cov`` is not used (kept for the signature).
     """
-    from fogcompass.model.gyrocompass import Alignment, Formula, _heading, _wrap, heading_acos, level
+    from fogcompass.model.angles import wrap
+    from fogcompass.model.gyrocompass import Alignment, Formula, _heading, heading_acos, level
 
     n = float(sums[0])
     f_mean = sums[3:6] / n
@@ -665,7 +666,7 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
         up, dn = v0.copy(), v0.copy()
         up[i] += steps[i]
         dn[i] -= steps[i]
-        jac[i] = float(_wrap(heading_of(up) - heading_of(dn))) / (2.0 * steps[i])
+        jac[i] = float(wrap(heading_of(up) - heading_of(dn))) / (2.0 * steps[i])
     sigma = math.sqrt(max(float(jac[:2] @ p @ jac[:2]), 0.0) + float(jac[2:] ** 2 @ f_var))
     if not math.isfinite(heading):
         sigma = math.inf

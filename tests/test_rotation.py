@@ -248,6 +248,23 @@ def test_noise_free_indexed_gyrocompass_on_a_tilted_vehicle_is_exact():
     assert g.get_state()["state"][0, 4:6] == pytest.approx([0.4e-3, -0.2e-3], abs=1e-7)
 
 
+def test_eq_9_heading_of_the_indexed_estimate():
+    """formula acos (the paper's eq. 9) on the same noise-free record (heading 250 deg: the branch is picked by the
+    levelled y rate): the same heading to 1e-6 rad; its sigma is larger by eq. 9's 1/|sin psi| gain."""
+    n = int(120 * FS_IMU)
+    psi = math.radians(250.0)
+    motion, truth = _truth(SCHEDULES["continuous"], n, FS_IMU, heading=psi, roll=math.radians(1.0))
+    out = {}
+    for formula in ("atan2", "acos"):
+        g = IndexedGyrocompass(_indexed_config("imu500-white", formula=formula), FS_IMU)
+        g.push(truth.gyro, truth.accel, motion.table_angle)
+        out[formula] = g.result()
+    assert _wrap(out["acos"].heading - psi) == pytest.approx(0.0, abs=1e-6)
+    assert out["acos"].acos is not None and out["atan2"].acos is None
+    ratio = out["acos"].heading_sigma / out["atan2"].heading_sigma
+    assert ratio == pytest.approx(1.0 / abs(math.sin(psi)), rel=0.02), ratio
+
+
 def test_push_equals_push_block_of_one_sample_each():
     """One sample per push_block call with the table angle at the sample's end gives push's numbers (angles at the
     mid-times) on a continuous rotation: to 1e-12 rad in heading, 1e-9 relative in the covariance."""
