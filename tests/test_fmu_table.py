@@ -113,10 +113,10 @@ def test_python_chain_indexed_equals_the_model_fed_the_same_samples(py, mode):
 def test_noise_free_chain_on_a_tilted_vehicle_gives_the_vehicle_attitude(py):
     """Ideal FogImu, roll 2, pitch 1, heading 30 deg, 4-position table: the indexed compass (imu500 prior) ends
     within 0.05' of the heading (the vertical rate from the latitude; taken as z gyro minus the encoder's rate, as
-    at d6cf3d9, it was 84' off) and 0.5' of roll and pitch (measured 0.26', 0.13'; 0.003' at 0.1 s steps): the FogImu interpolates
-    the IMU's attitude linearly over a step, the compass turns each step's mean accel back by the ticks' angles, so
-    a step turning by delta [rad] shrinks the levelled tilt by a fraction of order delta^2 / 6 (up to 15 deg per
-    step in these slews)."""
+    at d6cf3d9, it was 84' off) and 0.5' of roll and pitch (measured 0.26', 0.13'; 0.003' at 0.1 s steps): the
+    FogImu interpolates the IMU's attitude linearly over a step, the compass turns each step's mean accel back by
+    the ticks' angles, so a step turning by delta [rad] shrinks the levelled tilt by a fraction of order
+    delta^2 / 6 (up to 15 deg per step in these slews)."""
     settings, _ = TABLES["positions"]
     res = run_system(chain_spec(py, heading_deg=30.0, roll_deg=2.0, pitch_deg=1.0, noise_profile="ideal", step=1.0,
                                 stop=100.0, method="indexed", platform=settings, compass={"noise_profile": "imu500"},

@@ -129,7 +129,8 @@ def test_bad_schedules_are_refused_naming_the_parameter(kwargs, pattern):
 
 def test_too_many_user_points_are_refused():
     pts = np.stack([np.arange(MAX_USER_POINTS + 1.0), np.zeros(MAX_USER_POINTS + 1)], axis=1)
-    with pytest.raises(ValueError, match=rf"points must be 1\.\.{MAX_USER_POINTS} .* got shape \({MAX_USER_POINTS + 1}, 2\)"):
+    pattern = rf"points must be 1\.\.{MAX_USER_POINTS} .* got shape \({MAX_USER_POINTS + 1}, 2\)"
+    with pytest.raises(ValueError, match=pattern):
         TableSchedule("user", points=pts)
 
 
