@@ -93,7 +93,7 @@ def test_no_table_and_a_static_table_give_the_old_output_bit_for_bit(mode):
        [-0.024418319508639173, -0.016667049480954196, 0.0011319824683893812]])),
 ])
 def test_motion_without_a_table_equals_the_pre_table_reference(mode, t, want):
-    """Reference: ``platform_motion`` of the commit before the table existed (332c1ab, model/platform.py), run on
+    """Reference: ``platform_motion`` of the commit before the table existed (934e86a, model/platform.py), run on
     heading 0.7, roll 0.02, pitch -0.01 rad, dwell 20 s; its printed floats, compared exactly."""
     m = platform_motion(PlatformConfig(mode=mode, heading=0.7, roll=0.02, pitch=-0.01, dwell_s=20.0), np.array(t))
     roll, pitch, heading, rate = want
