@@ -28,7 +28,8 @@ is the GLS of (h, b) recursively: the noise of each horizontal gyro is the model
 walk r (zero before sample 0) and the MA(1) white noise ``e_k + theta e_{k-1}`` exactly, by the state
 ``s_k = theta e_k`` whose process noise is correlated with the measurement noise e_k (the predictor form of
 the filter with correlated noises [2]) -- so with a diffuse prior on h (:data:`RATE_PRIOR_SCALE` U) and b
-(``bias_sigma``) it reproduces :func:`table_gls` (the tests hold them to 1e-6), and its covariance is the
+(``bias_sigma``) it reproduces :func:`table_gls` (the tests hold estimate and covariance to 1e-6 of the sigmas
+with h at 100 U and b at 1000 deg/h; the default 10 U shrinks h by ~4e-5 sigma), and its covariance is the
 GLS covariance: the bound the estimate attains when the noise model is right.  One filter step is O(D^2)
 in the D = 6 + 2 (M + 2) states (22 for imu500) and memory is O(D^2) whatever the record length.
 
@@ -516,8 +517,9 @@ class IndexedGyrocompass:
 
     def push(self, gyro, accel, table_angle) -> None:
         """Add samples one by one: shapes (n, 3), (n, 3) [rad/s], [m/s^2] and (n,) the table angle of each
-        sample [rad] (the rate of sample k is its angle's change from sample k - 1 times the sample rate;
-        0 for the first sample after power-on).
+        sample [rad], at the sample's mid-time (the rate of sample k is its angle's change from sample k - 1
+        times the sample rate; the first sample after power-on takes the second's, or 0 alone in its call).
+        One sample per call of :meth:`push_block` with the angle at the sample's end gives the same ticks.
 
         Raises
         ------
@@ -538,6 +540,8 @@ class IndexedGyrocompass:
         prev = th[0] if self._received == 0 else self._angle
         steps = (np.diff(np.concatenate([[prev], th])) + math.pi) % (2.0 * math.pi) - math.pi
         angle = prev + np.cumsum(steps)
+        if self._received == 0 and steps.size > 1:
+            steps[0] = steps[1]  # the rate at power-on: the first change (the table may turn from the start)
         self._ticks(g, a, angle, steps * self.sample_rate_hz)
         self._angle = float(angle[-1])
         self._received += g.shape[0]
@@ -633,9 +637,14 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
 
     h (2,) vehicle-frame horizontal Earth rate [rad/s] and p (2, 2) its covariance; sums (9,) the ticks'
     [n, sum z gyro, sum table rate, sum f_v (3), sum f_v^2 (3)].  The vehicle-frame vertical rate comes from
-    the known vertical Earth rate (:func:`vertical_rate`), not from the z gyro; sigma propagates the 2 x 2
-    covariance of h and the variances of the mean specific force (white scatter of the de-rotated samples
-    over n, plus ``config.accel_bias_sigma``) through the heading formula by central differences.
+    the known vertical Earth rate (:func:`vertical_rate`), not from the z gyro minus the table rate: besides
+    the z scale-factor error times the table rate, a FogImu sample sees the platform's rate interpolated
+    between step ends while the encoder gives angles, and over a slew the two differ by a few deg/h (3.3 deg/h
+    over 150 s of 4-position indexing in 1 s steps), which a tilted vehicle turns into a heading error (17' at
+    2 deg roll, 1 deg pitch); ``sums[1:3]`` are kept for information and ``cov`` for the signature.  sigma
+    propagates the 2 x 2 covariance of h and the variances of the mean specific force (white scatter of the
+    de-rotated samples over n, plus ``config.accel_bias_sigma``) through the heading formula by central
+    differences.
     """
     from fogcompass.model.gyrocompass import Alignment, Formula, _heading, heading_acos, level
 
@@ -673,7 +682,8 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
     rate = np.array([h[0], h[1], vertical_rate(h, f_mean, lat)])
     aligned = bool(math.isfinite(heading) and sigma <= config.requirement)
     acos = heading_acos(rate, float(roll), float(pitch), lat) if config.formula is Formula.ACOS else None
-    rate_sigma = np.sqrt(np.array([max(p[0, 0], 0.0), max(p[1, 1], 0.0), 0.0]))
+    dz = np.array([math.sin(pitch), -math.sin(roll) * math.cos(pitch)]) / (math.cos(roll) * math.cos(pitch))
+    rate_sigma = np.sqrt(np.array([max(p[0, 0], 0.0), max(p[1, 1], 0.0), max(float(dz @ p @ dz), 0.0)]))
     return Alignment(float(heading), float(sigma), float(roll), float(pitch), aligned, "indexed",
                      config.formula.value, n / sample_rate_hz, rate, rate_sigma, True, config.requirement, acos,
                      ("the motion test is not applied by the indexed method (the table turns)",))

@@ -44,12 +44,19 @@ def test_registry_names_and_order():
     assert estimators.names(fmu=True) == estimators.names()
     assert estimators.names(table=None) == ("raw", "okf", "swakf", "best", "indexed")
     assert estimators.names(table=True) == ("indexed",)
+    assert estimators.names(fmu=True, table=None) == estimators.names(table=None)
     for name, info in estimators.REGISTRY.items():
         assert info.name == name
-        assert (info.estimator is None) == info.table  # the table method has no weighted-mean class
-        if info.estimator is not None:
-            assert info.estimator.method is Method(name)
         assert estimators.get(Method(name)) is info
+        if info.table:  # indexed: no weighted mean of one record, no Estimator class
+            assert info.estimator is None and name == "indexed"
+        else:
+            assert info.estimator.method is Method(name)
+
+
+def test_indexed_cannot_be_prepared_as_a_weighted_mean(record):
+    with pytest.raises(ValueError, match=r"method indexed needs the table angle: use fogcompass.model.rotation"):
+        estimators.prepare("indexed", record.gyro, estimator_design(_config("best", True), FS))
 
 
 def test_get_names_the_choices():
