@@ -624,19 +624,23 @@ def _report(summary, sched, fmu, goal, ctx, runs, static_runs) -> str:
         st = s["static"]
         g = st["at_goal"]
         rows.append(["static (best)", g["rms_arcmin"], g["p95_arcmin"], g["sigma_arcmin"], g["efficiency"],
-                     g["coverage_1sigma"], st["time_to_spec_rms_s"], st["time_to_spec_bound_s"], "—"])
+                     g["coverage_1sigma"], "—", st["time_to_spec_rms_s"], st["time_to_spec_bound_s"], "—"])
         for key, e in s["schedules"].items():
             g = e["at_goal"]
             pr = e["per_run_time_to_spec_s"]
+            at_b = "—" if e["budget_s"] is None else (f"{e['at_budget']['rms_arcmin']:.2f} / "
+                                                       f"{e['at_budget']['sigma_arcmin']:.2f} at {e['budget_s']:g} s")
             rows.append([e["title"], g["rms_arcmin"], g["p95_arcmin"], g["sigma_arcmin"], g["efficiency"],
-                         g["coverage_1sigma"], e["time_to_spec_rms_s"], e["time_to_spec_sigma_s"],
-                         f"{_secs(pr['median'])} / {_secs(pr['p95'])} ({100 * pr['reached_fraction']:.0f} %)"])
+                         g["coverage_1sigma"], at_b, e["time_to_spec_rms_s"], e["time_to_spec_sigma_s"],
+                         f"{_secs(pr['median'])} ({100 * pr['reached_fraction']:.0f} % inside by the end)"])
         lines += [f"### {nm}", "",
                   f"At {GOAL_TIME_S:g} s after power-on (white limit {_white_limit(scenario_profile(s['profile'], s['turn_on_bias_sigma_deg_h']), GOAL_TIME_S) / units.ARCMIN:.2f}′); "
-                  "times to the requirement from the RMS curve, from σ (the estimator's own 'aligned'), and per run "
-                  "(median / p95, share of runs inside by the record's end):", "",
-                  markdown_table(["schedule", "RMS [′]", "p95 [′]", "σ [′]", "σ²/MSE", "in ±σ", "RMS ≤ req at [s]",
-                                  "σ ≤ req at [s]", "per run [s]"], rows), ""]
+                  "the indexed schedules that fill a budget also at the end of their budget; times to the requirement "
+                  "from the RMS curve, from σ (the estimator's own 'aligned'), and per run (the time from which its "
+                  "error stays inside to the record's end; the share of runs inside at the end):", "",
+                  markdown_table(["schedule", "RMS [′]", "p95 [′]", "σ [′]", "σ²/MSE", "in ±σ",
+                                  "RMS / σ at its budget [′]", "RMS ≤ req from [s]", "σ ≤ req from [s]",
+                                  "per run, median [s]"], rows), ""]
         best = s["best_per_budget"]
         lines += ["Best schedule per budget (lowest RMS at the budget's time): "
                   + "; ".join(f"{float(b) / 60:g} min: {v['title']} ({v['rms_arcmin']:.2f}′)" for b, v in best.items()),
