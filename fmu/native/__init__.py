@@ -41,8 +41,8 @@ __all__ = ["NativeBuildError", "SRC", "build_native_fmu", "model_description", "
            "find_c_compiler", "MEMORY_BUDGET_BYTES", "CFLAGS", "COMMON_CFLAGS"]
 
 SRC = Path(__file__).resolve().parent / "src"
-CORE_SOURCES = {"Platform": ("fc_platform.c",), "FogImu": ("fc_rng.c", "fc_earth.c", "fc_noise.c"),
-                "Swakf": ("fc_kalman.c",), "Gyrocompass": ("fc_kalman.c", "fc_gyrocompass.c")}
+CORE_SOURCES = {"Platform": ("fc_platform.c", "fc_earth.c"), "FogImu": ("fc_rng.c", "fc_earth.c", "fc_noise.c"),
+                "Swakf": ("fc_kalman.c",), "Gyrocompass": ("fc_kalman.c", "fc_gyrocompass.c", "fc_rotation.c")}
 MODEL_SOURCES = {"Platform": "model_platform.c", "FogImu": "model_fog_imu.c", "Swakf": "model_swakf.c",
                  "Gyrocompass": "model_gyrocompass.c"}
 #: compiler flags of every platform (the platform adds -fPIC -fvisibility=hidden where it has them)
@@ -88,7 +88,7 @@ def _c_string(s: str) -> str:
 
 
 def _tables() -> tuple[str, str]:
-    from fogcompass.model import earth, rng, units
+    from fogcompass.model import earth, rng, rotation, units
     from fogcompass.model.noise import PROFILES, flicker_components, profile_names
 
     names = profile_names()
@@ -108,6 +108,8 @@ def _tables() -> tuple[str, str]:
         "FC_MRAD": units.MRAD, "FC_EARTH_RATE": earth.EARTH_RATE, "FC_WGS84_A": earth.WGS84_A,
         "FC_WGS84_F": earth.WGS84_F, "FC_GAMMA_E": earth._GAMMA_E, "FC_SOMIGLIANA_K": earth._SOMIGLIANA_K,
         "FC_E2": earth._E2, "FC_M_RATIO": earth._M, "FC_MEMORY_BUDGET_BYTES": float(MEMORY_BUDGET_BYTES),
+        "FC_TABLE_RATE_PRIOR_SCALE": rotation.RATE_PRIOR_SCALE, "FC_TABLE_COUPLING_SIGMA": rotation.DEFAULT_COUPLING_SIGMA,
+        "FC_TABLE_MIN_VARIANCE": rotation._MIN_VARIANCE,
     }
     for k, v in consts.items():
         h.append(f"#define {k} ({_hex(v)}) /* {v!r} */")

@@ -718,6 +718,21 @@ static double heading_sigma(int formula, const double w[3], const double f[3], d
     return sqrt(total);
 }
 
+void fc_gc_level(const double f[3], double *roll, double *pitch) { level(f, roll, pitch); }
+
+double fc_gc_heading(int formula, const double w[3], const double f[3], double latitude)
+{
+    return heading_of(formula, w, f, latitude);
+}
+
+double fc_gc_heading_sigma(int formula, const double w[3], const double f[3], double latitude, const double w_var[3],
+                           const double f_var[3])
+{
+    return heading_sigma(formula, w, f, latitude, w_var, f_var);
+}
+
+double fc_gc_mod(double x, double m) { return py_mod(x, m); }
+
 /* white_from_moments */
 #define THETA_LIMIT_NUM (2.0 * 0.49)
 static void white_from_moments(double s2, double s11, int64_t n, int64_t blocks, double *s_e, double *theta_out)

@@ -18,7 +18,8 @@
 #include "fc_kalman.h"
 #include "fc_tables.h"
 
-enum { FC_GC_RAW = 0, FC_GC_OKF = 1, FC_GC_SWAKF = 2, FC_GC_BEST = 3 };
+/* FC_GC_INDEXED: fc_rotation.h (the stream here is unused; the config holds its prior and heading settings) */
+enum { FC_GC_RAW = 0, FC_GC_OKF = 1, FC_GC_SWAKF = 2, FC_GC_BEST = 3, FC_GC_INDEXED = 4 };
 enum { FC_GC_ATAN2 = 0, FC_GC_ACOS = 1 };
 
 #define FC_GC_SEG_SLOTS 32
@@ -105,5 +106,15 @@ void fc_gc_stream_reset(fc_gc_stream *s, const fc_gc_config *c);
 void fc_gc_push_block(const fc_gc_config *c, fc_gc_stream *s, const double z[3], const double f[3], int64_t m);
 /* 0, or -1 before 4 samples */
 int fc_gc_result_get(const fc_gc_config *c, fc_gc_stream *s, fc_gc_result *r);
+
+/* fogcompass.model.gyrocompass: level (roll, pitch [rad] of the mean specific force f [m/s^2]), _heading
+   (formula FC_GC_ATAN2 | FC_GC_ACOS of the mean rate w [rad/s], [0, 2 pi)) and _heading_sigma (the variances
+   w_var, f_var of the six means through the heading formula [rad]) */
+void fc_gc_level(const double f[3], double *roll, double *pitch);
+double fc_gc_heading(int formula, const double w[3], const double f[3], double latitude);
+double fc_gc_heading_sigma(int formula, const double w[3], const double f[3], double latitude, const double w_var[3],
+                           const double f_var[3]);
+/* Python's float x % m (the sign of m) */
+double fc_gc_mod(double x, double m);
 
 #endif

@@ -1,7 +1,10 @@
-/* fc_platform: the expressions of fogcompass.model.platform.platform_motion, in the same order. */
+/* fc_platform: the expressions of fogcompass.model.platform.platform_motion and of
+   fogcompass.model.table.TableSchedule, in the same order. */
 #include "fc_platform.h"
 
 #include <math.h>
+
+#include "fc_earth.h"
 
 #define FC_PI 3.14159265358979323846
 
@@ -13,8 +16,35 @@ static double py_mod(double x, double m)
     return r;
 }
 
+double fc_table_encoder_deg(double theta)
+{
+    return py_mod(theta * (180.0 / FC_PI), 360.0);
+}
+
+void fc_table_schedule(const fc_platform_config *c, double t, double *angle, double *rate)
+{
+    if (c->table_kind == FC_TABLE_CONTINUOUS) {
+        *angle = c->table_rate * t;
+        *rate = c->table_rate;
+    } else if (c->table_kind == FC_TABLE_POSITIONS) {
+        double step = 2.0 * FC_PI / (double)c->table_positions;
+        double slew = FC_PI / 2.0 * step / c->table_slew_rate;
+        double period = c->table_dwell_s + slew;
+        double tt = t > 0.0 ? t : 0.0;
+        double k = floor(tt / period);
+        double local = tt - k * period;
+        int moving = local > c->table_dwell_s;
+        double frac = moving ? (local - c->table_dwell_s) / slew : 0.0;
+        *angle = step * (k + 0.5 * (1.0 - cos(FC_PI * frac)));
+        *rate = moving ? step * 0.5 * FC_PI * sin(FC_PI * frac) / slew : 0.0;
+    } else {
+        *angle = 0.0;
+        *rate = 0.0;
+    }
+}
+
 void fc_platform_motion(const fc_platform_config *c, double t, double *roll_out, double *pitch_out,
-                        double *heading_out, double rate[3])
+                        double *heading_out, double rate[3], double *table_angle)
 {
     double roll = c->roll, pitch = c->pitch, heading = c->heading;
     double d_roll = 0.0, d_pitch = 0.0, d_heading = 0.0, cr, sr, cp, sp;
@@ -50,7 +80,32 @@ void fc_platform_motion(const fc_platform_config *c, double t, double *roll_out,
     rate[0] = d_roll - d_heading * sp;
     rate[1] = d_pitch * cr + d_heading * cp * sr;
     rate[2] = -d_pitch * sr + d_heading * cp * cr;
+    heading = py_mod(heading, 2.0 * FC_PI);
+    *table_angle = 0.0;
+    if (c->table_kind != FC_TABLE_STATIC) {
+        /* C_b^n = C_v^n Rz(theta) (the products of the matrix product, zeros included), then euler_from_dcm;
+           w_b = Rz(theta)^T w_v + [0, 0, theta'] */
+        double theta, theta_rate, ct, st, v[3][3], m[3][3], w[3];
+        int i;
+        fc_table_schedule(c, t, &theta, &theta_rate);
+        ct = cos(theta);
+        st = sin(theta);
+        fc_dcm_body_to_nav(roll, pitch, heading, v);
+        for (i = 0; i < 3; ++i) {
+            m[i][0] = v[i][0] * ct + v[i][1] * st + v[i][2] * 0.0;
+            m[i][1] = v[i][0] * -st + v[i][1] * ct + v[i][2] * 0.0;
+            m[i][2] = v[i][0] * 0.0 + v[i][1] * 0.0 + v[i][2] * 1.0;
+        }
+        fc_euler_from_dcm(m, &roll, &pitch, &heading);
+        w[0] = ct * rate[0] + st * rate[1] + 0.0 * rate[2];
+        w[1] = -st * rate[0] + ct * rate[1] + 0.0 * rate[2];
+        w[2] = 0.0 * rate[0] + 0.0 * rate[1] + 1.0 * rate[2];
+        rate[0] = w[0];
+        rate[1] = w[1];
+        rate[2] = w[2] + theta_rate;
+        *table_angle = theta;
+    }
     *roll_out = roll;
     *pitch_out = pitch;
-    *heading_out = py_mod(heading, 2.0 * FC_PI);
+    *heading_out = heading;
 }

@@ -20,7 +20,8 @@
 #include "fc_vars.h"
 
 #define FC_STATE_MAGIC "FCST"
-#define FC_STATE_VERSION 2u /* 2: the Gyrocompass carries its forward covariances (no gain history) */
+/* 2: the Gyrocompass carries its forward covariances (no gain history); 3: and the indexed filter's state */
+#define FC_STATE_VERSION 3u
 #define FC_MAX_STRING 4096
 
 static const char *const phase_names[] = {"instantiated", "initialization mode", "step mode", "terminated", "error"};

@@ -1,9 +1,14 @@
-/* Native Gyrocompass FMU: fogcompass.fmu.gyrocompass_fmu on fc_gyrocompass. */
+/* Native Gyrocompass FMU: fogcompass.fmu.gyrocompass_fmu on fc_gyrocompass, and fc_rotation for method indexed.
+
+   table_angle_deg is the IMU's angle on its table at the end of the step: method indexed turns its measurement
+   model with it (its heading is the vehicle's already), the other methods take it as a fixed mount angle and
+   give the IMU's heading minus it -- heading_deg is always the vehicle's. */
 #include <math.h>
 #include <string.h>
 
 #include "fc_fmi.h"
 #include "fc_gyrocompass.h"
+#include "fc_rotation.h"
 #include "fc_tables.h"
 #include "fc_vars.h"
 
@@ -13,12 +18,17 @@
 #define MAX_LATITUDE_DEG 80.0
 #define SAMPLE_CLOCK_SLACK 1
 
-static const int imu_in[6] = {VR_gyro_x_deg_h, VR_gyro_y_deg_h, VR_gyro_z_deg_h,
-                              VR_accel_x_m_s2, VR_accel_y_m_s2, VR_accel_z_m_s2};
+/* the Real inputs, in the order of the Python build's check (gyrocompass_fmu._IN) */
+static const int imu_in[7] = {VR_gyro_x_deg_h, VR_gyro_y_deg_h, VR_gyro_z_deg_h,
+                              VR_accel_x_m_s2, VR_accel_y_m_s2, VR_accel_z_m_s2, VR_table_angle_deg};
 
 typedef struct {
     fc_gc_config cfg;
     fc_gc_stream st;
+    /* method indexed */
+    int indexed;
+    fc_table_design design;
+    fc_indexed ix;
     int have_update;
     double last_update;
     /* the last result and the samples it used: no new sample since, the same result */
@@ -33,8 +43,13 @@ static void host_free(void *env, void *p) { fc_free((fc_inst *)env, p); }
 static int method_of(const char *s)
 {
     return strcmp(s, "okf") == 0 ? FC_GC_OKF : strcmp(s, "swakf") == 0 ? FC_GC_SWAKF
-                                             : strcmp(s, "best") == 0 ? FC_GC_BEST : FC_GC_RAW;
+                                             : strcmp(s, "best") == 0 ? FC_GC_BEST
+                                             : strcmp(s, "indexed") == 0 ? FC_GC_INDEXED : FC_GC_RAW;
 }
+
+/* samples received and used */
+static int64_t received_of(const gc_model *m) { return m->indexed ? m->ix.received : m->st.received; }
+static int64_t used_of(const gc_model *m) { return m->indexed ? (int64_t)m->ix.sums[0] : m->st.n; }
 
 static int configure(fc_inst *in, gc_model *m)
 {
@@ -71,6 +86,15 @@ static int configure(fc_inst *in, gc_model *m)
         fc_log(in, fmi2Error, "%s", why);
         return -1;
     }
+    m->indexed = method == FC_GC_INDEXED;
+    if (m->indexed) {
+        if (!m->cfg.prior.present) {
+            fc_log(in, fmi2Error, "method = '%s' needs a noise prior to design its filter: noise_profile = 'none'",
+                   in->s[VR_method]);
+            return -1;
+        }
+        fc_table_design_init(&m->design, &m->cfg, in->r[VR_bias_prior_deg_h] * FC_DEG_PER_H, FC_TABLE_COUPLING_SIGMA);
+    }
     bytes = fc_gc_heap_bytes(&m->cfg);
     if (fc_gc_stream_alloc(&m->st, &m->cfg, host_alloc, in) != 0) {
         fc_gc_stream_free(&m->st, host_free, in);
@@ -85,11 +109,19 @@ static int configure(fc_inst *in, gc_model *m)
 fmi2Status fc_model_exit_init(fc_inst *in)
 {
     gc_model *m;
+    char buf[64];
+    if (!isfinite(in->r[VR_table_angle_deg])) {
+        fc_log(in, fmi2Error, "input table_angle_deg = %s at initialisation is not finite",
+               fc_fmt_value(in, VR_table_angle_deg, buf, sizeof(buf)));
+        return fmi2Error;
+    }
     m = (gc_model *)fc_model_new(in, sizeof(gc_model));
     if (!m)
         return fmi2Error;
     if (configure(in, m) != 0)
         return fmi2Error;
+    if (m->indexed)
+        fc_indexed_reset(&m->ix, &m->design, in->r[VR_table_angle_deg] * FC_DEG_TO_RAD);
     m->have_update = 0;
     in->r[VR_alignment_time_s] = -1.0;
     in->iv[VR_aligned] = 0;
@@ -99,11 +131,11 @@ fmi2Status fc_model_exit_init(fc_inst *in)
 fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
 {
     gc_model *m = (gc_model *)in->model;
-    double x[6], tt, due_t;
+    double x[7], tt, due_t, mount;
     int64_t mm, due;
     char buf[64];
     int i;
-    for (i = 0; i < 6; ++i) {
+    for (i = 0; i < 7; ++i) {
         x[i] = in->r[imu_in[i]];
         if (!isfinite(x[i])) {
             in->iv[VR_status_ok] = 0;
@@ -118,38 +150,45 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
         return fmi2OK;
     tt = t + h;
     due = (int64_t)floor((tt - in->t0) * m->cfg.fs + 1e-7);
-    if (m->st.received + mm > due + SAMPLE_CLOCK_SLACK) {
+    if (received_of(m) + mm > due + SAMPLE_CLOCK_SLACK) {
         in->iv[VR_status_ok] = 0;
         in->iv[VR_aligned] = 0;
         fc_log(in, fmi2Error,
                "samples_in_step inputs add up to %lld samples by t = %g s, more than sample_rate_hz = %g allows "
                "(%lld): set sample_rate_hz to the IMU's sample rate",
-               (long long)(m->st.received + mm), tt, m->cfg.fs, (long long)due);
+               (long long)(received_of(m) + mm), tt, m->cfg.fs, (long long)due);
         return fmi2Error;
     }
+    mount = x[6] * FC_DEG_TO_RAD;
     {
         double z[3];
         for (i = 0; i < 3; ++i)
             z[i] = x[i] * FC_DEG_PER_H;
-        fc_gc_push_block(&m->cfg, &m->st, z, x + 3, mm);
+        if (m->indexed) {
+            fc_indexed_push_block(&m->cfg, &m->design, &m->ix, z, x + 3, mm, mount);
+            mount = 0.0; /* the indexed heading is the vehicle's already */
+        } else {
+            fc_gc_push_block(&m->cfg, &m->st, z, x + 3, mm);
+        }
     }
     due_t = in->r[VR_update_interval_s] - 1e-9 * (tt > 1.0 ? tt : 1.0);
     if (!m->have_update || tt - m->last_update >= due_t) {
         fc_gc_result r;
         int ok = 0;
-        if (m->have_cached && m->cached_n == m->st.n) {
+        if (m->have_cached && m->cached_n == used_of(m)) {
             r = m->cached;
             ok = 1;
-        } else if (fc_gc_result_get(&m->cfg, &m->st, &r) == 0) {
+        } else if ((m->indexed ? fc_indexed_result(&m->cfg, &m->ix, &r) : fc_gc_result_get(&m->cfg, &m->st, &r)) ==
+                   0) {
             m->cached = r;
-            m->cached_n = m->st.n;
+            m->cached_n = used_of(m);
             m->have_cached = 1;
             ok = 1;
         }
         if (ok) {
             m->have_update = 1;
             m->last_update = tt;
-            in->r[VR_heading_deg] = r.heading * FC_RAD_TO_DEG;
+            in->r[VR_heading_deg] = fc_gc_mod(fc_gc_mod(r.heading - mount, 2.0 * FC_PI) * FC_RAD_TO_DEG, 360.0);
             in->r[VR_heading_sigma_deg] = r.heading_sigma * FC_RAD_TO_DEG;
             in->r[VR_pitch_deg] = r.pitch * FC_RAD_TO_DEG;
             in->r[VR_roll_deg] = r.roll * FC_RAD_TO_DEG;
@@ -159,7 +198,7 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
                 in->r[VR_alignment_time_s] = tt - in->t0;
         }
     }
-    in->iv[VR_samples] = (int)(m->st.n > 2147483647 ? 2147483647 : m->st.n);
+    in->iv[VR_samples] = (int)(used_of(m) > 2147483647 ? 2147483647 : used_of(m));
     in->iv[VR_status_ok] = 1;
     return fmi2OK;
 }
@@ -174,7 +213,58 @@ void fc_model_free(fc_inst *in)
     in->model = NULL;
 }
 
-/* the stream's state, field by field (fc_gyrocompass.h) */
+/* the indexed filter's state: counters, table angle, sums, state vector and covariance (fc_rotation.h) */
+static void write_indexed(const gc_model *m, fc_writer *w)
+{
+    const fc_indexed *s = &m->ix;
+    int i, d = m->design.d;
+    fc_w_i64(w, s->received);
+    fc_w_i64(w, s->ticks);
+    fc_w_f64(w, s->angle);
+    fc_w_f64s(w, s->sums, FC_TABLE_SUMS);
+    fc_w_f64s(w, s->x, (size_t)d);
+    for (i = 0; i < d; ++i)
+        fc_w_f64s(w, s->P[i], (size_t)d);
+}
+
+static int all_finite(const double *v, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i)
+        if (!isfinite(v[i]))
+            return 0;
+    return 1;
+}
+
+/* as IndexedGyrocompass.set_state: counters that agree, finite values */
+static int read_indexed(gc_model *m, fc_reader *r)
+{
+    fc_indexed *s = &m->ix;
+    int i, ok, d = m->design.d;
+    s->received = fc_r_i64_range(r, 0, INT64_MAX, "indexed samples received");
+    s->ticks = fc_r_i64_range(r, s->received, s->received, "indexed filter ticks");
+    s->angle = fc_r_f64(r);
+    fc_r_f64s(r, s->sums, FC_TABLE_SUMS);
+    fc_r_f64s(r, s->x, (size_t)d);
+    for (i = 0; i < d; ++i)
+        fc_r_f64s(r, s->P[i], (size_t)d);
+    if (r->failed)
+        return -1;
+    if (s->sums[0] != (double)s->ticks) {
+        fc_r_fail(r, "the indexed state's sample count does not match its counters");
+        return -1;
+    }
+    ok = all_finite(s->sums, FC_TABLE_SUMS) && all_finite(s->x, d) && all_finite(&s->angle, 1);
+    for (i = 0; i < d; ++i)
+        ok = ok && all_finite(s->P[i], d);
+    if (!ok) {
+        fc_r_fail(r, "the indexed state holds non-finite values");
+        return -1;
+    }
+    return 0;
+}
+
+/* the stream's state, field by field (fc_gyrocompass.h), or the indexed filter's */
 void fc_model_write_state(fc_inst *in, fc_writer *w)
 {
     gc_model *m = (gc_model *)in->model;
@@ -183,6 +273,10 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
     int64_t used = c->filters ? (s->n < c->gains_cap ? s->n : c->gains_cap) : 0;
     fc_w_i64(w, m->have_update);
     fc_w_f64(w, m->last_update);
+    if (m->indexed) {
+        write_indexed(m, w);
+        return;
+    }
     fc_w_i64(w, s->n);
     fc_w_i64(w, s->received);
     fc_w_i64(w, s->blocks);
@@ -240,6 +334,8 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
     c = &m->cfg;
     m->have_update = (int)fc_r_i64_range(r, 0, 1, "update flag");
     m->last_update = fc_r_f64(r);
+    if (m->indexed)
+        return read_indexed(m, r);
     s->n = fc_r_i64_range(r, 0, INT64_MAX, "samples used");
     s->received = fc_r_i64_range(r, s->n, INT64_MAX, "samples received");
     s->blocks = fc_r_i64_range(r, 0, s->n, "blocks");

@@ -19,6 +19,20 @@ static int mode_of(const char *s)
                                                                                            : FC_PLATFORM_STATIC;
 }
 
+static int table_kind_of(const char *s)
+{
+    return strcmp(s, "positions") == 0 ? FC_TABLE_POSITIONS : strcmp(s, "continuous") == 0 ? FC_TABLE_CONTINUOUS
+                                                                                             : FC_TABLE_STATIC;
+}
+
+/* why the table parameters make no TableSchedule (fogcompass.fmu.platform_fmu._table), or NULL */
+static const char *table_error(const fc_inst *in)
+{
+    if (table_kind_of(in->s[VR_table_mode]) == FC_TABLE_CONTINUOUS && in->r[VR_table_rate_deg_s] == 0.0)
+        return "table_rate_deg_s = 0 is not a rotation: table_mode = 'continuous' needs a non-zero rate";
+    return NULL;
+}
+
 /* the configuration from the parameters; the attitude from the values given (start values or state) */
 static void configure(fc_inst *in, platform_model *m, double roll, double pitch, double heading)
 {
@@ -38,19 +52,25 @@ static void configure(fc_inst *in, platform_model *m, double roll, double pitch,
     c->sway_period_s[0] = in->r[VR_sway_roll_period_s];
     c->sway_period_s[1] = in->r[VR_sway_pitch_period_s];
     c->sway_period_s[2] = in->r[VR_sway_yaw_period_s];
+    c->table_kind = table_kind_of(in->s[VR_table_mode]);
+    c->table_positions = in->iv[VR_table_positions];
+    c->table_dwell_s = in->r[VR_table_dwell_s];
+    c->table_slew_rate = in->r[VR_table_slew_rate_deg_s] * FC_DEG_TO_RAD;
+    c->table_rate = in->r[VR_table_rate_deg_s] * FC_DEG_TO_RAD;
 }
 
 static void publish(fc_inst *in, double t)
 {
     platform_model *m = (platform_model *)in->model;
-    double roll, pitch, heading, rate[3];
-    fc_platform_motion(&m->cfg, t - in->t0, &roll, &pitch, &heading, rate);
+    double roll, pitch, heading, rate[3], theta;
+    fc_platform_motion(&m->cfg, t - in->t0, &roll, &pitch, &heading, rate, &theta);
     in->r[VR_roll_deg] = roll * FC_RAD_TO_DEG;
     in->r[VR_pitch_deg] = pitch * FC_RAD_TO_DEG;
     in->r[VR_heading_deg] = heading * FC_RAD_TO_DEG;
     in->r[VR_rate_x_deg_s] = rate[0] * FC_RAD_TO_DEG;
     in->r[VR_rate_y_deg_s] = rate[1] * FC_RAD_TO_DEG;
     in->r[VR_rate_z_deg_s] = rate[2] * FC_RAD_TO_DEG;
+    in->r[VR_table_angle_deg] = fc_table_encoder_deg(theta);
 }
 
 fmi2Status fc_model_exit_init(fc_inst *in)
@@ -67,6 +87,10 @@ fmi2Status fc_model_exit_init(fc_inst *in)
         }
     if (!(fabs(in->r[VR_pitch_deg]) < 90.0)) {
         fc_log(in, fmi2Error, "pitch_deg = %g must satisfy |pitch| < 90", in->r[VR_pitch_deg]);
+        return fmi2Error;
+    }
+    if (table_error(in)) {
+        fc_log(in, fmi2Error, "%s", table_error(in));
         return fmi2Error;
     }
     m = (platform_model *)fc_model_new(in, sizeof(platform_model));
@@ -106,6 +130,10 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
         return -1;
     if (!isfinite(roll) || !isfinite(heading) || !(fabs(pitch) < 3.14159265358979323846 / 2.0)) {
         fc_r_fail(r, "the platform attitude of the state is not finite or |pitch| >= 90 deg");
+        return -1;
+    }
+    if (table_error(in)) {
+        fc_r_fail(r, table_error(in));
         return -1;
     }
     m = (platform_model *)fc_model_new(in, sizeof(platform_model));
