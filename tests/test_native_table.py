@@ -1,0 +1,243 @@
+"""The turning table in the native FMUs: the Python build's numbers, errors and state (issue 14).
+
+Platform ``table_mode`` positions | continuous (level, tilted, swaying and turntable vehicles) and the
+Gyrocompass's ``table_angle_deg`` input with method ``indexed`` (and the other methods' fixed mount
+angle), both builds fed the same inputs and compared at every communication point.  Measured here: the
+Gyrocompass outputs equal bit for bit, the Platform's attitude within a few ulp (numpy's matrix
+product of C_v^n Rz(theta)); held to 1e-12 deg (Platform) and 1e-10 deg (Gyrocompass heading and
+sigma), the booleans, counts and alignment time exactly.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+from fogcompass.fmu.cosim import chain_spec, run_system
+from fogcompass.model import site, units
+from fogcompass.model.angles import wrap_deg
+from fogcompass.model.earth import ideal_imu
+from fogcompass.model.noise import ImuModel, get_profile
+from fogcompass.model.platform import PlatformConfig, platform_motion
+from fogcompass.model.table import TableSchedule
+from fmu_slave import Slave
+
+PLATFORM_OUT = ("roll_deg", "pitch_deg", "heading_deg", "rate_x_deg_s", "rate_y_deg_s", "rate_z_deg_s",
+                "table_angle_deg")
+COMPASS_OUT = ("heading_deg", "heading_sigma_deg", "pitch_deg", "roll_deg", "alignment_time_s")
+HEADING = 57.0  # the vehicle's true heading [deg]
+FS = 100.0  # imu500's rate [Hz]
+CONTINUOUS = TableSchedule("continuous", rate=math.radians(6.0))
+FOUR = TableSchedule("positions", positions=4, dwell_s=5.0, slew_rate=math.radians(30.0))
+
+
+# --- Platform -----------------------------------------------------------------------------------------------
+def _platform(fmu_dir, tmp, params, times):
+    s = Slave(fmu_dir, "Platform", tmp).start(**params)
+    out = [s.real(*PLATFORM_OUT)]
+    for t0, t1 in zip(times[:-1], times[1:]):
+        s.fmu.doStep(t0, t1 - t0)
+        out.append(s.real(*PLATFORM_OUT))
+    s.free()
+    return np.array(out)
+
+
+@pytest.mark.parametrize("params", [
+    dict(table_mode="positions", table_positions=4, table_dwell_s=5.0, table_slew_rate_deg_s=30.0, heading_deg=57.0),
+    dict(table_mode="continuous", table_rate_deg_s=-7.5, heading_deg=123.0, pitch_deg=3.0, roll_deg=-2.0),
+    dict(table_mode="positions", table_positions=3, table_dwell_s=4.0, table_slew_rate_deg_s=20.0, mode="sway",
+         heading_deg=300.0, pitch_deg=-4.0, roll_deg=5.0),
+    dict(table_mode="continuous", table_rate_deg_s=6.0, mode="turntable", heading_deg=10.0, pitch_deg=1.0),
+], ids=["4-positions-level", "continuous-tilted", "3-positions-sway", "continuous-turntable"])
+def test_native_platform_table_equals_the_python_build(nat, py, tmp_path, params):
+    """Irregular steps over ~80 s: every output, the IMU's attitude and rates and the encoder, at every point."""
+    times = np.concatenate([[0.0], np.cumsum(np.random.default_rng(3).uniform(0.05, 1.3, 120))])
+    a = _platform(nat, tmp_path, params, times)
+    b = _platform(py, tmp_path, params, times)
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    angle = a[:, PLATFORM_OUT.index("table_angle_deg")]
+    assert np.all((angle >= 0.0) & (angle < 360.0)) and np.ptp(angle) > 100.0  # the table turns
+    if params.get("pitch_deg"):  # the tilted IMU's own roll and pitch change as the table turns
+        assert np.ptp(a[:, PLATFORM_OUT.index("pitch_deg")]) > 1.0
+
+
+def test_native_platform_table_is_the_models_motion(nat, tmp_path):
+    """The encoder and the IMU's heading against platform_motion with the TableSchedule itself."""
+    times = np.arange(0.0, 40.0, 0.7)
+    a = _platform(nat, tmp_path, dict(table_mode="positions", table_positions=4, table_dwell_s=5.0,
+                                      table_slew_rate_deg_s=30.0, heading_deg=HEADING), times)
+    m = platform_motion(PlatformConfig(heading=math.radians(HEADING), table=FOUR), times)
+    np.testing.assert_allclose(a[:, 6], np.degrees(m.table_angle) % 360.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a[:, 2], np.degrees(m.heading), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a[:, 5], np.degrees(m.body_rate[:, 2]), rtol=0, atol=1e-12)
+
+
+# --- Gyrocompass --------------------------------------------------------------------------------------------
+def _imu_blocks(table, seconds, block, seed=7):
+    """imu500 samples of an IMU on ``table`` on a tilted vehicle heading HEADING: the means of ``block``
+    samples [deg/h, m/s^2] and the encoder reading at each block's end [deg, 0..360)."""
+    n = int(round(seconds * FS))
+    t = (np.arange(n) + 0.5) / FS
+    m = platform_motion(PlatformConfig(heading=math.radians(HEADING), pitch=math.radians(1.0),
+                                       roll=math.radians(-0.5), table=table), t)
+    truth = ideal_imu(site.latitude(), m.roll, m.pitch, m.heading, m.body_rate)
+    rec = ImuModel(get_profile("imu500"), FS, seed).generate(truth.gyro, truth.accel)
+    starts = np.arange(0, n, block)
+    gyro = np.add.reduceat(rec.gyro, starts, axis=0) / block / units.DEG_PER_H
+    accel = np.add.reduceat(rec.accel, starts, axis=0) / block
+    return gyro, accel, np.degrees(m.table_angle[starts + block - 1]) % 360.0
+
+
+def _compass(slave, gyro, accel, angle, block, k0=0, k1=None):
+    """Feed steps k0..k1 (one block each); the Real outputs and [aligned, static, samples] after each."""
+    h = block / FS
+    reals, flags = [], []
+    for k in range(k0, len(angle) if k1 is None else k1):
+        slave.set(**{f"gyro_{a}_deg_h": gyro[k, i] for i, a in enumerate("xyz")},
+                  **{f"accel_{a}_m_s2": accel[k, i] for i, a in enumerate("xyz")},
+                  samples_in_step=block, table_angle_deg=angle[k])
+        slave.fmu.doStep(k * h, h)
+        reals.append(slave.real(*COMPASS_OUT))
+        flags.append(slave.fmu.getBoolean([slave.vr["aligned"], slave.vr["static"]]) + slave.integer("samples"))
+    return np.array(reals), np.array(flags)
+
+
+def _assert_same_compass(a, b):
+    (ra, fa), (rb, fb) = a, b
+    np.testing.assert_allclose(wrap_deg(ra[:, 0] - rb[:, 0]), 0.0, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(ra[:, 1:4], rb[:, 1:4], rtol=1e-12, atol=1e-10)
+    assert np.array_equal(ra[:, 4], rb[:, 4]) and np.array_equal(fa, fb)  # alignment time, flags, samples
+
+
+@pytest.mark.parametrize("table", [CONTINUOUS, FOUR], ids=["continuous", "4-positions"])
+@pytest.mark.parametrize("block,seconds,requirement", [(1, 25.0, 3.0), (100, 120.0, 0.6)],
+                         ids=["imu-rate-steps", "1s-blocks"])
+def test_native_indexed_gyrocompass_equals_the_python_build(nat, py, tmp_path, table, block, seconds, requirement):
+    """The same step inputs (a turning imu500 IMU, the encoder mod 360): heading, sigma, levelling,
+    aligned, its time and the sample count equal at every step; the estimate is the vehicle's heading."""
+    gyro, accel, angle = _imu_blocks(table, seconds, block)
+    params = dict(method="indexed", noise_profile="imu500", sample_rate_hz=FS, required_accuracy_deg=requirement,
+                  bias_prior_deg_h=0.5)
+    runs = []
+    for fmu_dir in (nat, py):
+        s = Slave(fmu_dir, "Gyrocompass", tmp_path).start(**params)
+        runs.append(_compass(s, gyro, accel, angle, block))
+        s.free()
+    _assert_same_compass(*runs)
+    reals, flags = runs[0]
+    assert 0.0 < reals[-1, 4] < seconds and flags[-1, 0] == 1  # aligned during the run, not from the start
+    assert flags[-1, 2] == int(round(seconds * FS))
+    assert abs(wrap_deg(reals[-1, 0] - HEADING)) < 4.0 * reals[-1, 1]
+
+
+@pytest.mark.parametrize("method", ["best", "raw"])
+def test_native_static_methods_give_the_vehicle_heading_from_a_mount_angle(nat, py, tmp_path, method):
+    """A fixed table angle of 30 deg: heading_deg = IMU heading - 30 deg, in both builds alike."""
+    n = int(60 * FS)
+    truth = ideal_imu(site.latitude(), 0.0, 0.0, math.radians(HEADING + 30.0))
+    rec = ImuModel(get_profile("imu500"), FS, 3).generate(np.tile(truth.gyro, (n, 1)), np.tile(truth.accel, (n, 1)))
+    gyro = rec.gyro.reshape(60, 100, 3).mean(axis=1) / units.DEG_PER_H
+    accel = rec.accel.reshape(60, 100, 3).mean(axis=1)
+    angle = np.full(60, 30.0)
+    runs = []
+    for fmu_dir in (nat, py):
+        s = Slave(fmu_dir, "Gyrocompass", tmp_path).start(method=method, sample_rate_hz=FS)
+        runs.append(_compass(s, gyro, accel, angle, 100))
+        s.free()
+    _assert_same_compass(*runs)
+    reals = runs[0][0]
+    assert abs(wrap_deg(reals[-1, 0] - HEADING)) < 4.0 * reals[-1, 1] < 20.0
+
+
+def test_native_chain_with_a_turning_table_equals_the_python_build(nat, py):
+    """Platform (continuous table) -> FogImu -> Gyrocompass (indexed), table_angle_deg connected (CHAIN_CONNECTIONS)."""
+    records = [("platform", "table_angle_deg"), ("compass", "heading_deg"), ("compass", "heading_sigma_deg"),
+               ("compass", "aligned"), ("compass", "samples")]
+    kw = dict(heading_deg=HEADING, pitch_deg=1.0, roll_deg=-0.5, seed=21, step=1.0, stop=90.0, method="indexed",
+              platform={"table_mode": "continuous", "table_rate_deg_s": 6.0}, records=records)
+    a = run_system(chain_spec(nat, **kw))
+    b = run_system(chain_spec(py, **kw))
+    for name in a.values:
+        np.testing.assert_allclose(np.asarray(a[name], float), np.asarray(b[name], float), rtol=1e-12, atol=1e-10,
+                                   err_msg=name)
+    assert np.ptp(a["platform.table_angle_deg"]) > 300.0
+    assert abs(wrap_deg(a["compass.heading_deg"][-1] - HEADING)) < 4.0 * a["compass.heading_sigma_deg"][-1] < 2.0
+
+
+@pytest.mark.parametrize("serialize", [False, True])
+def test_native_indexed_state_continues_bit_for_bit(nat, tmp_path, serialize):
+    """State after 40 of 80 one-second blocks, restored in the same instance and in a fresh one."""
+    gyro, accel, angle = _imu_blocks(FOUR, 80.0, 100, seed=5)
+    params = dict(method="indexed", noise_profile="imu500", sample_rate_hz=FS, required_accuracy_deg=1.0)
+    s = Slave(nat, "Gyrocompass", tmp_path).start(**params)
+    _compass(s, gyro, accel, angle, 100, 0, 40)
+    state = s.fmu.getFMUstate()
+    blob = s.fmu.serializeFMUstate(state)
+    if serialize:
+        s.fmu.freeFMUstate(state)
+        state = s.fmu.deSerializeFMUstate(blob)
+    first = _compass(s, gyro, accel, angle, 100, 40, 80)
+    s.fmu.setFMUstate(state)
+    again = _compass(s, gyro, accel, angle, 100, 40, 80)
+    fresh = Slave(nat, "Gyrocompass", tmp_path, instance="fresh").start(**params)
+    restored = fresh.fmu.deSerializeFMUstate(blob)
+    fresh.fmu.setFMUstate(restored)
+    other = _compass(fresh, gyro, accel, angle, 100, 40, 80)
+    for run in (again, other):
+        assert np.array_equal(first[0], run[0]) and np.array_equal(first[1], run[1])
+    assert first[1][-1, 2] == 8000 and np.ptp(first[0][:, 1]) > 0  # the continuation went on estimating
+    s.fmu.freeFMUstate(state)
+    fresh.fmu.freeFMUstate(restored)
+    s.free()
+    fresh.free()
+
+
+# --- errors and validity ----------------------------------------------------------------------------------------
+@pytest.mark.parametrize("method", ["indexed", "best"])
+def test_a_nan_table_angle_is_an_error_naming_it(nat, py, tmp_path, method):
+    for fmu_dir in (nat, py):
+        s = Slave(fmu_dir, "Gyrocompass", tmp_path).start(method=method)
+        s.set(samples_in_step=100, table_angle_deg=float("nan"))
+        with pytest.raises(FMICallException, match="status 3"):
+            s.fmu.doStep(1.0, 1.0)
+        assert any(st == 3 and "input table_angle_deg = nan at t = 1 s is not finite; aligned = false" in m
+                   for st, m in s.messages), (fmu_dir.name, s.messages)
+        assert s.fmu.getBoolean([s.vr["status_ok"], s.vr["aligned"]]) == [False, False]
+        s.free()
+        s = Slave(fmu_dir, "Gyrocompass", tmp_path)
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set(method=method, table_angle_deg=float("nan"))
+        with pytest.raises(FMICallException, match="status 3"):
+            s.fmu.exitInitializationMode()
+        assert any(st == 3 and "input table_angle_deg = nan at initialisation is not finite" in m
+                   for st, m in s.messages), (fmu_dir.name, s.messages)
+        s.free()
+
+
+@pytest.mark.parametrize("name,setting,pattern", [
+    ("Platform", {"table_mode": "continuous", "table_rate_deg_s": 0.0},
+     "table_rate_deg_s = 0 is not a rotation: table_mode = 'continuous' needs a non-zero rate"),
+    ("Platform", {"table_mode": "positions", "table_positions": 1}, "table_positions = 1 is outside 2..360"),
+    ("Platform", {"table_mode": "spin"}, "table_mode = 'spin' is not one of static, positions, continuous"),
+    ("Gyrocompass", {"method": "indexed", "noise_profile": "none"},
+     "method = 'indexed' needs a noise prior to design its filter: noise_profile = 'none'"),
+    ("Gyrocompass", {"bias_prior_deg_h": 0.0}, "bias_prior_deg_h = 0 is outside 1e-06..10000"),
+])
+def test_bad_table_parameters_are_errors_worded_as_the_python_build(nat, py, tmp_path, name, setting, pattern):
+    for fmu_dir in (nat, py):
+        s = Slave(fmu_dir, name, tmp_path)
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set(**setting)
+        with pytest.raises(FMICallException, match="status 3"):
+            s.fmu.exitInitializationMode()
+        assert any(st == 3 and pattern in m for st, m in s.messages), (fmu_dir.name, s.messages)
+        s.free()
+
+
+@pytest.mark.parametrize("name", ["Platform", "Gyrocompass"])
+def test_rebuilt_native_fmus_validate(nat, name):
+    assert validate_fmu(str(nat / f"{name}.fmu")) == []
