@@ -241,3 +241,24 @@ def test_bad_table_parameters_are_errors_worded_as_the_python_build(nat, py, tmp
 @pytest.mark.parametrize("name", ["Platform", "Gyrocompass"])
 def test_rebuilt_native_fmus_validate(nat, name):
     assert validate_fmu(str(nat / f"{name}.fmu")) == []
+
+
+def test_native_fmu_state_freed_by_value_or_foreign_is_handled(nat, tmp_path):
+    """fmusim 0.0.39 passes the state itself to fmi2FreeFMUstate (not a pointer to it): freed, no crash; a
+    pointer to something that is not a state is an error, and the instance goes on."""
+    import ctypes
+
+    from fmpy.fmi2 import fmi2FMUstate
+
+    s = Slave(nat, "Gyrocompass", tmp_path).start(method="indexed")
+    state = s.fmu.getFMUstate()
+    assert s.fmu.fmi2FreeFMUstate(s.fmu.component, ctypes.cast(state, ctypes.POINTER(fmi2FMUstate))) == 0
+    junk = ctypes.c_uint64(0x1234)  # *FMUstate is a pointer to memory that is not a state
+    with pytest.raises(FMICallException, match="status 3"):
+        s.fmu.freeFMUstate(ctypes.cast(ctypes.pointer(junk), fmi2FMUstate))
+    assert "fmi2FreeFMUstate: *FMUstate is not a state of this FMU" in s.messages[-1][1]
+    state = s.fmu.getFMUstate()
+    s.fmu.doStep(0.0, 1.0)
+    s.fmu.setFMUstate(state)
+    s.fmu.freeFMUstate(state)
+    s.free()

@@ -3,7 +3,8 @@
 :func:`build_native_fmu` writes a complete FMI 2.0 co-simulation FMU:
 
 * ``fc_tables.h`` / ``fc_tables.c`` are generated from the Python model -- the unit and
-  Earth constants of :mod:`fogcompass.model.units` and :mod:`fogcompass.model.earth`, every
+  Earth constants of :mod:`fogcompass.model.units` and :mod:`fogcompass.model.earth`, the priors of
+  the indexed method (:mod:`fogcompass.model.rotation`), every
   noise profile of :mod:`fogcompass.model.noise` (with its flicker correlation times), the
   ziggurat tables of :mod:`fogcompass.model.rng` and a CRC-32 table -- as exact hexadecimal
   floating-point literals, so the C core computes with the same bits;
@@ -108,8 +109,8 @@ def _tables() -> tuple[str, str]:
         "FC_MRAD": units.MRAD, "FC_EARTH_RATE": earth.EARTH_RATE, "FC_WGS84_A": earth.WGS84_A,
         "FC_WGS84_F": earth.WGS84_F, "FC_GAMMA_E": earth._GAMMA_E, "FC_SOMIGLIANA_K": earth._SOMIGLIANA_K,
         "FC_E2": earth._E2, "FC_M_RATIO": earth._M, "FC_MEMORY_BUDGET_BYTES": float(MEMORY_BUDGET_BYTES),
-        "FC_TABLE_RATE_PRIOR_SCALE": rotation.RATE_PRIOR_SCALE, "FC_TABLE_COUPLING_SIGMA": rotation.DEFAULT_COUPLING_SIGMA,
-        "FC_TABLE_MIN_VARIANCE": rotation._MIN_VARIANCE,
+        "FC_TABLE_RATE_PRIOR_SCALE": rotation.RATE_PRIOR_SCALE,
+        "FC_TABLE_COUPLING_SIGMA": rotation.DEFAULT_COUPLING_SIGMA, "FC_TABLE_MIN_VARIANCE": rotation._MIN_VARIANCE,
     }
     for k, v in consts.items():
         h.append(f"#define {k} ({_hex(v)}) /* {v!r} */")

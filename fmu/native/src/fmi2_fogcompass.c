@@ -774,10 +774,27 @@ static uint32_t crc32_of(const unsigned char *p, size_t n)
     return c ^ 0xFFFFFFFFu;
 }
 
+/* an FMU state; tag (not a canonical address, so never a pointer's value) marks a live one of ours */
+#define FC_BLOB_TAG UINT64_C(0xFC57A7E0B10B5EED)
 typedef struct {
+    uint64_t tag;
     size_t size;
     unsigned char *data;
 } fc_blob;
+
+/* p as one of our states, or NULL (p NULL or something else) */
+static fc_blob *as_blob(const void *p)
+{
+    fc_blob *b = (fc_blob *)p;
+    return b && b->tag == FC_BLOB_TAG ? b : NULL;
+}
+
+static void free_blob(fc_inst *in, fc_blob *b)
+{
+    b->tag = 0;
+    fc_free(in, b->data);
+    fc_free(in, b);
+}
 
 /* image: magic, version, identifier, length, variables, phase, times, model section, CRC-32 */
 static int serialize(fc_inst *in, fc_writer *w)
@@ -986,6 +1003,11 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
         fc_log(in, fmi2Error, "fmi2GetFMUstate: out of memory");
         return fmi2Error;
     }
+    if (*FMUstate && !as_blob(*FMUstate)) {
+        fc_free(in, w.data);
+        fc_log(in, fmi2Error, "fmi2GetFMUstate: *FMUstate is neither NULL nor a state of this FMU");
+        return fmi2Error;
+    }
     blob = *FMUstate ? (fc_blob *)*FMUstate : (fc_blob *)fc_alloc(in, sizeof(fc_blob));
     if (!blob) {
         fc_free(in, w.data);
@@ -994,6 +1016,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     }
     if (*FMUstate)
         fc_free(in, blob->data);
+    blob->tag = FC_BLOB_TAG;
     blob->data = w.data;
     blob->size = w.size;
     *FMUstate = blob;
@@ -1003,11 +1026,11 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
     fc_inst *in = (fc_inst *)c;
-    fc_blob *blob = (fc_blob *)FMUstate;
+    fc_blob *blob = as_blob(FMUstate);
     if (!in)
         return fmi2Error;
     if (!blob) {
-        fc_log(in, fmi2Error, "fmi2SetFMUstate: the state is NULL");
+        fc_log(in, fmi2Error, "fmi2SetFMUstate: the state is NULL or not a state of this FMU");
         return fmi2Error;
     }
     return deserialize(in, blob->data, blob->size, "fmi2SetFMUstate");
@@ -1019,19 +1042,27 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     fc_blob *blob;
     if (!in || !FMUstate)
         return fmi2Error;
-    blob = (fc_blob *)*FMUstate;
+    blob = as_blob(FMUstate);
     if (blob) {
-        fc_free(in, blob->data);
-        fc_free(in, blob);
+        /* the state itself instead of a pointer to it (fmusim 0.0.39 does this): free it, nothing to clear */
+        free_blob(in, blob);
+        fc_log(in, fmi2OK, "fmi2FreeFMUstate: given the state instead of a pointer to it; freed it");
+        return fmi2OK;
     }
+    if (*FMUstate && !as_blob(*FMUstate)) {
+        fc_log(in, fmi2Error, "fmi2FreeFMUstate: *FMUstate is not a state of this FMU");
+        return fmi2Error;
+    }
+    if (*FMUstate)
+        free_blob(in, (fc_blob *)*FMUstate);
     *FMUstate = NULL;
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
-    fc_blob *blob = (fc_blob *)FMUstate;
-    if (!c || !blob)
+    fc_blob *blob = as_blob(FMUstate);
+    if (!c || !blob || !size)
         return fmi2Error;
     *size = blob->size;
     return fmi2OK;
@@ -1040,7 +1071,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
 {
     fc_inst *in = (fc_inst *)c;
-    fc_blob *blob = (fc_blob *)FMUstate;
+    fc_blob *blob = as_blob(FMUstate);
     if (!in || !blob)
         return fmi2Error;
     if (size < blob->size) {
@@ -1091,6 +1122,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         return fmi2Error;
     }
     memcpy(blob->data, serializedState, size);
+    blob->tag = FC_BLOB_TAG;
     blob->size = size;
     *FMUstate = blob;
     return fmi2OK;
