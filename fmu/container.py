@@ -34,7 +34,11 @@ one internal step h compared with our Gauss-Seidel master
 and at its first step the Gyrocompass receives FogImu's output during
 initialisation (gyro 0, accel 0, ``samples_in_step = 0``), which it skips.  So the
 container's Gyrocompass sees our master's samples one step later, and its outputs
-at t equal ours at t - h exactly (``tests/test_container.py``).
+at t equal ours at t - h exactly (``tests/test_container.py``).  The table angle
+(``platform.table_angle_deg -> compass.table_angle_deg``, one connection) reaches the
+Gyrocompass one step before the samples it belongs to: with a turning table, method
+``indexed`` is off by the table's rate times h here (see
+:mod:`fogcompass.fmu.libcosim_runner`); a static table (the default) is unaffected.
 
 fmpy 0.3.32 writes each connection's ``variableType`` as the FMI 2 type name
 (``"Real"``) where its binary expects the container type (``"Float64"``, as it

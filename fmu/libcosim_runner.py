@@ -42,6 +42,16 @@ Jacobi master, e.g. fmpy's container FMU (:mod:`fogcompass.fmu.container`).
 (Before the ``samples_in_step`` input existed the Gyrocompass took those
 initial zeros as a sample: 0.01 deg on ``best`` but up to 0.35 deg on ``swakf``.)
 
+A turning table does not follow that rule: ``platform.table_angle_deg ->
+compass.table_angle_deg`` (:data:`fogcompass.fmu.cosim.CHAIN_CONNECTIONS`) is one
+connection, the samples two, so in a Jacobi master the Gyrocompass gets each
+block's table angle one step before its samples, and method ``indexed`` turns its
+measurement model by the table's rate times h too far: measured in libcosim
+(imu500, continuous rotation, 180 s) a heading error of -6.1 deg at 6 deg/s and
+h = 1 s (-2.1 deg at 2 deg/s; -0.70 deg at 6 deg/s, h = 0.1 s), against
+-0.12 .. -0.20 deg (sigma 0.27 deg) in our master.  With a static table (the
+default) nothing changes.
+
 Failures, and why the run is isolated by default
 ------------------------------------------------
 libcosim runs an FMU's initialisation (``fmi2SetupExperiment`` ..
