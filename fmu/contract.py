@@ -30,6 +30,8 @@ __all__ = ["Var", "UNITS", "CONTRACTS", "PLATFORM", "FOG_IMU", "SWAKF", "GYROCOM
 #: the units a variable may carry: :data:`fogcompass.model.units.UNITS`, unit name ->
 #: :class:`~fogcompass.model.units.Unit` (quantity, SI factor, base-unit exponents; base None: no SI base form)
 UNITS = units.UNITS
+#: the FogImu's input of the table encoder reading (passed on as its output table_angle_deg with the samples)
+TABLE_ENCODER = "table_encoder_deg"
 #: the platform attitude ports (names and units from :mod:`fogcompass.model.signals`)
 _ROLL, _PITCH, _HEADING = signals.ATTITUDE
 
@@ -125,12 +127,18 @@ FOG_IMU = (
     Var("ma1_theta", "real", "parameter", 0.0576, "MA(1) theta (paper eq. 1) when override_theta", None, -0.999, 0.999),
     *_ports(signals.PLATFORM, "input", ("platform roll", "platform pitch", "platform heading",
                                         *(f"platform body rate {a}" for a in "xyz"))),
+    Var(TABLE_ENCODER, "real", "input", 0.0,
+        "table encoder reading (connect Platform.table_angle_deg); passed on as table_angle_deg with the samples",
+        "deg"),
     *_ports(signals.GYRO, "output", (f"gyro {a}, mean of the samples of the last step" for a in "xyz")),
     *_ports(signals.ACCEL, "output", (f"specific force {a}, mean of the samples of the last step" for a in "xyz")),
     Var("sensor_ok", "boolean", "output", True, "all samples of the step valid"),
     Var("frames_dropped", "integer", "output", 0, "frames lost since power-on (live sources)"),
     Var(signals.SAMPLES_IN_STEP.name, "integer", "output", 0, "samples in the last step (0: none, outputs held)"),
     Var("time_since_power_on_s", "real", "output", 0.0, "end of the last sample interval", "s"),
+    Var(signals.TABLE_ANGLE.name, "real", "output", 0.0,
+        "the table_encoder_deg input of this step, paired with its samples (connect Gyrocompass.table_angle_deg: "
+        "any master then delays angle and samples alike)", "deg"),
 )
 
 _SAMPLE_RATE = Var("sample_rate_hz", "real", "parameter", site.SAMPLE_RATE_HZ,
@@ -186,7 +194,7 @@ GYROCOMPASS = (
             (0.0, 0.0, -9.78)),
     _SAMPLES_IN,
     Var(signals.TABLE_ANGLE.name, "real", "input", 0.0,
-        "IMU angle on its table at the end of the step (connect Platform.table_angle_deg; 0 unconnected); "
+        "IMU angle on its table at the end of the step's samples (connect FogImu.table_angle_deg; 0 unconnected); "
         "method indexed uses it, the others take it as a fixed mount angle", "deg"),
     Var("heading_deg", "real", "output", 0.0, "vehicle heading (the table's zero mark), clockwise from true north, "
         "0..360", "deg", 0.0, 360.0),

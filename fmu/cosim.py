@@ -491,10 +491,12 @@ def run_system(spec: SystemSpec, timing: bool = False) -> CosimResult:
 
 #: the chain's connections: the platform signals into the FogImu, the IMU signals and their sample count into the
 #: Gyrocompass (names from :mod:`fogcompass.model.signals`)
+from fogcompass.fmu.contract import TABLE_ENCODER  # noqa: E402 - the FogImu's encoder input
+
 CHAIN_CONNECTIONS = (
     [("platform", n, "imu", n) for n in PLATFORM_NAMES]
     + [("imu", n, "compass", n) for n in IMU_NAMES + (SAMPLES_IN_STEP.name,)]
-    + [("platform", TABLE_ANGLE.name, "compass", TABLE_ANGLE.name)]
+    + [("platform", TABLE_ANGLE.name, "imu", TABLE_ENCODER), ("imu", TABLE_ANGLE.name, "compass", TABLE_ANGLE.name)]
 )
 
 

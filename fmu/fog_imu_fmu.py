@@ -35,6 +35,13 @@ the grammar and the registry are in :mod:`fogcompass.hw.source`):
 ``samples_in_step`` says how many samples or frames were averaged: connect it to the Gyrocompass and
 Swakf, which run their estimators on the sensor's sample clock (their ``sample_rate_hz``).  The slave
 only marshals: the source does the work.
+
+``table_encoder_deg`` (the table encoder, Platform.table_angle_deg) comes out unchanged as
+``table_angle_deg`` at every step, with that step's samples: the samples of a step end at the step's end
+and so does the angle, and a master that delays the FogImu's outputs (a Jacobi master such as libcosim
+passes every output one step late) delays the angle with them, so the Gyrocompass pairs the right angle
+with each block in every master.  (Connected straight from the Platform, the angle would reach the
+Gyrocompass one step before the samples it belongs to under Jacobi: degrees of heading error at 6 deg/s.)
 """
 
 from __future__ import annotations
@@ -45,7 +52,7 @@ from pythonfmu.enums import Fmi2Status
 from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import FogcompassSlave
 from fogcompass.hw.source import SourceInputError, restore_source, source_for_url
-from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES
+from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES, TABLE_ANGLE
 
 _INPUTS = PLATFORM_NAMES
 _OUT = IMU_NAMES
@@ -75,12 +82,14 @@ class FogImu(FogcompassSlave):
         source = source_for_url(self.source, start_time=self._t0, params=self, log=self._log_source)
         self._close_source()
         self._source = source.open(self._inputs())
+        self._pass_encoder("at initialisation")
         self.frames_dropped = 0
         self.samples_in_step = 0
         self.sensor_ok = True
         self.initialized = True
 
     def do_step(self, current_time, step_size):
+        self._pass_encoder(f"at t = {current_time:g} s")
         try:
             res = self._source.step(current_time, step_size, self._inputs())
         except SourceInputError:
@@ -94,6 +103,15 @@ class FogImu(FogcompassSlave):
         self.sensor_ok = bool(res.sensor_ok)
         self.frames_dropped = int(res.frames_dropped)
         return True
+
+    def _pass_encoder(self, when: str):
+        """table_angle_deg = the table_encoder_deg input (checked first: a NaN stops the step before any sample)."""
+        angle = float(getattr(self, contract.TABLE_ENCODER))
+        if not np.isfinite(angle):
+            self.sensor_ok = False
+            raise ValueError(f"input {contract.TABLE_ENCODER} = {angle:g} {when} is not finite; outputs held, "
+                             "sensor_ok = false")
+        setattr(self, TABLE_ANGLE.name, angle)
 
     def _close_source(self):
         source, self._source = self._source, None
