@@ -267,6 +267,13 @@ def _per_run_times(errors, times, req):
     return out
 
 
+def _p95_with_never(times):
+    """95th percentile of per-run times where NaN means never (inf if more than 5 % never get there)."""
+    t = np.sort(np.where(np.isfinite(times), times, np.inf))
+    v = t[min(len(t) - 1, int(math.ceil(0.95 * len(t))) - 1)]
+    return float(v)
+
+
 def _white_limit(prof, t):
     return prof.gyro[0].arw_deg_sqrt_h * units.DEG_PER_SQRT_H / (EARTH_RATE * math.cos(site.latitude()) * np.sqrt(t))
 
@@ -504,7 +511,7 @@ def run(ctx) -> ScenarioResult:
                      "time_to_spec_rms_s": _time_to(rms, times, req / units.ARCMIN),
                      "time_to_spec_sigma_s": _time_to(sigma, times, req),
                      "per_run_time_to_spec_s": {"median": float(np.nanmedian(per_run)) if np.any(np.isfinite(per_run)) else float("nan"),
-                                                "p95": float(np.percentile(np.where(np.isfinite(per_run), per_run, np.inf), 95)),
+                                                "p95": _p95_with_never(per_run),
                                                 "reached_fraction": float(np.mean(np.isfinite(per_run)))},
                      "at_goal": per_t[i_goal]}
             if budget is not None:

@@ -46,7 +46,9 @@ def test_the_fmu_ports_are_the_signals_with_their_units():
         assert imu_out[s.name].unit == s.unit and gc_in[s.name].unit == s.unit, s
     for s in signals.GYRO:
         assert swakf_in[s.name].unit == s.unit, s
-    assert list(imu_in) == list(signals.PLATFORM_NAMES)
+    assert list(imu_in) == list(signals.PLATFORM_NAMES) + [contract.TABLE_ENCODER]
+    t = signals.TABLE_ANGLE
+    assert plat_out[t.name].unit == imu_out[t.name].unit == gc_in[t.name].unit == imu_in[contract.TABLE_ENCODER].unit
     assert [n for n in imu_out if n in signals.IMU_NAMES] == list(signals.IMU_NAMES)
     assert signals.SAMPLES_IN_STEP.name in imu_out and signals.SAMPLES_IN_STEP.name in gc_in
     assert swakf_fmu._IN == signals.GYRO_NAMES
