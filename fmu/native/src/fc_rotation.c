@@ -195,11 +195,43 @@ void fc_indexed_push_block(const fc_gc_config *c, const fc_table_design *d, fc_i
     s->received += m;
 }
 
+/* vertical_rate: the vehicle-frame z rate [rad/s] that makes the levelled vertical -U sin(lat), from the
+ * horizontal h (2) [rad/s] and the roll and pitch of f (3) [m/s^2] */
+static double vertical_rate(const double h[2], const double f[3], double latitude)
+{
+    double roll, pitch, cr, sr, cp, sp, z1;
+    fc_gc_level(f, &roll, &pitch);
+    cr = cos(roll);
+    sr = sin(roll);
+    cp = cos(pitch);
+    sp = sin(pitch);
+    z1 = (-FC_EARTH_RATE * sin(latitude) + sp * h[0]) / cp; /* z2 = -sp w_x + cp z1 = -U sin(lat) */
+    return (z1 - sr * h[1]) / cr;                            /* z1 = sr w_y + cr w_z */
+}
+
+/* indexed_alignment's heading_of: the heading of h (2) with w_z from vertical_rate and the levelling of f */
+static double indexed_heading(const fc_gc_config *c, const double h[2], const double f[3])
+{
+    double w[3];
+    w[0] = h[0];
+    w[1] = h[1];
+    w[2] = vertical_rate(h, f, c->latitude);
+    return fc_gc_heading(c->formula, w, f, c->latitude);
+}
+
+static double wrap_diff(double a, double b) { return fc_gc_mod(a - b + FC_PI, 2.0 * FC_PI) - FC_PI; }
+
+/* q^T P q over the 2 x 2 horizontal block of the filter covariance, in numpy's (q @ p) @ q order */
+static double quad2(const fc_indexed *s, const double q[2])
+{
+    double v0 = q[0] * s->P[0][0] + q[1] * s->P[1][0], v1 = q[0] * s->P[0][1] + q[1] * s->P[1][1];
+    return v0 * q[0] + v1 * q[1];
+}
+
 int fc_indexed_result(const fc_gc_config *c, const fc_indexed *s, fc_gc_result *r)
 {
-    const fc_prior *pr = &c->prior;
-    double n = s->sums[0], rate[3], f_mean[3], f_var[3], w_var[3], jac[2], v0, v1, jpj, white, z_var, level_sigma;
-    const double step = 1e-3 * FC_EARTH_RATE;
+    double n = s->sums[0], h[2], f_mean[3], f_var[3], jac[2], dz[2], var, q, cr, cp;
+    const double step = 1e-3 * FC_EARTH_RATE, f_step = 1e-6 * 9.8;
     int i;
     if (n < 4)
         return -1;
@@ -210,41 +242,45 @@ int fc_indexed_result(const fc_gc_config *c, const fc_indexed *s, fc_gc_result *
         v = s->sums[6 + i] / n - f_mean[i] * f_mean[i];
         f_var[i] = (v > 0.0 ? v : 0.0) / n + c->accel_bias_sigma * c->accel_bias_sigma;
     }
-    rate[0] = s->x[0];
-    rate[1] = s->x[1];
-    rate[2] = (s->sums[1] - s->sums[2]) / n;
-    r->heading = fc_gc_heading(c->formula, rate, f_mean, c->latitude);
-    /* the horizontal rate's full 2 x 2 covariance through the heading formula, the levelling's variances */
+    h[0] = s->x[0];
+    h[1] = s->x[1];
+    r->heading = indexed_heading(c, h, f_mean);
+    /* central differences: h with its full 2 x 2 covariance, then each f_mean component with its variance,
+     * w_z re-derived from the vertical Earth rate each time */
     for (i = 0; i < 2; ++i) {
-        double up[3], dn[3], dd;
-        memcpy(up, rate, sizeof(up));
-        memcpy(dn, rate, sizeof(dn));
+        double up[2] = {h[0], h[1]}, dn[2] = {h[0], h[1]};
         up[i] += step;
         dn[i] -= step;
-        dd = fc_gc_mod(fc_gc_heading(c->formula, up, f_mean, c->latitude) -
-                           fc_gc_heading(c->formula, dn, f_mean, c->latitude) + FC_PI,
-                       2.0 * FC_PI) - FC_PI;
-        jac[i] = dd / (2.0 * step);
+        jac[i] = wrap_diff(indexed_heading(c, up, f_mean), indexed_heading(c, dn, f_mean)) / (2.0 * step);
     }
-    white = pr->white_sigma * (1.0 + pr->theta) / sqrt(c->fs); /* NoiseCovariance.white_density */
-    z_var = white * white / (n / c->fs) + pr->turn_on_sigma * pr->turn_on_sigma;
-    w_var[0] = w_var[1] = 0.0;
-    w_var[2] = z_var;
-    level_sigma = fc_gc_heading_sigma(c->formula, rate, f_mean, c->latitude, w_var, f_var);
-    v0 = jac[0] * s->P[0][0] + jac[1] * s->P[1][0]; /* jac @ p @ jac */
-    v1 = jac[0] * s->P[0][1] + jac[1] * s->P[1][1];
-    jpj = v0 * jac[0] + v1 * jac[1];
-    r->heading_sigma = sqrt((jpj > 0.0 ? jpj : 0.0) + level_sigma * level_sigma);
-    if (!isfinite(r->heading))
-        r->heading_sigma = INFINITY;
+    var = quad2(s, jac);
+    var = var < 0.0 ? 0.0 : var; /* max(var, 0.0) */
+    for (i = 0; i < 3; ++i) {
+        double up[3], dn[3];
+        if (!(f_var[i] > 0))
+            continue;
+        memcpy(up, f_mean, sizeof(up));
+        memcpy(dn, f_mean, sizeof(dn));
+        up[i] += f_step;
+        dn[i] -= f_step;
+        q = wrap_diff(indexed_heading(c, h, up), indexed_heading(c, h, dn)) / (2.0 * f_step);
+        var += q * q * f_var[i];
+    }
+    r->heading_sigma = isfinite(r->heading) ? sqrt(var) : INFINITY;
     fc_gc_level(f_mean, &r->roll, &r->pitch);
     r->aligned = isfinite(r->heading) && r->heading_sigma <= c->requirement;
     r->is_static = 1; /* the motion test is not applied by the indexed method (the table turns) */
     r->duration_s = n / c->fs;
-    for (i = 0; i < 3; ++i)
-        r->rate[i] = rate[i];
-    r->rate_sigma[0] = sqrt(s->P[0][0] > 0.0 ? s->P[0][0] : 0.0);
-    r->rate_sigma[1] = sqrt(s->P[1][1] > 0.0 ? s->P[1][1] : 0.0);
-    r->rate_sigma[2] = sqrt(z_var);
+    r->rate[0] = h[0];
+    r->rate[1] = h[1];
+    r->rate[2] = vertical_rate(h, f_mean, c->latitude);
+    cr = cos(r->roll);
+    cp = cos(r->pitch);
+    dz[0] = sin(r->pitch) / (cr * cp);
+    dz[1] = -sin(r->roll) * cp / (cr * cp);
+    r->rate_sigma[0] = sqrt(s->P[0][0] < 0.0 ? 0.0 : s->P[0][0]);
+    r->rate_sigma[1] = sqrt(s->P[1][1] < 0.0 ? 0.0 : s->P[1][1]);
+    q = quad2(s, dz);
+    r->rate_sigma[2] = sqrt(q < 0.0 ? 0.0 : q);
     return 0;
 }

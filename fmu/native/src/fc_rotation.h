@@ -8,7 +8,8 @@
  * in the same order of operations, so the numbers are the Python model's to rounding).  A block (the mean
  * of m sensor samples) is m ticks holding the mean, the table angle of each tick interpolated from the
  * previous block's angle the shorter way round (block_ticks).  The heading, levelling and sigma are
- * indexed_alignment's.  O(D^2) per sample, D = 6 + 2 (M + 2) <= FC_TABLE_D_MAX, bounded memory.
+ * indexed_alignment's (the vehicle-frame vertical rate from the known vertical Earth rate, vertical_rate,
+ * not from the z gyro).  O(D^2) per sample, D = 6 + 2 (M + 2) <= FC_TABLE_D_MAX, bounded memory.
  */
 #ifndef FC_ROTATION_H
 #define FC_ROTATION_H

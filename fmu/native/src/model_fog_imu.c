@@ -1,5 +1,7 @@
-/* Native FogImu FMU: fogcompass.fmu.fog_imu_fmu (simulated source) on fc_noise and fc_earth. */
+/* Native FogImu FMU: fogcompass.fmu.fog_imu_fmu (simulated source) on fc_noise and fc_earth.  The table
+ * encoder input table_encoder_deg comes out as table_angle_deg with the step's samples (pass_encoder). */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "fc_earth.h"
@@ -23,6 +25,27 @@ typedef struct {
     int have_truth;
     double truth_att[6], truth_gyro[3], truth_accel[3];
 } imu_model;
+
+/* table_angle_deg = table_encoder_deg (fog_imu_fmu's _pass_encoder: checked first, so a NaN stops the step
+ * before any sample; 0, or -1 with sensor_ok false and the error logged).  when: "at initialisation" or
+ * NULL for "at t = <t> s" */
+static int pass_encoder(fc_inst *in, const char *when, double t)
+{
+    double angle = in->r[VR_table_encoder_deg];
+    char buf[64], at[64];
+    if (!isfinite(angle)) {
+        in->iv[VR_sensor_ok] = 0;
+        if (when)
+            snprintf(at, sizeof(at), "%s", when);
+        else
+            snprintf(at, sizeof(at), "at t = %g s", t);
+        fc_log(in, fmi2Error, "input %s = %s %s is not finite; outputs held, sensor_ok = false",
+               fc_vars[VR_table_encoder_deg].name, fc_fmt_value(in, VR_table_encoder_deg, buf, sizeof(buf)), at);
+        return -1;
+    }
+    in->r[VR_table_angle_deg] = angle;
+    return 0;
+}
 
 static const fc_profile *find_profile(const char *name)
 {
@@ -112,6 +135,8 @@ fmi2Status fc_model_exit_init(fc_inst *in)
             return fmi2Error;
         }
     }
+    if (pass_encoder(in, "at initialisation", 0.0) != 0)
+        return fmi2Error;
     return fmi2OK;
 }
 
@@ -150,6 +175,8 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
     int64_t total, n, k;
     char buf[64];
     int i;
+    if (pass_encoder(in, NULL, t) != 0)
+        return fmi2Error;
     for (i = 0; i < 6; ++i) {
         now[i] = in->r[inputs[i]];
         if (!isfinite(now[i])) {
