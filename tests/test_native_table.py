@@ -1,13 +1,18 @@
 """The turning table in the native FMUs: the Python build's numbers, errors and state (issue 14).
 
-Platform ``table_mode`` positions | continuous (level, tilted, swaying and turntable vehicles) and the
-Gyrocompass's ``table_angle_deg`` input with method ``indexed`` (and the other methods' fixed mount
-angle), both builds fed the same inputs and compared at every communication point.  Measured here: the
-Gyrocompass outputs equal bit for bit, the Platform's attitude within a few ulp (numpy's matrix
-product of C_v^n Rz(theta)); held to 1e-12 deg (Platform) and 1e-10 deg (Gyrocompass heading and
-sigma), the booleans, counts and alignment time exactly.
+Platform ``table_mode`` positions | continuous (level, tilted, swaying and turntable vehicles), the
+FogImu's pass-through of the encoder (``table_encoder_deg`` in, ``table_angle_deg`` out with the samples)
+and the Gyrocompass's ``table_angle_deg`` input with method ``indexed`` (and the other methods' fixed
+mount angle), both builds fed the same inputs and compared at every communication point.  Measured
+here: the Gyrocompass outputs equal bit for bit (also on a 2 deg / 1 deg tilted vehicle, where the
+vertical rate from the known vertical Earth rate matters), the FogImu's encoder output is its input
+exactly, the Platform's attitude within a few ulp (numpy's matrix product of C_v^n Rz(theta)); held
+to 1e-12 deg (Platform) and 1e-10 deg (Gyrocompass heading and sigma), the booleans, counts and
+alignment time exactly.  In a Jacobi master (libcosim, fmpy's container) the chain with the encoder
+through the FogImu gives our master's heading to a few thousandths of a degree.
 """
 
+import importlib.util
 import math
 
 import numpy as np
@@ -15,6 +20,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
+from fogcompass.fmu.container import build_chain_container
 from fogcompass.fmu.cosim import chain_spec, run_system
 from fogcompass.model import site, units
 from fogcompass.model.angles import wrap_deg
@@ -75,13 +81,13 @@ def test_native_platform_table_is_the_models_motion(nat, tmp_path):
 
 
 # --- Gyrocompass --------------------------------------------------------------------------------------------
-def _imu_blocks(table, seconds, block, seed=7):
+def _imu_blocks(table, seconds, block, seed=7, pitch_deg=1.0, roll_deg=-0.5):
     """imu500 samples of an IMU on ``table`` on a tilted vehicle heading HEADING: the means of ``block``
     samples [deg/h, m/s^2] and the encoder reading at each block's end [deg, 0..360)."""
     n = int(round(seconds * FS))
     t = (np.arange(n) + 0.5) / FS
-    m = platform_motion(PlatformConfig(heading=math.radians(HEADING), pitch=math.radians(1.0),
-                                       roll=math.radians(-0.5), table=table), t)
+    m = platform_motion(PlatformConfig(heading=math.radians(HEADING), pitch=math.radians(pitch_deg),
+                                       roll=math.radians(roll_deg), table=table), t)
     truth = ideal_imu(site.latitude(), m.roll, m.pitch, m.heading, m.body_rate)
     rec = ImuModel(get_profile("imu500"), FS, seed).generate(truth.gyro, truth.accel)
     starts = np.arange(0, n, block)
@@ -132,6 +138,24 @@ def test_native_indexed_gyrocompass_equals_the_python_build(nat, py, tmp_path, t
     assert abs(wrap_deg(reals[-1, 0] - HEADING)) < 4.0 * reals[-1, 1]
 
 
+@pytest.mark.parametrize("table", [CONTINUOUS, FOUR], ids=["continuous", "4-positions"])
+def test_native_indexed_on_a_tilted_vehicle_is_the_python_build_bit_for_bit(nat, py, tmp_path, table):
+    """Roll 2 deg, pitch 1 deg, 150 s in 1 s blocks: the vertical rate comes from the known vertical Earth
+    rate (vertical_rate) in the heading and in every central difference of its sigma; both builds equal
+    bit for bit at every step (measured), and the heading is the vehicle's within 4 sigma."""
+    gyro, accel, angle = _imu_blocks(table, 150.0, 100, seed=11, pitch_deg=1.0, roll_deg=2.0)
+    params = dict(method="indexed", noise_profile="imu500", sample_rate_hz=FS, required_accuracy_deg=0.5)
+    runs = []
+    for fmu_dir in (nat, py):
+        s = Slave(fmu_dir, "Gyrocompass", tmp_path).start(**params)
+        runs.append(_compass(s, gyro, accel, angle, 100))
+        s.free()
+    (ra, fa), (rb, fb) = runs
+    assert np.array_equal(ra, rb) and np.array_equal(fa, fb)
+    assert abs(ra[-1, 3] - 2.0) < 0.1 and abs(ra[-1, 2] - 1.0) < 0.1  # the levelling sees the tilt
+    assert abs(wrap_deg(ra[-1, 0] - HEADING)) < 4.0 * ra[-1, 1] < 2.0
+
+
 @pytest.mark.parametrize("method", ["best", "raw"])
 def test_native_static_methods_give_the_vehicle_heading_from_a_mount_angle(nat, py, tmp_path, method):
     """A fixed table angle of 30 deg: heading_deg = IMU heading - 30 deg, in both builds alike."""
@@ -164,6 +188,109 @@ def test_native_chain_with_a_turning_table_equals_the_python_build(nat, py):
                                    err_msg=name)
     assert np.ptp(a["platform.table_angle_deg"]) > 300.0
     assert abs(wrap_deg(a["compass.heading_deg"][-1] - HEADING)) < 4.0 * a["compass.heading_sigma_deg"][-1] < 2.0
+
+
+# --- FogImu: the encoder passes through with the samples ----------------------------------------------------
+IMU_OUT = ("gyro_x_deg_h", "gyro_y_deg_h", "gyro_z_deg_h", "accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2",
+           "time_since_power_on_s", "table_angle_deg")
+
+
+def _fog_imu(fmu_dir, tmp, times, encoder, **params):
+    """FogImu (imu500, seed 4) with table_encoder_deg = encoder[k] set before step k (encoder[0] in
+    initialisation): the Real outputs [IMU_OUT] and [sensor_ok, samples_in_step] after initialisation and
+    after every step."""
+    s = Slave(fmu_dir, "FogImu", tmp).start(noise_profile="imu500", seed=4, table_encoder_deg=encoder[0],
+                                             **params)
+    reals, flags = [s.real(*IMU_OUT)], [s.fmu.getBoolean([s.vr["sensor_ok"]]) + s.integer("samples_in_step")]
+    for k, (t0, t1) in enumerate(zip(times[:-1], times[1:]), start=1):
+        s.set(table_encoder_deg=encoder[k])
+        s.fmu.doStep(t0, t1 - t0)
+        reals.append(s.real(*IMU_OUT))
+        flags.append(s.fmu.getBoolean([s.vr["sensor_ok"]]) + s.integer("samples_in_step"))
+    s.free()
+    return np.array(reals), np.array(flags)
+
+
+def test_native_fog_imu_passes_the_encoder_on_as_the_python_build(nat, py, tmp_path):
+    """Irregular steps (some shorter than a sample), an encoder wrapping through 360 and negative values:
+    table_angle_deg is each step's encoder input exactly (and the initial one after initialisation) in
+    both builds, the samples do not depend on it, and the builds agree on every output."""
+    steps = np.random.default_rng(8).uniform(0.004, 0.7, 60)
+    steps[::5] = 0.004  # shorter than the 0.01 s sample: some steps have no sample (outputs held)
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    encoder = np.concatenate([[12.5], np.random.default_rng(9).uniform(-30.0, 400.0, 60)])
+    nat_run, py_run = (_fog_imu(d, tmp_path, times, encoder) for d in (nat, py))
+    for reals, flags in (nat_run, py_run):
+        assert np.array_equal(reals[:, -1], encoder)
+        assert np.all(flags[:, 0] == 1) and np.any(flags[1:, 1] == 0) and np.any(flags[1:, 1] > 1)
+    np.testing.assert_allclose(nat_run[0], py_run[0], rtol=1e-12, atol=1e-12)
+    assert np.array_equal(nat_run[1], py_run[1])
+    zero = _fog_imu(nat, tmp_path, times, np.zeros_like(encoder))
+    assert np.array_equal(zero[0][:, :-1], nat_run[0][:, :-1]) and np.array_equal(zero[1], nat_run[1])
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_a_non_finite_encoder_is_a_fog_imu_error_worded_as_the_python_build(nat, py, tmp_path, bad):
+    """At a step: fmi2Error before any sample, the message names the input, its value and the time, outputs
+    held, sensor_ok false.  In initialisation: the same with "at initialisation"."""
+    text = "nan" if math.isnan(bad) else "inf"
+    for fmu_dir in (nat, py):
+        s = Slave(fmu_dir, "FogImu", tmp_path).start(noise_profile="imu500", table_encoder_deg=30.0)
+        s.fmu.doStep(0.0, 0.5)
+        held = s.real(*IMU_OUT)
+        s.set(table_encoder_deg=bad)
+        with pytest.raises(FMICallException, match="status 3"):
+            s.fmu.doStep(0.5, 0.5)
+        want = f"input table_encoder_deg = {text} at t = 0.5 s is not finite; outputs held, sensor_ok = false"
+        assert any(st == 3 and want in m for st, m in s.messages), (fmu_dir.name, s.messages)
+        assert s.fmu.getBoolean([s.vr["sensor_ok"]]) == [False]
+        assert s.real(*IMU_OUT) == held and held[-1] == 30.0
+        s.free()
+        s = Slave(fmu_dir, "FogImu", tmp_path)
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set(table_encoder_deg=bad)
+        with pytest.raises(FMICallException, match="status 3"):
+            s.fmu.exitInitializationMode()
+        want = f"input table_encoder_deg = {text} at initialisation is not finite; outputs held, sensor_ok = false"
+        assert any(st == 3 and want in m for st, m in s.messages), (fmu_dir.name, s.messages)
+        s.free()
+
+
+# --- a Jacobi master: the encoder travels with the samples --------------------------------------------------
+JACOBI = dict(heading_deg=HEADING, seed=21, step=1.0, stop=180.0, method="indexed",
+              platform={"table_mode": "continuous", "table_rate_deg_s": 6.0})
+
+
+def test_jacobi_masters_give_our_masters_heading_with_a_turning_table(nat, tmp_path):
+    """Continuous table at 6 deg/s, imu500, indexed, 1 s steps, 180 s: libcosim and fmpy's container FMU
+    (both Jacobi: every connection one step late) against our Gauss-Seidel master, same seed.
+
+    With the encoder through the FogImu the Gyrocompass gets each block's angle with its samples in every
+    master; what remains is the Jacobi delay of the whole data path (the IMU sees the platform one step
+    late, the Gyrocompass one block fewer at the end).  Measured (seed 21): heading error -0.1168 deg in
+    libcosim and the container alike (sigma 0.268), -0.1205 deg in our master (sigma 0.267): 0.0037 deg
+    apart; over seeds 0..9 at most 0.099 deg apart (0.37 sigma).  Held to 0.1 deg here.  (With the
+    encoder connected straight to the Gyrocompass, libcosim's error was -6.10 deg.)
+    """
+    from fmpy import simulate_fmu
+
+    ours = run_system(chain_spec(nat, **JACOBI))
+    container = build_chain_container(nat, tmp_path / "jacobi" / "Chain.fmu", **JACOBI)
+    res = simulate_fmu(str(container), stop_time=JACOBI["stop"], output_interval=JACOBI["step"])
+    runs = {"container": (res["heading_deg"][-1], res["heading_sigma_deg"][-1])}
+    if importlib.util.find_spec("libcosimpy") is not None:  # optional (fogcompass[cosim]); else the container
+        from fogcompass.fmu.libcosim_runner import run_system_libcosim
+
+        lc = run_system_libcosim(chain_spec(nat, **JACOBI), isolate=False)
+        runs["libcosim"] = (lc["compass.heading_deg"][-1], lc["compass.heading_sigma_deg"][-1])
+    gs_error = wrap_deg(ours["compass.heading_deg"][-1] - HEADING)
+    for name, (heading, sigma) in runs.items():
+        error = wrap_deg(heading - HEADING)
+        assert abs(error) < 4.0 * sigma < 1.2, name
+        assert abs(error - gs_error) < 0.1, (name, error, gs_error)
+        assert error != gs_error  # really a different master
+    assert len({r[0] for r in runs.values()}) == 1  # libcosim = container, bit for bit
 
 
 @pytest.mark.parametrize("serialize", [False, True])
@@ -238,7 +365,7 @@ def test_bad_table_parameters_are_errors_worded_as_the_python_build(nat, py, tmp
         s.free()
 
 
-@pytest.mark.parametrize("name", ["Platform", "Gyrocompass"])
+@pytest.mark.parametrize("name", ["Platform", "FogImu", "Gyrocompass"])
 def test_rebuilt_native_fmus_validate(nat, name):
     assert validate_fmu(str(nat / f"{name}.fmu")) == []
 
