@@ -35,10 +35,15 @@ and at its first step the Gyrocompass receives FogImu's output during
 initialisation (gyro 0, accel 0, ``samples_in_step = 0``), which it skips.  So the
 container's Gyrocompass sees our master's samples one step later, and its outputs
 at t equal ours at t - h exactly (``tests/test_container.py``).  The table angle
-(``platform.table_angle_deg -> compass.table_angle_deg``, one connection) reaches the
-Gyrocompass one step before the samples it belongs to: with a turning table, method
-``indexed`` is off by the table's rate times h here (see
-:mod:`fogcompass.fmu.libcosim_runner`); a static table (the default) is unaffected.
+travels with the samples (``platform.table_angle_deg -> imu.table_encoder_deg``, the
+FogImu passes it on as ``imu.table_angle_deg -> compass.table_angle_deg``), so it is
+delayed with them and method ``indexed`` pairs each block with its own angle here too:
+with a continuous table at 6 deg/s (native FMUs, imu500, h = 1 s, 180 s, seed 21) the
+container's heading error is libcosim's bit for bit, -0.117 deg (sigma 0.268 deg),
+against -0.120 deg in our master (at most 0.10 deg apart over seeds 0..9: the
+platform -> IMU delay turns the table one step later against the noise; see
+:mod:`fogcompass.fmu.libcosim_runner`, ``tests/test_native_table.py``).  (Connected
+straight from the Platform, the angle came one step before its samples: -6.1 deg.)
 
 fmpy 0.3.32 writes each connection's ``variableType`` as the FMI 2 type name
 (``"Real"``) where its binary expects the container type (``"Float64"``, as it

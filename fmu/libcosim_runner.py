@@ -42,15 +42,23 @@ Jacobi master, e.g. fmpy's container FMU (:mod:`fogcompass.fmu.container`).
 (Before the ``samples_in_step`` input existed the Gyrocompass took those
 initial zeros as a sample: 0.01 deg on ``best`` but up to 0.35 deg on ``swakf``.)
 
-A turning table does not follow that rule: ``platform.table_angle_deg ->
-compass.table_angle_deg`` (:data:`fogcompass.fmu.cosim.CHAIN_CONNECTIONS`) is one
-connection, the samples two, so in a Jacobi master the Gyrocompass gets each
-block's table angle one step before its samples, and method ``indexed`` turns its
-measurement model by the table's rate times h too far: measured in libcosim
-(imu500, continuous rotation, 180 s) a heading error of -6.1 deg at 6 deg/s and
-h = 1 s (-2.1 deg at 2 deg/s; -0.70 deg at 6 deg/s, h = 0.1 s), against
--0.12 .. -0.20 deg (sigma 0.27 deg) in our master.  With a static table (the
-default) nothing changes.
+A turning table follows the same rule since the encoder travels with the samples:
+the chain connects ``platform.table_angle_deg -> imu.table_encoder_deg`` and
+``imu.table_angle_deg -> compass.table_angle_deg``
+(:data:`fogcompass.fmu.cosim.CHAIN_CONNECTIONS`), the FogImu passing its encoder
+input on as an output at the start of every step, so angle and samples cross the
+same two connections and a Jacobi master delays them alike.  What remains is the
+one-step delay of the whole data path (the IMU sees the platform one step late, so
+the table turns one step later against the noise stream, and the Gyrocompass has
+one block fewer at the end): measured in libcosim (native FMUs, imu500, continuous
+rotation at 6 deg/s, method ``indexed``, h = 1 s, 180 s, seed 21) a heading error
+of -0.117 deg (sigma 0.268 deg) against -0.120 deg (sigma 0.267 deg) in our master,
+and over seeds 0..9 at most 0.10 deg from our master's (0.04 deg at 2 deg/s);
+fmpy's container gives libcosim's numbers bit for bit
+(``tests/test_native_table.py``).  (With the encoder connected straight from the
+Platform to the Gyrocompass, one connection against the samples' two, the
+Gyrocompass got each block's angle one step before its samples: -6.1 deg at
+6 deg/s and h = 1 s, -2.1 deg at 2 deg/s, -0.70 deg at 6 deg/s and h = 0.1 s.)
 
 Failures, and why the run is isolated by default
 ------------------------------------------------
