@@ -56,7 +56,8 @@ def test_container_validates_and_exposes_the_chain(built):
     with zipfile.ZipFile(container) as z:
         assert "Container.zip" not in z.namelist()  # fmpy's self-included archive is dropped
         conf = json.loads(z.read("resources/container.json"))
-    assert len(conf["connections"]) == 14  # 6 platform -> imu, 7 imu -> compass (incl. samples_in_step), table angle
+    # 6 platform -> imu, 7 imu -> compass (incl. samples_in_step), the encoder platform -> imu -> compass
+    assert len(conf["connections"]) == 15
     assert {c["variableType"] for c in conf["connections"]} == {"Float64", "Int32"}  # fmpy writes "Real": repaired
     assert conf["parallelDoStep"] is False and conf["fixedStepSize"] == 1.0
     latitude = conf["variables"][list(v).index("latitude_deg") - 1]  # container VR 0 is time
