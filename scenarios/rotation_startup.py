@@ -549,7 +549,7 @@ def run(ctx) -> ScenarioResult:
         summary[nm] = s
 
     # FMU chain: the demo's case (site profile), then one run per schedule of the goal budget on the goal profile
-    fmu_dir = ctx.fmus(python=True)
+    fmu_dir = ctx.fmus()
     gp = plist.index(GOAL_PROFILE) if GOAL_PROFILE in plist else 0
     fkeys = [k for k, _, t, b in sched if t is not None and (b is None or b == GOAL_TIME_S)]
     if quick:
