@@ -46,11 +46,13 @@ Gyrocompass one step before the samples it belongs to under Jacobi: degrees of h
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from fogcompass.fmu import contract
-from fogcompass.fmu.slavebase import FogcompassSlave
+from fogcompass.fmu.slavebase import FogcompassSlave, weak_method
 from fogcompass.hw.source import SourceInputError, restore_source, source_for_url
 from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES, TABLE_ANGLE
 
@@ -79,7 +81,8 @@ class FogImu(FogcompassSlave):
         return np.array([getattr(self, n) for n in _INPUTS], dtype=float)
 
     def exit_initialization_mode(self):
-        source = source_for_url(self.source, start_time=self._t0, params=self, log=self._log_source)
+        source = source_for_url(self.source, start_time=self._t0, params=weakref.proxy(self),
+                                log=weak_method(self._log_source))  # weak: the source is part of self
         self._close_source()
         self._source = source.open(self._inputs())
         self._pass_encoder("at initialisation")
@@ -132,4 +135,4 @@ class FogImu(FogcompassSlave):
         return {"source": "none"} if self._source is None else self._source.get_state()
 
     def build_from_state(self, p, internal):
-        return {"_source": restore_source(internal, p, current=self._source, text=self.source, log=self._log_source)}
+        return {"_source": restore_source(internal, p, current=self._source, text=self.source, log=weak_method(self._log_source))}

@@ -30,7 +30,9 @@ fmi2Fatal).
 from __future__ import annotations
 
 import copy
+import functools
 import math
+import weakref
 
 import numpy as np
 
@@ -59,6 +61,26 @@ def _g17(x: float) -> str:
     """C's %.17g."""
     return f"{x:.17g}"
 
+def _weak_get(ref, name):
+    return getattr(ref(), name)
+
+
+def _weak_set(ref, name, value):
+    setattr(ref(), name, value)
+
+
+def weak_method(method):
+    """A callable that calls the bound ``method`` while its object lives (and does nothing after): a callback
+    an object hands to its own parts without making a reference cycle."""
+    ref = weakref.WeakMethod(method)
+
+    def call(*args, **kwargs):
+        m = ref()
+        return None if m is None else m(*args, **kwargs)
+
+    return call
+
+
 class CallOrderError(ValueError):
     """An FMI function called out of turn (the message names the function and the phase)."""
 
@@ -84,6 +106,7 @@ class FogcompassSlave(Fmi2Slave):
         self.initialized = False
         self._phase = INSTANTIATED
         self._var_by_vr = {}
+        me = weakref.ref(self)
         for v in self.VARIABLES:
             setattr(self, v.name, v.start)
             cls = _KIND[v.kind]
@@ -97,7 +120,12 @@ class FogcompassSlave(Fmi2Slave):
                 kw.update(causality=Fmi2Causality.output,
                           variability=Fmi2Variability.continuous if v.kind == "real" else Fmi2Variability.discrete,
                           initial=Fmi2Initial.exact if v.initial_exact else Fmi2Initial.calculated)
-            var = cls(v.name, **kw)
+            # getter/setter through a weak reference: pythonfmu's default lambdas hold the slave, which holds
+            # them (self -> vars -> variable -> lambda -> self), so a freed instance waited for a full garbage
+            # collection -- in a C host that keeps the interpreter's many long-lived objects, RSS grew by
+            # ~0.3-0.9 KB per instantiate/free cycle
+            var = cls(v.name, getter=functools.partial(_weak_get, me, v.name),
+                      setter=functools.partial(_weak_set, me, v.name), **kw)
             self.register_variable(var)
             self._var_by_vr[var.value_reference] = v
 
