@@ -16,7 +16,7 @@ from pathlib import Path
 from fogcompass.atomic import write_text
 from fogcompass.fmu import build
 
-__all__ = ["STAMP_SUFFIX", "ensure_fmus", "is_fresh", "stamp_path"]
+__all__ = ["STAMP_SUFFIX", "adopt_fmus", "ensure_fmus", "is_fresh", "stamp_path"]
 
 #: appended to the FMU's file name to name its stamp
 STAMP_SUFFIX = ".sources.json"
@@ -100,3 +100,37 @@ def ensure_fmus(fmu_dir, names=("Platform", "FogImu", "Gyrocompass"), binary: st
     for n in names:
         _write_stamp(fmu_dir, n, built, digests[n])
     return fmu_dir, built, note
+
+
+def adopt_fmus(build_dir, fmu_dir, names, binary: str = "native") -> Path:
+    """Copy ``build_dir/NAME.fmu`` into ``fmu_dir`` and stamp each as built from the installed sources.
+
+    For a ``build_dir`` that :func:`fogcompass.fmu.build.build_fmus` made from the installed sources in
+    this run, for the host (as :func:`ensure_fmus` builds): the test suite builds the FMUs once per session
+    and hands them to the scenario runs this way instead of building them again in every run's folder.
+    Each file is copied to a temporary name and renamed into place, the stamp written after it.
+
+    Returns
+    -------
+    Path
+        ``fmu_dir``.
+    """
+    import os
+    import shutil
+    import tempfile
+
+    if binary not in _SERVES:
+        raise ValueError(f"binary must be one of {', '.join(_SERVES)}, got {binary!r}")
+    src, dst = Path(build_dir), Path(fmu_dir)
+    dst.mkdir(parents=True, exist_ok=True)
+    for n in names:
+        fd, tmp = tempfile.mkstemp(prefix=f".{n}-", suffix=".fmu.part", dir=dst)
+        os.close(fd)
+        try:
+            shutil.copyfile(src / f"{n}.fmu", tmp)
+            os.replace(tmp, dst / f"{n}.fmu")
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        _write_stamp(dst, n, binary, build.sources_digest(n, binary))
+    return dst

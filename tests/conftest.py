@@ -64,6 +64,25 @@ def fmu_builds(tmp_path_factory):
     return get
 
 
+@pytest.fixture(scope="session")
+def scenario_out(fmu_builds, tmp_path_factory):
+    """``scenario_out(name, python=False)``: a fresh output folder for a scenario run whose FMU folders already
+    hold the session's FMUs, stamped fresh (``fogcompass.fmu.cache.adopt_fmus``), so the run does not build
+    them again (12 s of compiling per scenario module): ``fmu/`` the native build, and with ``python``
+    ``fmu-python/`` the Python build."""
+    from fogcompass.fmu.build import FMU_NAMES
+    from fogcompass.fmu.cache import adopt_fmus
+
+    def make(name: str, python: bool = False):
+        out = tmp_path_factory.mktemp(name)
+        adopt_fmus(fmu_builds("native"), out / "fmu", FMU_NAMES, "native")
+        if python:
+            adopt_fmus(fmu_builds("shim"), out / "fmu-python", FMU_NAMES, "shim")
+        return out
+
+    return make
+
+
 @pytest.fixture(scope="module")
 def nat(fmu_builds):
     """The folder of the native FMUs."""

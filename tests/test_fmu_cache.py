@@ -60,6 +60,20 @@ def test_stale_when_a_bundled_source_changes(tmp_path, fake_build, monkeypatch):
     assert cache.is_fresh(d, "Swakf") and cache.is_fresh(d, "Platform")  # the new stamps match the new sources
 
 
+def test_adopted_fmus_are_copies_stamped_fresh(tmp_path, fake_build):
+    src = tmp_path / "build"
+    cache.ensure_fmus(src, names=("Swakf", "Platform"))  # the fake build writes the two files
+    d = cache.adopt_fmus(src, tmp_path / "run" / "fmu", ("Swakf", "Platform"))
+    for n in ("Swakf", "Platform"):
+        assert (d / f"{n}.fmu").read_bytes() == (src / f"{n}.fmu").read_bytes()
+        assert cache.is_fresh(d, n)
+    assert cache.ensure_fmus(d, names=("Swakf", "Platform")) == (d, "existing", "")
+    assert len(fake_build) == 1  # nothing built for the adopted folder
+    assert [p.name for p in d.iterdir() if p.name.endswith(".part")] == []
+    with pytest.raises(ValueError, match="binary must be one of native, shim, pythonfmu, got 'x'"):
+        cache.adopt_fmus(src, d, ("Swakf",), "x")
+
+
 @pytest.mark.parametrize("damage", ["missing", "corrupt", "not an object", "other fmu", "fmu missing"])
 def test_stale_when_the_stamp_is_missing_or_corrupt_and_rebuilt(tmp_path, fake_build, damage):
     d = tmp_path / "fmu"

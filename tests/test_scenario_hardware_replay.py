@@ -9,7 +9,8 @@ from fogcompass.scenarios.runner import run_scenario
 
 @pytest.mark.slow
 @pytest.mark.fmu
-def test_quick_run_replay_equals_simulated(tmp_path):
+def test_quick_run_replay_equals_simulated(scenario_out):
+    tmp_path = scenario_out("hardware_replay", python=True)
     res = run_scenario("hardware_replay", tmp_path, quick=True, workers=2)
     for name in ("results.json", "report.md", "replay_vs_simulated.csv", "replay_vs_simulated.png"):
         assert (tmp_path / name).stat().st_size > 0

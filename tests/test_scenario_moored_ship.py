@@ -11,8 +11,8 @@ from needs import marks_users
 
 @pytest.fixture(scope="module")
 @marks_users("slow", "fmu")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("moored_ship")
+def run(scenario_out):
+    out = scenario_out("moored_ship")
     res = run_scenario("moored_ship", out, quick=True, workers=2)
     return out, res
 

@@ -13,8 +13,8 @@ from needs import marks_users
 
 @pytest.fixture(scope="module")
 @marks_users("slow", "fmu")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("noise_table")
+def run(scenario_out):
+    out = scenario_out("noise_table")
     res = run_scenario("noise_table", out, quick=True, workers=2)
     return out, res
 

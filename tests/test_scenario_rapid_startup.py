@@ -27,8 +27,8 @@ MAPS = []
 
 @pytest.fixture(scope="module")
 @marks_users("slow", "fmu")
-def quick(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rapid_startup")
+def quick(scenario_out):
+    out = scenario_out("rapid_startup")
     with recorded_maps() as maps:
         result = run_scenario("rapid_startup", out, quick=True, workers=2)
     MAPS[:] = maps

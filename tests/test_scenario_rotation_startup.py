@@ -24,8 +24,8 @@ GOAL = rot.label(*rot.GOAL_PROFILE)
 
 @pytest.fixture(scope="module")
 @marks_users("slow", "fmu")
-def quick(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rotation_startup")
+def quick(scenario_out):
+    out = scenario_out("rotation_startup")
     with recorded_maps() as maps:
         result = run_scenario("rotation_startup", out, quick=True, workers=2)
     MAPS[:] = maps

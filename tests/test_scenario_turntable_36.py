@@ -26,8 +26,8 @@ MAPS = []
 
 @pytest.fixture(scope="module")
 @marks_users("slow", "fmu")
-def quick(tmp_path_factory):
-    out = tmp_path_factory.mktemp("turntable_36")
+def quick(scenario_out):
+    out = scenario_out("turntable_36")
     with recorded_maps() as maps:
         result = run_scenario("turntable_36", out, quick=True, workers=2)
     MAPS[:] = maps

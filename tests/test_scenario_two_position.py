@@ -11,8 +11,8 @@ from fogcompass.scenarios.two_position import METHODS, PROFILES
 
 @pytest.fixture(scope="module")
 @marks_users("slow", "fmu")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("two_position")
+def run(scenario_out):
+    out = scenario_out("two_position")
     res = run_scenario("two_position", out, quick=True, workers=2)
     return out, res
 
