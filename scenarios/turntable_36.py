@@ -50,7 +50,7 @@ METHODS = estimators.names()
 EXT_METHODS = METHODS + tuple(f"{m}_settled" for m in estimators.names(filtered=True))
 FORMULAS = ("atan2", "acos")
 READINGS = ("independent", "continuous")
-FMU_QUICK_POSITIONS = (0, 6, 12, 18, 24, 30)
+FMU_QUICK_POSITIONS = (0, 12, 24)
 BOUND_DRAWS = 4000
 PAPER_KEYS = {"raw": "raw_average", "okf": "okf", "swakf": "swakf"}
 

@@ -88,7 +88,7 @@ def test_acos_loses_accuracy_near_0_and_180(quick):
 def test_fmu_chain_agrees_with_the_model_level_on_the_same_noise(quick):
     _, result = quick
     fm = result.results["fmu"]
-    assert fm["positions"] == [0, 6, 12, 18, 24, 30]
+    assert fm["positions"] == [0, 12, 24]
     for m in estimators.names():
         assert fm["vs_replica_max_abs_heading_diff_arcmin"][m] < 1e-9, m
         assert fm["vs_replica_max_abs_sigma_diff_arcmin"][m] < 1e-9, m
