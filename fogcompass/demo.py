@@ -87,5 +87,5 @@ def _rotating(fmu_dir, static_run, output_dir) -> None:
           + ("not within the run" if math.isnan(static_t) else f"{static_t:g} s")
           + ", rotating table indexed " + ("not within the run" if rot_t < 0 else f"{rot_t:g} s"))
     path = rot.plot_demo(static_run.times_s, static_run.error_deg("best") * 60.0, static_run.sigma_deg["best"] * 60.0,
-                         res, output_dir / "rotation_startup.png")
+                         res, output_dir / "rotation_startup.png", static_aligned_s=static_t)
     print(f"  plot: {path}")

@@ -413,8 +413,9 @@ def _plot_errors(summary, sched, path):
     return P.save(fig, path)
 
 
-def plot_demo(static_time_s, static_error_arcmin, static_sigma_arcmin, rot: dict, path):
-    """The demo's second figure: the static (best) and the rotating (indexed) start-up through the FMU chain."""
+def plot_demo(static_time_s, static_error_arcmin, static_sigma_arcmin, rot: dict, path, static_aligned_s=math.nan):
+    """The demo's second figure: the static (best) and the rotating (indexed) start-up through the FMU chain
+    (one run each; ``static_aligned_s`` the static run's first 'aligned' [s], NaN: none)."""
     from fogcompass.scenarios import _plotting as P
 
     fig, ax = P.new_figure(1, 1, figsize=(9.0, 5.2))
@@ -427,14 +428,15 @@ def plot_demo(static_time_s, static_error_arcmin, static_sigma_arcmin, rot: dict
     keep = sr < 170.0 * 60.0
     ax.plot(tr[keep], er[keep], "tab:red", lw=1.5, label=f"rotating table ({rot['title']}), indexed: error")
     ax.fill_between(tr[keep], -sr[keep], sr[keep], color="tab:red", alpha=0.12, label="rotating: ±σ")
-    for t, c, name in ((rot["fmu_alignment_time_s"], "tab:red", "rotating"),):
-        if t >= 0:
-            ax.axvline(t, color=c, ls="--", lw=0.9, label=f"{name}: aligned at {t:g} s")
+    for t, c, name in ((rot["fmu_alignment_time_s"], "tab:red", "rotating"), (static_aligned_s, "k", "static")):
+        if math.isfinite(t) and t >= 0:
+            ax.axvline(t, color=c, ls="--", lw=0.9, label=f"{name}: aligned (σ ≤ requirement) at {t:.0f} s")
     ax.set_ylim(-4.0 * req, 4.0 * req)
     ax.set_xlim(0.0, float(max(ts[-1], tr[-1])))
     ax.set_xlabel("time after power-on [s]")
     ax.set_ylabel("heading error [arcmin]")
-    ax.set_title("Rapid start-up through the FMU chain: one position vs a rotating table")
+    ax.set_title("Rapid start-up through the FMU chain: one position vs a rotating table\n(one run each; "
+                 "statistics over 800 runs: fogcompass scenario run rotation_startup)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     return P.save(fig, path)
