@@ -117,7 +117,7 @@ try:  # numba is a declared dependency; plain Python gives the same numbers with
 except ImportError:  # pragma: no cover - only where numba is missing
     numba = None
 
-__all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES", "check_block", "check_samples"]
+__all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES", "check_block", "check_samples", "checked_arrays"]
 
 #: most memory the okf/swakf accumulators may take (bytes); more is refused when the stream is made
 MEMORY_BUDGET_BYTES = 2 * 1024**3
@@ -152,6 +152,28 @@ def check_block(gyro_mean, accel_mean, count, received: int) -> tuple:
             raise ValueError(f"{name}_{'xyz'[j]} input is {float(arr[j])} at sample {received}; "
                              "all inputs must be finite")
     return z, f, int(count)
+
+
+def checked_arrays(source: dict, shapes: dict, where: str = "state") -> dict:
+    """``{key: float array}`` of ``source[key]`` for every key of ``shapes``, each checked to be an array of
+    that shape holding finite values (a state being restored).
+
+    Raises
+    ------
+    ValueError
+        ``<where>['key'] must be an array of shape (..), got ..`` or ``<where>['key'] holds non-finite values``.
+    """
+    out = {}
+    for key, shape in shapes.items():
+        arr = source.get(key)
+        if not isinstance(arr, np.ndarray) or arr.shape != shape:
+            raise ValueError(f"{where}[{key!r}] must be an array of shape {shape}, got "
+                             f"{getattr(arr, 'shape', type(arr).__name__)}")
+        arr = arr.astype(float)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{where}[{key!r}] holds non-finite values")
+        out[key] = arr
+    return out
 
 
 def check_samples(gyro, accel, received: int) -> tuple:
@@ -899,16 +921,7 @@ class GyrocompassStream:
             forward = state["forward"]
             if not isinstance(forward, dict) or set(forward) != set(self._fw):
                 raise ValueError(f"state['forward'] must be a dict with the arrays {sorted(self._fw)}")
-            fw = {}
-            for k, v in self._fw.items():
-                arr = forward[k]
-                if not isinstance(arr, np.ndarray) or arr.shape != v.shape:
-                    raise ValueError(f"state['forward'][{k!r}] must be an array of shape {v.shape}, got "
-                                     f"{getattr(arr, 'shape', type(arr).__name__)}")
-                arr = arr.astype(float)
-                if not np.all(np.isfinite(arr)):
-                    raise ValueError(f"state['forward'][{k!r}] holds non-finite values")
-                fw[k] = arr
+            fw = checked_arrays(forward, {k: v.shape for k, v in self._fw.items()}, "state['forward']")
             prefix = np.asarray(state["prefix"], dtype=float)
             ftotal = np.asarray(state["ftotal"], dtype=float)
             if prefix.shape != self._prefix.shape or ftotal.shape != (3,):

@@ -586,16 +586,9 @@ class IndexedGyrocompass:
             raise ValueError("state must be a dict from get_state()")
         d = self.design.size
         shapes = {"covariance": (d, d), "state": (1, d), "sums": (9,), "scalars": (3,), "h": (2,), "p": (2, 2)}
-        arrays = {}
-        for key, shape in shapes.items():
-            v = state.get(key)
-            if not isinstance(v, np.ndarray) or v.shape != shape:
-                raise ValueError(f"state[{key!r}] must be an array of shape {shape}, got "
-                                 f"{getattr(v, 'shape', type(v).__name__)}")
-            v = v.astype(float)
-            if not np.all(np.isfinite(v)):
-                raise ValueError(f"state[{key!r}] holds non-finite values")
-            arrays[key] = v
+        from fogcompass.model.alignment_stream import checked_arrays
+
+        arrays = checked_arrays(state, shapes)
         angle, received, ticks = arrays["scalars"]
         n = arrays["sums"][0]
         if not (received >= 0 and ticks == n and received == n and received == int(received)):
