@@ -74,7 +74,7 @@ except ImportError:  # pragma: no cover - only where numba is missing
 
 __all__ = ["MAX_SAMPLES", "TableEstimate", "noise_matrix", "table_gls", "DEFAULT_BIAS_SIGMA",
            "DEFAULT_COUPLING_SIGMA", "RATE_PRIOR_SCALE", "TableDesign", "table_design", "TableFilter",
-           "block_ticks", "IndexedGyrocompass", "indexed_alignment", "vertical_rate"]
+           "block_ticks", "derotate", "IndexedGyrocompass", "indexed_alignment", "vertical_rate"]
 
 #: default prior 1-sigma of the body-fixed horizontal gyro bias b of the indexed method [rad/s] (1 deg/h:
 #: uninformative for a navigation-grade FOG, whose run-to-run bias is ~0.01-0.1 deg/h)
@@ -427,6 +427,14 @@ class TableFilter:
 
 
 # --- the gyrocompass ---------------------------------------------------------------------------------
+def derotate(vectors, angle) -> np.ndarray:
+    """Body-axis vectors turned into the vehicle frame, ``Rz(theta) v``: shape (..., n, 3) with ``angle`` (n,)
+    the table angle of each [rad]; the z components unchanged."""
+    v = np.asarray(vectors, dtype=float)
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], axis=-1)
+
+
 def block_ticks(previous_angle: float, angle: float, count: int, sample_rate_hz: float):
     """Table angle [rad] and rate [rad/s] of the ``count`` ticks of a block whose table angle goes from
     ``previous_angle`` (end of the previous block) to ``angle`` (end of this one), the shorter way round:
@@ -547,11 +555,10 @@ class IndexedGyrocompass:
         self._received += g.shape[0]
 
     def _ticks(self, g, a, angle, rate):
-        c, s = np.cos(angle), np.sin(angle)
         h, p = self._filter.process(g[:, :2], angle, rate)
         self._h = h[0, -1].copy()
         self._p = p[-1].copy()
-        fv = np.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1], a[:, 2]], axis=1)  # Rz(theta) f_b
+        fv = derotate(a, angle)
         sums = self._sums
         sums[0] += g.shape[0]
         sums[1] += float(np.sum(g[:, 2]))

@@ -30,7 +30,9 @@ the circle:
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,7 +45,7 @@ from fogcompass.model.gls import GlsEstimator
 from fogcompass.model.gyrocompass import GyrocompassConfig, heading_atan2, level
 from fogcompass.model.noise import ImuModel, get_profile
 from fogcompass.model.platform import PlatformConfig, platform_motion
-from fogcompass.model.rotation import (IndexedGyrocompass, TableFilter, indexed_alignment, table_design,
+from fogcompass.model.rotation import (IndexedGyrocompass, TableFilter, derotate, indexed_alignment, table_design,
                                         vertical_rate)
 from fogcompass.model.table import TableSchedule
 from fogcompass.scenarios.runner import ScenarioResult
@@ -86,8 +88,6 @@ def scenario_profile(name: str, turn_on_deg_h: float):
     """The named profile with the run-to-run bias, scale factor and misalignment of this scenario."""
     z, xy = MISALIGNMENT_Z_MRAD, MISALIGNMENT_XY_MRAD
     mis = ((0.0, xy, z), (-xy, 0.0, z), (0.0, 0.0, 0.0))
-    import dataclasses
-
     prof = get_profile(name).with_gyro(turn_on_bias_sigma_deg_h=float(turn_on_deg_h), scale_factor_ppm=SCALE_FACTOR_PPM)
     return dataclasses.replace(prof, gyro_misalignment_mrad=mis)
 
@@ -120,19 +120,18 @@ def _linear_map(prof) -> tuple:
 
 
 def _indexed_headings(gyro, accel, angle, rate, design, snaps):
-    """Vehicle headings (runs, S) of the indexed estimate at the snapshot ticks, h (runs, S, 2), P_h (S, 2, 2)."""
+    """Vehicle headings (runs, S) of the indexed estimate at the snapshot ticks, h (runs, S, 2), P_h (S, 2, 2)
+    and the de-rotated specific force (runs, n, 3)."""
     runs = gyro.shape[0]
     filt = TableFilter(design, runs=runs)
     h, p = filt.process(gyro[:, :, :2], angle, rate, snapshots=snaps)
-    c, s = np.cos(angle), np.sin(angle)
-    fv = np.stack([c * accel[:, :, 0] - s * accel[:, :, 1], s * accel[:, :, 0] + c * accel[:, :, 1], accel[:, :, 2]],
-                  axis=2)
+    fv = derotate(accel, angle)
     cf = np.cumsum(fv, axis=1)[:, snaps]
     cnt = (snaps + 1.0)[None, :]
     f_mean = cf / cnt[..., None]
     w = np.stack([h[..., 0], h[..., 1], vertical_rate(h, f_mean, site.latitude())], axis=-1)
     roll, pitch = level(f_mean)
-    return heading_atan2(w, roll, pitch), h, p
+    return heading_atan2(w, roll, pitch), h, p, fv
 
 
 def _children(seed_seq, n: int) -> list:
@@ -191,25 +190,20 @@ def _run_task(args):
         accel = truth_a @ aa.T + errs_a
         angle = table.angle(t_mid)
         rate = table.rate_at(t_mid)
-        heading, h, p = _indexed_headings(gyro, accel, angle, rate, design, snaps)
+        heading, h, p, fv = _indexed_headings(gyro, accel, angle, rate, design, snaps)
         out["errors"][key] = wrap(heading - headings[:, None])
         if first_run == 0:
             h0 = h[0]
             sig = []
             for i in range(len(snaps)):
                 cnt = snaps[i] + 1
-                fvx = _fv(accel[0, :cnt], angle[:cnt])
+                fvx = fv[0, :cnt]
                 sums = np.concatenate([[cnt, float(np.sum(gyro[0, :cnt, 2])), float(np.sum(rate[:cnt]))],
                                        fvx.sum(axis=0), (fvx * fvx).sum(axis=0)])
                 sig.append(indexed_alignment(h0[i], p[i], sums, config, fs, cov).heading_sigma)
             out["sigma"][key] = np.array(sig)
     out["times_s"] = times
     return out
-
-
-def _fv(accel, angle):
-    c, s = np.cos(angle), np.sin(angle)
-    return np.stack([c * accel[:, 0] - s * accel[:, 1], s * accel[:, 0] + c * accel[:, 1], accel[:, 2]], axis=1)
 
 
 def _static_task(args):
@@ -327,11 +321,12 @@ def run_demo_chain(fmu_dir, mapper=None) -> dict:
     return out
 
 
-class _Twin:
-    def __init__(self, heading_deg, sigma_arcmin, alignment_time_s):
-        self.heading_deg = heading_deg
-        self.sigma_arcmin = sigma_arcmin
-        self.alignment_time_s = alignment_time_s
+class _Twin(NamedTuple):
+    """The model twin's heading [deg] and sigma [arcmin] at the goal time, its first 'aligned' [s] (-1: none)."""
+
+    heading_deg: float
+    sigma_arcmin: float
+    alignment_time_s: float
 
 
 def _model_twin(name, turn_on, table, seed, stop):
@@ -350,6 +345,8 @@ def _model_twin(name, turn_on, table, seed, stop):
     outs = np.stack([np.degrees(m.roll), np.degrees(m.pitch), np.degrees(m.heading),
                      *np.degrees(m.body_rate).T], axis=1)
     table_deg = np.degrees(m.table_angle) % 360.0
+    from fogcompass.fmu.slavebase import accumulate_rows  # the FogImu's summation order
+
     per = int(round(FMU_STEP_S * fs))
     model = ImuModel(prof, fs, seed)
     gc = IndexedGyrocompass(GyrocompassConfig(latitude=lat, method="indexed", noise=get_profile(name).gyro[0],
@@ -365,8 +362,6 @@ def _model_twin(name, turn_on, table, seed, stop):
         truth = ideal_imu_sequential(lat, att, 0.0)
         rec = model.generate(truth.gyro, truth.accel)
         acc = np.zeros(6)
-        from fogcompass.fmu.slavebase import accumulate_rows
-
         accumulate_rows(acc, rec.gyro, rec.accel)
         gyro = acc[:3] / per / units.DEG_PER_H
         gc.push_block(gyro * units.DEG_PER_H, acc[3:] / per, per, math.radians(table_deg[j]))
