@@ -77,7 +77,7 @@ CONTAINER_OUTPUTS = {
 
 #: container parameter -> the (alias, variable) it sets
 CONTAINER_MAIN_PARAMETERS = {
-    "platform_heading_deg": (("platform", "heading_deg"),),
+    "platform_heading_deg": (("platform", "heading0_deg"),),
     "latitude_deg": (("imu", "latitude_deg"), ("compass", "latitude_deg")),
     "seed": (("imu", "seed"),),
 }

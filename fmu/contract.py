@@ -58,6 +58,7 @@ class Var(NamedTuple):
     min, max : optional range (Real/Integer), enforced for parameters
     initial_exact : an output whose start value may be set before initialisation
     choices : allowed values of a string parameter (None: any)
+    sets : a Real parameter that also sets this other variable (an output's start value) when set
     """
 
     name: str
@@ -70,6 +71,7 @@ class Var(NamedTuple):
     max: float | None = None
     initial_exact: bool = False
     choices: tuple | None = None
+    sets: str | None = None
 
 
 _NOISE_PROFILES = tuple(profile_names())
@@ -97,14 +99,23 @@ PLATFORM = (
         1e-3, 1e4),
     Var("table_rate_deg_s", "real", "parameter", 6.0, "table rate of table_mode = continuous (non-zero)", "deg/s",
         -1e4, 1e4),
-    Var(_ROLL.name, "real", "output", 0.0, "roll, right wing down; start = mean roll", _ROLL.unit, -180.0, 180.0, True),
-    Var(_PITCH.name, "real", "output", 0.0, "pitch, nose up; start = mean pitch", _PITCH.unit, -90.0, 90.0, True),
-    Var(_HEADING.name, "real", "output", 0.0, "heading from true north, clockwise; start = mean/first heading",
+    Var(_ROLL.name, "real", "output", 0.0, "roll, right wing down; start = mean roll (roll0_deg)", _ROLL.unit, -180.0, 180.0, True),
+    Var(_PITCH.name, "real", "output", 0.0, "pitch, nose up; start = mean pitch (pitch0_deg)", _PITCH.unit, -90.0, 90.0, True),
+    Var(_HEADING.name, "real", "output", 0.0, "heading from true north, clockwise; start = mean/first heading (heading0_deg)",
         _HEADING.unit, -360.0, 720.0, True),
     *_ports(signals.BODY_RATE, "output",
             (f"body rate about {a} ({d}) relative to NED" for a, d in zip("xyz", ("forward", "right", "down")))),
     Var(signals.TABLE_ANGLE.name, "real", "output", 0.0,
         "IMU angle on its table (encoder), clockwise from the vehicle's forward mark, 0..360", "deg", 0.0, 360.0),
+    # the attitude as parameters (an SSP parameter set, e.g. libcosim's, sets parameters only): each sets its
+    # output's start value, so the output reads it already in initialisation mode (the last one set wins)
+    Var("roll0_deg", "real", "parameter", 0.0, "mean roll; sets the start value of roll_deg", _ROLL.unit,
+        -180.0, 180.0, sets=_ROLL.name),
+    Var("pitch0_deg", "real", "parameter", 0.0, "mean pitch; sets the start value of pitch_deg", _PITCH.unit,
+        -90.0, 90.0, sets=_PITCH.name),
+    Var("heading0_deg", "real", "parameter", 0.0,
+        "mean heading (turntable: the first); sets the start value of heading_deg", _HEADING.unit,
+        -360.0, 720.0, sets=_HEADING.name),
 )
 
 FOG_IMU = (

@@ -43,7 +43,8 @@ import numpy as np
 from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES, SAMPLES_IN_STEP, TABLE_ANGLE
 from fogcompass.model import site
 
-__all__ = ["SystemSpec", "CosimError", "CosimResult", "CoSimulation", "run_system", "chain_spec"]
+__all__ = ["SystemSpec", "CosimError", "CosimResult", "CoSimulation", "run_system", "chain_spec", "typed_value",
+           "CHAIN_CONNECTIONS"]
 
 
 class CosimError(RuntimeError):
@@ -61,6 +62,13 @@ class SystemSpec:
     step: float = 1.0
     stop: float = 1.0
     start: float = 0.0
+    #: (dst alias, dst var) -> (factor, offset): a Real connection's value into that input is
+    #: factor * output + offset (an SSP unit conversion and/or LinearTransformation)
+    scaling: dict = field(default_factory=dict)
+    #: the system's name (SSP), "" for a text system file
+    name: str = ""
+    #: False when the system's file gave no stop time (an SSD without DefaultExperiment/@stopTime)
+    stop_given: bool = True
 
     @classmethod
     def parse(cls, text: str, base_dir=".") -> "SystemSpec":
@@ -148,9 +156,15 @@ class SystemSpec:
                 raise CosimError(f"input {da}.{dv} is connected twice: from {fed[(da, dv)]} and from {sa}.{sv} (an "
                                  "input takes one output)")
             fed[(da, dv)] = f"{sa}.{sv}"
+        for (da, dv), (factor, offset) in self.scaling.items():
+            if (da, dv) not in fed:
+                raise CosimError(f"a scaling is given for {da}.{dv}, which no connection feeds")
+            if not (math.isfinite(factor) and math.isfinite(offset)):
+                raise CosimError(f"the scaling of {da}.{dv} (factor {factor!r}, offset {offset!r}) is not finite")
         for name in ("start", "step", "stop"):
             if not math.isfinite(getattr(self, name)):
-                raise CosimError(f"{name} = {getattr(self, name)} is not finite")
+                hint = " (the system's file gives none: pass --step S)" if name == "step" else ""
+                raise CosimError(f"{name} = {getattr(self, name)} is not finite{hint}")
         if not self.step > 0:
             raise CosimError(f"step must be > 0, got {self.step}")
         if not self.stop > self.start:
@@ -257,20 +271,39 @@ class _Unit:
 
     def set_value(self, name, value):
         v = self.variable(name)
-        t = v.type
+        try:
+            value = typed_value(v, value)
+        except CosimError as exc:
+            raise CosimError(f"{self.alias}.{exc}") from None
+        kind = "Integer" if v.type == "Enumeration" else v.type
+        getattr(self.fmu, f"set{kind}")([v.valueReference], [value])
+
+
+def typed_value(var, value):
+    """A system-file value (text or Python) as the type of the FMU variable ``var`` (fmpy's model variable).
+
+    Real: ``float``; Integer/Enumeration: ``int``; Boolean: text ``1``/``true``/``yes`` (any case) is
+    True, any other text False; String: the text, one pair of surrounding quotes removed.  An error
+    names the variable, the value and its type.
+    """
+    t = var.type
+    try:
         if t == "Real":
-            self.fmu.setReal([v.valueReference], [float(value)])
-        elif t in ("Integer", "Enumeration"):
-            self.fmu.setInteger([v.valueReference], [int(value)])
-        elif t == "Boolean":
+            return float(value)
+        if t in ("Integer", "Enumeration"):
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError(value)
+            return int(value)
+        if t == "Boolean":
             if isinstance(value, str):
-                value = value.strip().lower() in ("1", "true", "yes")
-            self.fmu.setBoolean([v.valueReference], [bool(value)])
-        else:
-            s = str(value)
-            if len(s) >= 2 and s[0] == s[-1] and s[0] in "\"'":
-                s = s[1:-1]
-            self.fmu.setString([v.valueReference], [s])
+                return value.strip().lower() in ("1", "true", "yes")
+            return bool(value)
+    except (TypeError, ValueError):
+        raise CosimError(f"{var.name}: value {value!r} is not a valid {t}") from None
+    s = str(value)
+    if len(s) >= 2 and s[0] == s[-1] and s[0] in "\"'":
+        s = s[1:-1]
+    return s
 
 
 def lookup_variable(variables: dict, alias: str, name: str, causality=None):
@@ -373,12 +406,22 @@ class CoSimulation:
             names.append(key)
         buf = np.zeros(len(names))
         sets = {a: {} for a in self.order}
+        scale = {a: ([], []) for a in self.order}  # per FMU: factor and offset of each Real input set
         for sa, sv, da, dv in spec.connections:
             var = self.units[da].variable(dv)
             kind = "Real" if var.type == "Real" else ("Boolean" if var.type == "Boolean" else "Integer")
+            if (da, dv) in spec.scaling and kind != "Real":
+                raise CosimError(f"{da}.{dv} is a {var.type} input; only a Real connection can be scaled")
             table = sets[da].setdefault(kind, ([], []))
             table[0].append(var.valueReference)
             table[1].append(slot[(sa, sv)])
+            if kind == "Real":
+                factor, offset = spec.scaling.get((da, dv), (1.0, 0.0))
+                scale[da][0].append(factor)
+                scale[da][1].append(offset)
+        # only FMUs with a scaled input pay for it
+        scale = {a: (np.array(f), np.array(o)) for a, (f, o) in scale.items()
+                 if any(x != 1.0 for x in f) or any(x != 0.0 for x in o)}
         rec_idx = np.array([slot[(a, v)] for a, v in spec.records], dtype=int)
         out = np.empty((n_steps + 1, len(rec_idx)))
         times = spec.start + h * np.arange(n_steps + 1)
@@ -417,7 +460,10 @@ class CoSimulation:
             comp = fmu.component
             for func, vr_arr, n, val_arr, view, idx, kind in calls:
                 if kind == "Real":
-                    view[:] = buf[idx]
+                    if alias in scale:
+                        view[:] = buf[idx] * scale[alias][0] + scale[alias][1]
+                    else:
+                        view[:] = buf[idx]
                 elif kind == "Boolean":
                     view[:] = buf[idx] != 0.0
                 else:
@@ -516,8 +562,8 @@ def chain_spec(fmu_dir, *, heading_deg=30.0, pitch_deg=0.0, roll_deg=0.0, latitu
     d = Path(fmu_dir)
     spec = SystemSpec(fmus={"platform": d / "Platform.fmu", "imu": d / "FogImu.fmu", "compass": d / "Gyrocompass.fmu"},
                       step=float(step), stop=float(stop))
-    params = [("platform", "heading_deg", heading_deg), ("platform", "pitch_deg", pitch_deg),
-              ("platform", "roll_deg", roll_deg),
+    params = [("platform", "heading0_deg", heading_deg), ("platform", "pitch0_deg", pitch_deg),
+              ("platform", "roll0_deg", roll_deg),
               ("imu", "noise_profile", noise_profile), ("imu", "seed", seed),
               ("imu", "sample_rate_hz", sample_rate_hz),
               ("imu", "latitude_deg", latitude_deg),

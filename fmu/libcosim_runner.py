@@ -111,9 +111,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.fmu.cosim import CosimError, CosimResult, SystemSpec, lookup_variable
+from fogcompass.fmu.cosim import CosimError, CosimResult, SystemSpec, lookup_variable, typed_value
 
-__all__ = ["run_system_libcosim", "libcosim_version", "NANOSECONDS_PER_SECOND"]
+__all__ = ["run_system_libcosim", "run_ssp_libcosim", "libcosim_version", "NANOSECONDS_PER_SECOND"]
 
 #: libcosim's time unit
 NANOSECONDS_PER_SECOND = 1_000_000_000
@@ -157,26 +157,6 @@ def _to_ns(seconds: float, what: str) -> int:
     if abs(ns - seconds * NANOSECONDS_PER_SECOND) > 1e-3:
         raise CosimError(f"{what} = {seconds!r} s is not a whole number of nanoseconds (libcosim's time unit)")
     return ns
-
-
-def _typed(var, value):
-    """Convert a system-file value (text or Python) to the variable's type, as the fogcompass master does."""
-    t = var.type
-    try:
-        if t == "Real":
-            return float(value)
-        if t in ("Integer", "Enumeration"):
-            return int(value)
-        if t == "Boolean":
-            if isinstance(value, str):
-                return value.strip().lower() in ("1", "true", "yes")
-            return bool(value)
-    except (TypeError, ValueError):
-        raise CosimError(f"{var.name}: value {value!r} is not a valid {t}") from None
-    s = str(value)
-    if len(s) >= 2 and s[0] == s[-1] and s[0] in "\"'":
-        s = s[1:-1]
-    return s
 
 
 class _Slave:
@@ -276,7 +256,6 @@ def run_system_libcosim(spec: SystemSpec, *, isolate: bool = True, log_level: st
 def _run_here(spec: SystemSpec, log_level: str) -> CosimResult:
     """The libcosim run, in this process."""
     try:
-        from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimObserver import CosimObserver
@@ -286,6 +265,10 @@ def _run_here(spec: SystemSpec, log_level: str) -> CosimResult:
 
     if spec.start != 0.0:
         raise CosimError(f"start = {spec.start!r} s: the libcosim runner starts at 0 s (libcosimpy's executions do)")
+    if spec.scaling:
+        raise CosimError(f"the system scales {', '.join(f'{a}.{v}' for a, v in spec.scaling)} (an SSP unit "
+                         "conversion or transformation), which libcosimpy's connections cannot: run the .ssp "
+                         "with run_ssp_libcosim, libcosim's own SSP loader")
     step_ns = _to_ns(spec.step, "step")
     n_steps = int(math.ceil((spec.stop - spec.start) / spec.step - 1e-9))
     log_output_level(getattr(CosimLogLevel, log_level.upper()))
@@ -304,7 +287,7 @@ def _run_here(spec: SystemSpec, log_level: str) -> CosimResult:
     for alias, name, value in spec.parameters:
         s = slaves[alias]
         var = s.variable(name)
-        if not setters[var.type](s.index, var.valueReference, _typed(var, value)):
+        if not setters[var.type](s.index, var.valueReference, typed_value(var, value)):
             raise CosimError(f"{alias}.{name} = {value!r}: libcosim rejected the initial value ({_last_error()})")
 
     connectors = {"Real": execution.connect_real_variables, "Integer": _integer_connector(execution),
@@ -318,22 +301,39 @@ def _run_here(spec: SystemSpec, log_level: str) -> CosimResult:
         if connectors[src.type](slaves[sa].index, src.valueReference, slaves[da].index, dst.valueReference) != 0:
             raise CosimError(f"connection {sa}.{sv} -> {da}.{dv}: libcosim rejected it ({_last_error()})")
 
+    lookup = {alias: (s.index, s.variable) for alias, s in slaves.items()}
+    result = _record(execution, last, initial, lookup, spec.records, n_steps, spec.step, list(spec.fmus))
+    # tear down in libcosim's order: the execution (it owns the slave instances) before the wrappers
+    del execution
+    del slaves
+    return result
+
+
+def _record(execution, last, initial, lookup, records, n_steps, step, aliases) -> CosimResult:
+    """Step ``execution`` ``n_steps`` times, reading ``records`` [(alias, variable)] after each step.
+
+    ``lookup``: alias -> (slave index, function name -> fmpy-like variable with ``type`` and
+    ``valueReference``).  Row 0 holds the values after initialisation (Booleans NaN).
+    """
+    from libcosimpy.CosimEnums import CosimVariableType
+
     # what to read: (column, slave index, value reference, kind)
     reads = []
-    for col, (alias, name) in enumerate(spec.records):
-        var = slaves[alias].variable(name)
+    for col, (alias, name) in enumerate(records):
+        index, variable = lookup[alias]
+        var = variable(name)
         kind = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}.get(var.type)
         if kind is None:
             continue  # strings are not recorded
-        reads.append((col, slaves[alias].index, var.valueReference, kind))
+        reads.append((col, index, var.valueReference, kind))
         if kind != "Boolean":
             vtype = CosimVariableType.REAL if kind == "Real" else CosimVariableType.INTEGER
-            if not initial.start_time_series(slaves[alias].index, var.valueReference, vtype):
+            if not initial.start_time_series(index, var.valueReference, vtype):
                 raise CosimError(f"{alias}.{name}: libcosim cannot observe it ({_last_error()})")
 
-    out = np.full((n_steps + 1, len(spec.records)), np.nan)
+    out = np.full((n_steps + 1, len(records)), np.nan)
     times = np.empty(n_steps + 1)
-    times[0] = 0.0
+    times[0] = execution.status().current_time / NANOSECONDS_PER_SECOND
     by_kind = {}
     for col, idx, vr, kind in reads:
         by_kind.setdefault((idx, kind), ([], []))
@@ -344,7 +344,7 @@ def _run_here(spec: SystemSpec, log_level: str) -> CosimResult:
 
     for k in range(n_steps):
         if not execution.step():
-            t = k * spec.step
+            t = times[0] + k * step
             raise CosimError(f"libcosim: the step from t = {t:g} s failed ({_last_error()})")
         if k == 0:
             # row 0: the values after initialisation (step number 0) from the time-series observer.
@@ -364,11 +364,88 @@ def _run_here(spec: SystemSpec, log_level: str) -> CosimResult:
             out[k + 1, cols] = [float(v) for v in getters[kind](idx, vrs)]
         times[k + 1] = execution.status().current_time / NANOSECONDS_PER_SECOND
 
-    values = {f"{a}.{v}": out[:, i] for i, (a, v) in enumerate(spec.records)}
-    result = CosimResult(times, values, {alias: [] for alias in spec.fmus})
-    # tear down in libcosim's order: the execution (it owns the slave instances) before the wrappers
+    values = {f"{a}.{v}": out[:, i] for i, (a, v) in enumerate(records)}
+    return CosimResult(times, values, {alias: [] for alias in aliases})
+
+
+class _LibcosimVariable:
+    """A variable of a slave as libcosim lists it, shaped like fmpy's (``name``, ``type``, ``valueReference``)."""
+
+    def __init__(self, desc):
+        from libcosimpy.CosimEnums import CosimVariableType
+
+        self.name = desc.name.decode()
+        self.valueReference = int(desc.reference)
+        self.type = CosimVariableType(int(desc.type)).name.capitalize()  # REAL -> Real, ...
+
+
+def run_ssp_libcosim(path, records=None, *, stop: float | None = None, isolate: bool = True,
+                     log_level: str = "warning", timeout_s: float | None = None) -> CosimResult:
+    """Run an SSP system (``.ssp`` or a folder with ``SystemStructure.ssd``) with libcosim's own SSP loader.
+
+    libcosim reads the file itself (``CosimExecution.from_ssp_file``: components, connections
+    with their linear transformations, parameter sets, the start time and the step of the
+    ``com.opensimulationplatform`` annotation); fogcompass only steps it and records.
+
+    Parameters
+    ----------
+    path : str or Path
+        The system.
+    records : list of (alias, variable) or None
+        What to record; None: every Real, Integer and Boolean output of every component.
+    stop : float or None
+        Stop time [s]; None: the SSD's ``DefaultExperiment/@stopTime``.
+    isolate, log_level, timeout_s
+        As :func:`run_system_libcosim`.
+
+    Returns
+    -------
+    CosimResult
+        As :func:`run_system_libcosim` (libcosim steps Jacobi: one step of delay per connection).
+    """
+    from fogcompass.fmu import ssp
+
+    if log_level not in _LOG_LEVELS:
+        raise CosimError(f"log_level = {log_level!r} is not one of {', '.join(_LOG_LEVELS)}")
+    path = Path(path).resolve()
+    with ssp.open_system(path) as spec:  # our reader, for the stop time, step and outputs only
+        if stop is not None:
+            spec.stop = float(stop)
+        if not math.isfinite(spec.step):
+            raise CosimError(f"{path}: the SSD gives no step (osp:FixedStepAlgorithm baseStepSize), which "
+                             "libcosim needs")
+        spec.records = list(records) if records else ssp.all_outputs(spec)
+        spec.validate()
+        request = ("ssp", str(path), spec.records, spec.steps(), spec.step, list(spec.fmus))
+    if isolate:
+        return _run_isolated(request, log_level, timeout_s)
+    return _run_ssp_here(request, log_level)
+
+
+def _run_ssp_here(request, log_level: str) -> CosimResult:
+    _, path, records, n_steps, step, aliases = request
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(getattr(CosimLogLevel, log_level.upper()))
+    try:
+        execution = CosimExecution.from_ssp_file(str(path))
+    except AssertionError:
+        raise CosimError(f"{path}: libcosim cannot load the SSP system ({_last_error()})") from None
+    last = CosimObserver.create_last_value()
+    initial = CosimObserver.create_time_series()
+    if not (execution.add_observer(last) and execution.add_observer(initial)):
+        raise CosimError(f"libcosim: cannot add the observers ({_last_error()})")
+    lookup = {}
+    for alias in aliases:
+        index = execution.slave_index_from_instance_name(alias)
+        if index is None or index < 0:
+            raise CosimError(f"{path}: libcosim has no slave {alias!r} ({_last_error()})")
+        variables = {v.name: v for v in map(_LibcosimVariable, execution.slave_variables(index))}
+        lookup[alias] = (index, lambda name, _v=variables, _a=alias: lookup_variable(_v, _a, name))
+    result = _record(execution, last, initial, lookup, records, n_steps, step, aliases)
     del execution
-    del slaves
     return result
 
 
@@ -377,8 +454,11 @@ _CHILD = ("import sys; from fogcompass.fmu.libcosim_runner import _child_main; "
 
 
 def _child_main(request: str, reply: str) -> int:
-    """Entry point of the isolated run: read (spec, log_level), write ('ok', result) or ('error', kind, message)."""
-    spec, log_level = pickle.loads(Path(request).read_bytes())  # noqa: S301 - written by our parent process
+    """Entry point of the isolated run: read (request, log_level), write ('ok', result) or ('error', kind, message).
+
+    ``request``: a :class:`SystemSpec`, or the tuple of :func:`run_ssp_libcosim`.
+    """
+    job, log_level = pickle.loads(Path(request).read_bytes())  # noqa: S301 - written by our parent process
 
     def answer(value):
         Path(reply).write_bytes(pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
@@ -386,7 +466,7 @@ def _child_main(request: str, reply: str) -> int:
     # the reply is written before the failed execution is released: releasing FMUs that failed
     # can crash the process (stock pythonfmu binary, module docstring)
     try:
-        answer(("ok", _run_here(spec, log_level)))
+        answer(("ok", _run_ssp_here(job, log_level) if isinstance(job, tuple) else _run_here(job, log_level)))
     except CosimError as exc:
         answer(("error", "CosimError", str(exc)))
     except ImportError as exc:
@@ -403,10 +483,10 @@ def _describe_exit(code: int) -> str:
     return f"exit status {code}"
 
 
-def _run_isolated(spec: SystemSpec, log_level: str, timeout_s) -> CosimResult:
+def _run_isolated(job, log_level: str, timeout_s) -> CosimResult:
     with tempfile.TemporaryDirectory(prefix="fogcompass_libcosim_") as tmp:
         request, reply = Path(tmp) / "request.pickle", Path(tmp) / "reply.pickle"
-        request.write_bytes(pickle.dumps((spec, log_level), protocol=pickle.HIGHEST_PROTOCOL))
+        request.write_bytes(pickle.dumps((job, log_level), protocol=pickle.HIGHEST_PROTOCOL))
         # libcosim unpacks each FMU into $TMPDIR/libcosim_<uuid> and removes it in destructors that an
         # aborted child never runs: give the child a TMPDIR inside ours, removed with it
         child_tmp = Path(tmp) / "tmp"

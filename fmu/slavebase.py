@@ -69,6 +69,13 @@ def _weak_set(ref, name, value):
     setattr(ref(), name, value)
 
 
+def _weak_set_both(ref, name, also, value):
+    """Set ``name`` and the variable ``also`` it stands for (contract ``Var.sets``)."""
+    slave = ref()
+    setattr(slave, name, value)
+    setattr(slave, also, value)
+
+
 def weak_method(method):
     """A callable that calls the bound ``method`` while its object lives (and does nothing after): a callback
     an object hands to its own parts without making a reference cycle."""
@@ -125,7 +132,8 @@ class FogcompassSlave(Fmi2Slave):
             # collection -- in a C host that keeps the interpreter's many long-lived objects, RSS grew by
             # ~0.3-0.9 KB per instantiate/free cycle
             var = cls(v.name, getter=functools.partial(_weak_get, me, v.name),
-                      setter=functools.partial(_weak_set, me, v.name), **kw)
+                      setter=(functools.partial(_weak_set_both, me, v.name, v.sets) if v.sets else
+                              functools.partial(_weak_set, me, v.name)), **kw)
             self.register_variable(var)
             self._var_by_vr[var.value_reference] = v
 

@@ -8,6 +8,8 @@ accounting built on receive times can be tested exactly.  :func:`wait_until` is 
 tests that do use a real port.
 """
 
+import contextlib
+import threading
 import time
 
 
@@ -43,3 +45,25 @@ def reader_chunks(sent, rate_hz, t0=1000.0, burst_s=0.005, latency_s=0.001, stal
         else:
             chunks.append((t, [s.wire]))
     return [(t, b"".join(parts)) for t, parts in chunks]
+
+
+@contextlib.contextmanager
+def start_when_reader_opens(em, path, delay=0.2):
+    """Within the block, start the emulator as soon as a SerialReader thread on ``path`` exists (+ ``delay`` for its
+    open); the watching thread ends with the block, so the emulator is never started after it (or after a close)."""
+    done = threading.Event()
+
+    def run():
+        while not done.wait(0.005):
+            if any(t.name == f"SerialReader({path})" for t in threading.enumerate()):
+                if not done.wait(delay):
+                    em.start()
+                return
+
+    watcher = threading.Thread(target=run, name=f"start-when-reader-opens({path})")
+    watcher.start()
+    try:
+        yield
+    finally:
+        done.set()
+        watcher.join()

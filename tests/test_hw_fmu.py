@@ -6,11 +6,9 @@ the live sources get a long silence timeout (``LIVE``), so a test thread that is
 instead of giving up on them, and durations are checked only from below (paced, never early).
 """
 
-import contextlib
 import io
 
 import math
-import threading
 import time
 import zipfile
 
@@ -26,7 +24,7 @@ from fogcompass.hw.recorder import Recorder
 from fogcompass.hw.source import FrameIndexer, LiveSource, SourceSpec, parse_source, status_ok
 from fogcompass.model import earth, site, units
 from fogcompass.model.angles import wrap_deg
-from streams import reader_chunks
+from streams import reader_chunks, start_when_reader_opens
 
 KVH = load_profile("kvh1750-a")
 #: the port is open: CONNECTED, or SILENT when no byte came for longer than the timeout (the test thread was held up)
@@ -153,35 +151,13 @@ def test_indexer_without_a_counter_uses_the_clock_for_silences():
 
 
 # --- LiveSource step accounting (no FMU) ------------------------------------------------------
-@contextlib.contextmanager
-def _start_when_reader_opens(em, path, delay=0.2):
-    """Within the block, start the emulator as soon as a SerialReader thread on ``path`` exists (+ ``delay`` for its
-    open); the watching thread ends with the block, so the emulator is never started after it (or after a close)."""
-    done = threading.Event()
-
-    def run():
-        while not done.wait(0.005):
-            if any(t.name == f"SerialReader({path})" for t in threading.enumerate()):
-                if not done.wait(delay):
-                    em.start()
-                return
-
-    watcher = threading.Thread(target=run, name=f"start-when-reader-opens({path})")
-    watcher.start()
-    try:
-        yield
-    finally:
-        done.set()
-        watcher.join()
-
-
 @pytest.mark.pty
 def test_live_source_consumes_exactly_the_frames_due_and_keeps_the_surplus():
     em = Emulator(KVH, noise_profile="kvh1750", seed=9, log_frames=True)
     path = em.open()
     src = LiveSource(f"serial:{path}?{LIVE}", start_time=10.0)
     try:
-        with _start_when_reader_opens(em, path), src:
+        with start_when_reader_opens(em, path), src:
             steps = [(10.0, 0.25), (10.25, 0.0004), (10.2504, 0.0996), (10.35, 0.65)]
             res = [src.step(t, h) for t, h in steps]
             time.sleep(0.3)  # surplus frames pile up in the reader's queue ...
@@ -241,7 +217,7 @@ def _live_run(fmu_dir, em, stop, **kw):
     path = em.open()
     t0 = time.monotonic()
     try:
-        with _start_when_reader_opens(em, path):
+        with start_when_reader_opens(em, path):
             res = run_system(_system(fmu_dir, f"serial:{path}?{LIVE}", stop, **kw))
     finally:
         em.close()

@@ -198,9 +198,10 @@ def _vars_header(name: str, guid: str) -> str:
         lo = _hex(v.min) if v.min is not None else "0.0"
         hi = _hex(v.max) if v.max is not None else "0.0"
         ch = f"fc_choices_{i}" if v.choices else "0"
+        sets = next(k for k, w in enumerate(table) if w.name == v.sets) if v.sets else -1
         lines.append(f"    {{{_c_string(v.name)}, {_C_TYPE[v.kind]}, {_C_CAUS[v.causality]}, "
                      f"{int(v.initial_exact)}, {_hex(start_r)}, {start_i}, {start_s}, {int(v.min is not None)}, "
-                     f"{int(v.max is not None)}, {lo}, {hi}, {ch}}},")
+                     f"{int(v.max is not None)}, {lo}, {hi}, {ch}, {sets}}},")
     lines += ["};", "#endif", ""]
     return "\n".join(lines)
 

@@ -28,15 +28,42 @@ def add_parser(subparsers) -> None:
     p.add_argument("--no-validate", action="store_true", help="skip fmpy.validation.validate_fmu")
     p.set_defaults(func=run_build)
 
-    p = subparsers.add_parser("cosim", help="run a co-simulation system file (FMUs, parameters, connections)",
-                              description="Run a system file with the fogcompass co-simulation master (Gauss-Seidel, "
-                                          "no one-step delay). Format: see fogcompass.fmu.cosim.")
-    p.add_argument("system", metavar="SYSTEM.txt", help="system file")
+    p = subparsers.add_parser("cosim", help="run a co-simulation system: an SSP 1.0 file or folder, or a system file",
+                              description="Run a system with the fogcompass co-simulation master (Gauss-Seidel, no "
+                                          "one-step delay). SYSTEM: an SSP 1.0 archive (.ssp), a folder holding "
+                                          "SystemStructure.ssd, an .ssd file, or a text system file (the shorthand "
+                                          "of fogcompass.fmu.cosim). Parameters, connections (with unit conversion "
+                                          "and linear transformations), start and stop come from the SSD; the "
+                                          "step from its osp:FixedStepAlgorithm annotation or --step.")
+    p.add_argument("system", metavar="SYSTEM", help="SYSTEM.ssp, a folder with SystemStructure.ssd, or SYSTEM.txt")
     p.add_argument("--stop", type=positive_float, metavar="S", help="override the stop time [s]")
     p.add_argument("--step", type=positive_float, metavar="S", help="override the communication step [s]")
+    p.add_argument("--record", nargs="+", metavar="ALIAS.VARIABLE", action="extend",
+                   help="variables to record (default: the system file's record statements; for SSP and where "
+                        "there are none, every Real, Integer and Boolean output)")
     p.add_argument("-o", "--output", metavar="OUT.csv",
-                   help="write the recorded variables (default: print last values)")
+                   help="write columns time [s] and ALIAS.VARIABLE (default: print the last values)")
     p.set_defaults(func=run_cosim)
+
+    from fogcompass.fmu.chains import CHAINS
+
+    p = subparsers.add_parser("export-ssp", help="write a standard chain or a system file as an SSP 1.0 file",
+                              description="Write CHAIN (" + "; ".join(f"{c.name}: {c.description}"
+                                                                      for c in CHAINS.values())
+                                          + ") or a text system file as an SSP 1.0 archive: SystemStructure.ssd, "
+                                            "one .ssv parameter set per FMU and the FMUs under resources/. The "
+                                            "chains' FMUs are built into --fmu-dir first (reused while fresh). The "
+                                            "file runs unchanged in libcosim (CosimExecution.from_ssp_file).")
+    p.add_argument("chain", metavar="CHAIN|SYSTEM.txt", help=f"one of {', '.join(CHAINS)}, or a text system file")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.ssp", help="the SSP file to write")
+    p.add_argument("--set", action="append", default=[], metavar="ALIAS.VARIABLE=VALUE", dest="settings",
+                   help="set a parameter (repeatable), e.g. --set platform.heading_deg=120 --set imu.seed=7")
+    p.add_argument("--step", type=positive_float, metavar="S", help="communication step [s] (default the chain's)")
+    p.add_argument("--stop", type=positive_float, metavar="S", help="stop time [s] (default the chain's)")
+    p.add_argument("--fmu-dir", default="build/fmu", metavar="DIR",
+                   help="where the chain's native FMUs are built or reused (default build/fmu; the live chain's "
+                        "Python FogImu goes to DIR-python)")
+    p.set_defaults(func=run_export_ssp)
 
 
 def run_build(args) -> int:
@@ -76,29 +103,110 @@ def run_build(args) -> int:
     return 1 if any(problems.values()) else 0
 
 
+def _records(items, spec) -> list:
+    out = []
+    for item in items:
+        alias, dot, var = item.partition(".")
+        if not dot or not alias or not var:
+            raise CliError(f"--record {item}: expected ALIAS.VARIABLE")
+        if alias not in spec.fmus:
+            raise CliError(f"--record {item}: the system has no FMU {alias!r} (it has {', '.join(spec.fmus)})")
+        out.append((alias, var))
+    return out
+
+
 def run_cosim(args) -> int:
     from fogcompass.datafile import write_columns_csv
-    from fogcompass.fmu.cosim import CosimError, SystemSpec, run_system
+    from fogcompass.fmu import ssp
+    from fogcompass.fmu.cosim import CosimError, run_system
 
     if args.output:
         refuse_overwriting_input(args.output, "-o", ("system file", args.system))
     try:
-        spec = SystemSpec.load(args.system)
-        if args.stop is not None:
-            spec.stop = args.stop
-        if args.step is not None:
-            spec.step = args.step
-        spec.validate()
-        res = run_system(spec)
+        with ssp.open_system(args.system) as spec:
+            if args.stop is not None:
+                spec.stop = args.stop
+            if args.step is not None:
+                spec.step = args.step
+            if args.record:
+                spec.records = _records(args.record, spec)
+            elif not spec.records:
+                spec.records = ssp.all_outputs(spec)
+            spec.validate()
+            res = run_system(spec)
     except CosimError as exc:
         raise CliError(str(exc)) from None
-    cols = {"time_s": res.time}
-    cols.update({k.replace(".", "_"): v for k, v in res.values.items()})
+    cols = {"time": res.time}
+    cols.update(res.values)
     if args.output:
         write_columns_csv(args.output, cols)
-        print(f"wrote {args.output}: {len(res.time)} rows, columns {', '.join(cols)}")
+        print(f"wrote {args.output}: {len(res.time)} rows (t = {res.time[0]:g} .. {res.time[-1]:g} s), "
+              f"columns {', '.join(cols)}")
     else:
-        last = {k: v[-1] for k, v in res.values.items()}
-        for k, v in last.items():
-            print(f"{k:<32} {v:.6g}   (at t = {res.time[-1]:g} s)")
+        for k, v in res.values.items():
+            print(f"{k:<32} {v[-1]:.6g}   (at t = {res.time[-1]:g} s)")
+    return 0
+
+
+def _settings(items) -> list:
+    out = []
+    for item in items:
+        target, eq, value = item.partition("=")
+        alias, dot, var = target.strip().partition(".")
+        if not eq or not dot or not alias or not var:
+            raise CliError(f"--set {item}: expected ALIAS.VARIABLE=VALUE")
+        out.append((alias, var, value.strip()))
+    return out
+
+
+def run_export_ssp(args) -> int:
+    from pathlib import Path
+
+    from fogcompass.fmu import ssp
+    from fogcompass.fmu.cache import ensure_fmus
+    from fogcompass.fmu.chains import CHAINS, standard_chain
+    from fogcompass.fmu.cosim import CosimError, SystemSpec
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".ssp":
+        raise CliError(f"-o {args.output}: an SSP archive ends in .ssp")
+    if out.parent != Path("") and not out.parent.is_dir():
+        raise CliError(f"-o {args.output}: the folder {out.parent} does not exist")
+    settings = _settings(args.settings)
+    notes = []
+    try:
+        if args.chain in CHAINS:
+            chain = CHAINS[args.chain]
+            output_dir(args.fmu_dir, "--fmu-dir")
+            fmu_dir, built, note = ensure_fmus(args.fmu_dir, ("Platform", "FogImu", "Gyrocompass"))
+            notes += [note] if note else []
+            imu_dir = None
+            if chain.imu_binary != "native":
+                imu_dir, _, _ = ensure_fmus(f"{args.fmu_dir.rstrip('/')}-python", ("FogImu",), binary="shim")
+                notes.append(f"the {chain.name} chain's FogImu is the Python build ({imu_dir}/FogImu.fmu): it runs "
+                             "with the Python installation that built it")
+            spec = standard_chain(chain.name, fmu_dir, imu_dir)
+        else:
+            if not Path(args.chain).is_file():
+                raise CliError(f"{args.chain}: neither a chain ({', '.join(CHAINS)}) nor a system file")
+            refuse_overwriting_input(args.output, "-o", ("system file", args.chain))
+            spec = SystemSpec.load(args.chain)
+            spec.name = Path(args.chain).stem
+        for alias, var, value in settings:
+            if alias not in spec.fmus:
+                raise CliError(f"--set {alias}.{var}={value}: the system has no FMU {alias!r} "
+                               f"(it has {', '.join(spec.fmus)})")
+            spec.parameters = [p for p in spec.parameters if (p[0], p[1]) != (alias, var)] + [(alias, var, value)]
+        if args.step is not None:
+            spec.step = args.step
+        if args.stop is not None:
+            spec.stop = args.stop
+        ssp.write_ssp(spec, out, name=spec.name or "fogcompass")
+    except CosimError as exc:
+        raise CliError(str(exc)) from None
+    print(f"wrote {out}: {len(spec.fmus)} FMUs ({', '.join(f'{a}={Path(p).name}' for a, p in spec.fmus.items())}), "
+          f"{len(spec.parameters)} parameters, {len(spec.connections)} connections, step {spec.step:g} s, "
+          f"stop {spec.stop:g} s ({out.stat().st_size / 1024:.0f} KiB)")
+    for note in notes:
+        print(note)
     return 0

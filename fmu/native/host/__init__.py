@@ -70,6 +70,9 @@ def host_script(spec, root, timing: str | None = None, platform: str = "linux64"
     """
     from fogcompass.fmu.native.platforms import library_name
 
+    if getattr(spec, "scaling", None):
+        raise HostError(f"the C host connects outputs to inputs unscaled; the system scales "
+                        f"{', '.join(f'{a}.{v}' for a, v in spec.scaling)} (an SSP unit conversion or transformation)")
     root = Path(root)
     local = wine_path if platform == "win64" else str
     order = list(spec.fmus)

@@ -29,6 +29,7 @@ typedef struct {
     int has_min, has_max;
     double min, max;
     const char *const *choices; /* NULL-terminated, or NULL */
+    int sets;                   /* a Real whose setting also sets this value reference, or -1 */
 } fc_var;
 
 typedef struct fc_inst fc_inst;

@@ -444,8 +444,11 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     for (i = 0; i < nvr; ++i)
         if (!check_vr(in, "fmi2SetReal", vr[i], FC_REAL) || !settable(in, "fmi2SetReal", vr[i]))
             return fmi2Error;
-    for (i = 0; i < nvr; ++i)
+    for (i = 0; i < nvr; ++i) {
         in->r[vr[i]] = value[i];
+        if (fc_vars[vr[i]].sets >= 0) /* e.g. the Platform's heading0_deg: the start value of heading_deg */
+            in->r[fc_vars[vr[i]].sets] = value[i];
+    }
     return fmi2OK;
 }
 
