@@ -9,6 +9,7 @@ paths relative to the file)::
     set     platform.heading_deg = 30          # parameter / start value
     set     imu.noise_profile = imu500         # strings need no quotes
     connect platform.roll_deg -> imu.roll_deg  # output -> input
+    connect platform.heading_deg -> imu.heading_deg scale 1 10   # input = 1 * output + 10
     record  compass.heading_deg                # recorded at every communication point
     step    1.0                                # communication step [s]
     stop    600                                # stop time [s]
@@ -99,11 +100,17 @@ class SystemSpec:
                     spec.parameters.append((alias, var, value.strip()))
                 elif word == "connect":
                     src, arrow, dst = rest.partition("->")
+                    dst, scaled, factors = dst.partition(" scale ")
                     sa, d1, sv = src.strip().partition(".")
                     da, d2, dv = dst.strip().partition(".")
-                    if not arrow or not d1 or not d2:
-                        raise ValueError("expected 'connect A.OUT -> B.IN'")
+                    if not arrow or not d1 or not d2 or " " in dv:
+                        raise ValueError("expected 'connect A.OUT -> B.IN [scale FACTOR OFFSET]'")
                     spec.connections.append((sa, sv, da, dv))
+                    if scaled:
+                        parts = factors.split()
+                        if len(parts) != 2:
+                            raise ValueError("expected 'scale FACTOR OFFSET' (input = FACTOR * output + OFFSET)")
+                        spec.scaling[(da, dv)] = (float(parts[0]), float(parts[1]))
                 elif word == "record":
                     for item in rest.split():
                         alias, dot, var = item.partition(".")
@@ -189,7 +196,9 @@ class SystemSpec:
         """The system in the file format."""
         lines = [f"fmu {a} {p}" for a, p in self.fmus.items()]
         lines += [f"set {a}.{v} = {val}" for a, v, val in self.parameters]
-        lines += [f"connect {sa}.{sv} -> {da}.{dv}" for sa, sv, da, dv in self.connections]
+        for sa, sv, da, dv in self.connections:
+            scale = self.scaling.get((da, dv))
+            lines.append(f"connect {sa}.{sv} -> {da}.{dv}" + (f" scale {scale[0]!r} {scale[1]!r}" if scale else ""))
         lines += [f"record {a}.{v}" for a, v in self.records]
         lines += [f"step {self.step!r}", f"stop {self.stop!r}", f"start {self.start!r}"]
         return "\n".join(lines) + "\n"

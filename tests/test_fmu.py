@@ -253,9 +253,13 @@ def test_two_instances_and_all_four_fmus_in_one_process(fmu_dir, tmp_path):
 
 def test_system_file_round_trip_and_errors(fmu_dir, tmp_path):
     spec = chain_spec(fmu_dir, stop=5.0)
+    spec.scaling[("imu", "heading_deg")] = (1.0, 10.0)
     text = spec.to_text()
+    assert "connect platform.heading_deg -> imu.heading_deg scale 1.0 10.0\n" in text
     again = SystemSpec.parse(text)
-    assert again.connections == spec.connections and again.stop == 5.0
+    assert again.connections == spec.connections and again.stop == 5.0 and again.scaling == spec.scaling
+    with pytest.raises(CosimError, match=r"line 1: expected 'scale FACTOR OFFSET'"):
+        SystemSpec.parse("connect a.y -> b.u scale 2\n")
     with pytest.raises(CosimError, match=r"line 1: unknown statement 'fmux'"):
         SystemSpec.parse("fmux a b.fmu\n")
     with pytest.raises(CosimError, match=r"unknown FMU alias 'b'"):
@@ -293,3 +297,25 @@ def test_fmus_run_in_a_fresh_venv_without_fogcompass(python_fmu_dir, tmp_path):
     expected = 7.292115e-5 * math.cos(site.latitude()) * math.cos(math.radians(30.0)) * 180 / math.pi * 3600
     value = float(proc.stdout.split("gyro_x")[1])
     assert value == pytest.approx(expected, rel=1e-9)
+
+
+def test_platform_attitude_parameters_set_the_outputs_start_values(fmu_dir, tmp_path):
+    """``heading0_deg`` (and pitch0/roll0) set the start value of ``heading_deg``: the output reads it already in
+    initialisation mode (what a Jacobi master's initial transfer takes), and the last one set wins."""
+    from fmu_slave import Slave
+
+    p = Slave(fmu_dir, "Platform", tmp_path)
+    p.set(heading0_deg=123.0, pitch0_deg=1.5, roll0_deg=-2.0)
+    p.fmu.setupExperiment(startTime=0.0)
+    p.fmu.enterInitializationMode()
+    assert p.real("heading_deg", "pitch_deg", "roll_deg") == [123.0, 1.5, -2.0]
+    p.fmu.exitInitializationMode()
+    p.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1.0)
+    assert p.real("heading_deg", "pitch_deg", "roll_deg") == pytest.approx([123.0, 1.5, -2.0], abs=1e-12)
+    p.free()
+    q = Slave(fmu_dir, "Platform", tmp_path, instance="j")
+    q.set(heading0_deg=123.0)
+    q.set(heading_deg=45.0)  # the older way, set last: it wins
+    q.start()
+    assert q.real("heading_deg") == pytest.approx([45.0], abs=1e-12)
+    q.free()

@@ -264,6 +264,9 @@ def test_a_linear_transformation_in_another_unit(chains, nat, tmp_path):
     want = run_system(ref)
     for k in want.values:
         np.testing.assert_allclose(got[k][1:], want[k][1:], rtol=0, atol=1e-9)
+    # written back, the scaling is a LinearTransformation in the FMUs' units
+    again = ssp.read_ssp(ssp.write_ssp(spec, tmp_path / "scaled.ssp"), tmp_path / "again")
+    assert again.scaling[("imu", "heading_deg")] == pytest.approx((1.0, 10.0), rel=1e-12)
     # the other builds refuse what they cannot do
     from fogcompass.fmu.native.host import HostError, host_script
 
