@@ -53,6 +53,7 @@ SLAVES = {
     "Swakf": "swakf_fmu",
     "Gyrocompass": "gyrocompass_fmu",
 }
+#: the FMU names, in chain order: Platform, FogImu, Swakf, Gyrocompass
 FMU_NAMES = tuple(SLAVES)
 #: the FMU binaries :func:`build_fmu` makes
 BINARIES = ("native", "shim", "pythonfmu")

@@ -45,7 +45,7 @@ initial zeros as a sample: 0.01 deg on ``best`` but up to 0.35 deg on ``swakf``.
 A turning table follows the same rule since the encoder travels with the samples:
 the chain connects ``platform.table_angle_deg -> imu.table_encoder_deg`` and
 ``imu.table_angle_deg -> compass.table_angle_deg``
-(:data:`fogcompass.fmu.cosim.CHAIN_CONNECTIONS`), the FogImu passing its encoder
+(``fogcompass.fmu.cosim.CHAIN_CONNECTIONS``), the FogImu passing its encoder
 input on as an output at the start of every step, so angle and samples cross the
 same two connections and a Jacobi master delays them alike.  What remains is the
 one-step delay of the whole data path (the IMU sees the platform one step late, so
@@ -69,7 +69,7 @@ wraps its tasks), so an FMU that reports fmi2Error or fmi2Fatal there -- our
 slaves do for every bad parameter, e.g. ``compass.method = bogus`` -- throws a
 ``cosim::error`` out of a worker thread and the process ends in
 ``std::terminate`` (SIGABRT, no Python traceback).  Failures in ``doStep`` are
-caught by libcosim and come back here as a :class:`CosimError`.
+caught by libcosim and come back here as a :class:`~fogcompass.fmu.cosim.CosimError`.
 
 A second hazard is pythonfmu's own: with the stock pythonfmu binary
 (``build_fmus(binary="pythonfmu")``) a Python exception in any FMU callback
@@ -79,7 +79,7 @@ its message list (``cleanPyObject``) without clearing the pointers, and
 corrupts the host interpreter's heap and crashes it later (seen here as a
 segfault in an unrelated ``ast.parse``; our own fmpy master is hit the same
 way).  Hence ``isolate=True`` (default) runs the execution in a child Python
-process: an abort becomes a :class:`CosimError` that quotes libcosim's log (it
+process: an abort becomes a :class:`~fogcompass.fmu.cosim.CosimError` that quotes libcosim's log (it
 contains the FMU's exception message), and a failed run's FMUs are released
 there, after the error has been handed back.  ``isolate=False`` runs it in this
 process (fast; safe as long as no FMU raises).
@@ -233,7 +233,7 @@ def run_system_libcosim(spec: SystemSpec, *, isolate: bool = True, log_level: st
         True (default): run libcosim in a child Python process (same interpreter,
         ``sys.executable``), so that an FMU failing during initialisation -- which
         makes libcosim abort the whole process (module docstring) -- becomes a
-        :class:`CosimError` carrying the child's log, and an FMU that raised
+        :class:`~fogcompass.fmu.cosim.CosimError` carrying the child's log, and an FMU that raised
         (stock pythonfmu binary: its slave object is released twice) is released
         there.  False: run in this process (the FMUs' pythonfmu binaries then share
         this interpreter; about 1.5 s faster); a parameter an FMU rejects in

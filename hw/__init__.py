@@ -8,38 +8,38 @@ is tested without hardware through real pseudo-terminals, ``loop://`` and
 Modules (one concept each)
 --------------------------
 :mod:`~fogcompass.hw.profiles`
-    Declarative frame profiles from TOML (:func:`load_profile`,
-    :func:`builtin_profiles`): ``kvh1750-a`` (default), ``stim300-93``,
+    Declarative frame profiles from TOML (:func:`~fogcompass.hw.profiles.load_profile`,
+    :func:`~fogcompass.hw.profiles.builtin_profiles`): ``kvh1750-a`` (default), ``stim300-93``,
     ``ascii-csv``, the ``imu500`` template; the schema is ``docs/frame-profiles.md``.
 :mod:`~fogcompass.hw.codec`
-    One frame to and from SI values: :func:`encode_frame`, the generated field
-    unpacker and checksum check, the ASCII line parser, :func:`verify_frame`.
+    One frame to and from SI values: :func:`~fogcompass.hw.codec.encode_frame`, the generated field
+    unpacker and checksum check, the ASCII line parser, :func:`~fogcompass.hw.codec.verify_frame`.
 :mod:`~fogcompass.hw.checksums`
     CRC-32/MPEG-2, CRC-8, byte sums.
 :mod:`~fogcompass.hw.decoder`
-    :class:`Decoder`: bytes in, checked :class:`Frame` s out, with sync, resync and counters.
+    :class:`~fogcompass.hw.decoder.Decoder`: bytes in, checked :class:`~fogcompass.hw.codec.Frame` s out, with sync, resync and counters.
 :mod:`~fogcompass.hw.reader`
-    :class:`SerialReader`: a background thread reading a port into a bounded
-    frame queue, with :class:`PortStatus` (connected / silent / disconnected /
+    :class:`~fogcompass.hw.reader.SerialReader`: a background thread reading a port into a bounded
+    frame queue, with :class:`~fogcompass.hw.reader.PortStatus` (connected / silent / disconnected /
     closed) and reconnection.
 :mod:`~fogcompass.hw.recorder`
-    :class:`Recorder` / :func:`read_recording` / :func:`replay_frames`: lossless
+    :class:`~fogcompass.hw.recorder.Recorder` / :func:`~fogcompass.hw.recorder.read_recording` / :func:`~fogcompass.hw.recorder.replay_frames`: lossless
     raw-byte recordings with receive times, readable after a crash.
 :mod:`~fogcompass.hw.emulator`
-    :class:`Emulator`: a real-time IMU on a pseudo-terminal, driven by the noise
-    model, with fault injection (:class:`FaultConfig`).
+    :class:`~fogcompass.hw.emulator.Emulator`: a real-time IMU on a pseudo-terminal, driven by the noise
+    model, with fault injection (:class:`~fogcompass.hw.emulator.FaultConfig`).
 :mod:`~fogcompass.hw.source`
     The FogImu FMU's sources, one class per scheme behind one interface
-    (:class:`Source`), selected by :func:`source_for_url` like pyserial's
-    ``serial_for_url``: :class:`SimulatedSource` (``simulated``, the noise
-    model), :class:`SerialSource` (``serial:``) and :class:`ReplaySource`
-    (``replay:``); the ``source`` string grammar (:func:`parse_source`).
+    (:class:`~fogcompass.hw.source.Source`), selected by :func:`~fogcompass.hw.source.source_for_url` like pyserial's
+    ``serial_for_url``: :class:`~fogcompass.hw.source.SimulatedSource` (``simulated``, the noise
+    model), :class:`~fogcompass.hw.source.SerialSource` (``serial:``) and :class:`~fogcompass.hw.source.ReplaySource`
+    (``replay:``); the ``source`` string grammar (:func:`~fogcompass.hw.source.parse_source`).
 
 Errors
 ------
 ``HardwareError`` (base) > ``PortError`` (a port cannot be opened/read/written)
 and ``RecordingError`` (a recording cannot be written/read).  A bad profile is
-a :class:`ProfileError` (a ``ValueError``); a bad source string a ``ValueError``
+a :class:`~fogcompass.hw.profiles.ProfileError` (a ``ValueError``); a bad source string a ``ValueError``
 naming it.
 
 Command line: ``fogcompass record``, ``fogcompass replay``, ``fogcompass emulate``.

@@ -13,7 +13,7 @@ default), so frame k leaves at ``t0 + k / rate_hz`` within one burst.
 The port is a pseudo-terminal by default: ``os.openpty()``, the slave set
 raw (``tty.setraw``: 8 data bits, no parity, no echo, no line editing, as
 pyserial configures a port) and kept open by the emulator so the device path
-stays valid while readers come and go; :attr:`Emulator.port_name` is the slave
+stays valid while readers come and go; ``Emulator.port_name`` is the slave
 path a reader opens.  Any object with ``write`` (a pyserial port such as
 ``loop://``, a socket file) or a pyserial URL can be given instead.
 
@@ -126,12 +126,12 @@ class Fault(str, enum.Enum):
 class SentFrame(NamedTuple):
     """One generated frame (``Emulator.sent`` with ``log_frames=True``).
 
-    index : frame number since start (the sequence counter before wrapping)
-    time : time it was written [s since the epoch, :func:`fogcompass.hw.reader.receive_clock`]
-    frame : the encoded frame (bytes), before any fault
-    wire : the bytes the port took for it (b'' for a frame lost in a pause; a prefix, possibly empty, for a
-        frame the port did not take in full)
-    fault : a :class:`Fault` (``Fault.NONE`` for an intact frame)
+    * ``index``: frame number since start (the sequence counter before wrapping)
+    * ``time``: time it was written [s since the epoch, :func:`fogcompass.hw.reader.receive_clock`]
+    * ``frame``: the encoded frame (bytes), before any fault
+    * ``wire``: the bytes the port took for it (b'' for a frame lost in a pause; a prefix, possibly empty, for a
+      frame the port did not take in full)
+    * ``fault``: a :class:`Fault` (``Fault.NONE`` for an intact frame)
     """
 
     index: int
@@ -537,7 +537,7 @@ class Emulator:
     def close(self) -> None:
         """Stop and close the port (the pty disappears: readers see a disconnection).
 
-        The port is closed even if the thread does not stop in time (the :class:`HardwareError` of
+        The port is closed even if the thread does not stop in time (the :class:`~fogcompass.hw.reader.HardwareError` of
         :meth:`stop` is raised after it): a stuck thread must not also keep the pty open.
         """
         try:

@@ -196,7 +196,7 @@ _QUANTITY_DIM = {
 }
 
 #: unit name -> (dimension, factor to SI); SI value = raw * scale * factor.  Derived from
-#: :data:`fogcompass.model.units.UNITS`, grouped by dimension (in :class:`_Dim` order)
+#: :data:`fogcompass.model.units.UNITS`, grouped by dimension (in ``_Dim`` order)
 UNITS: Mapping[str, tuple[_Dim, float]] = {
     name: (_QUANTITY_DIM[unit.quantity], unit.factor)
     for dim in _Dim

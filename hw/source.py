@@ -6,14 +6,14 @@ registry :data:`SOURCES` maps each scheme to one class; every class has the inte
 ``port_status``, ``get_state``/``restore`` for the FMU state), so the FMU asks
 :func:`source_for_url` for its source and only marshals variables:
 
-============= ====================== ==========================================================
-scheme        class                  data
-============= ====================== ==========================================================
+============= ======================== ==========================================================
+scheme        class                    data
+============= ======================== ==========================================================
 ``simulated`` :class:`SimulatedSource` the noise model of the FogImu's ``noise_profile``, driven by
-                                     the platform inputs interpolated over each step
-``serial:``   :class:`SerialSource`  a live IMU on a serial port (a reader thread)
-``replay:``   :class:`ReplaySource`  a recording made with ``fogcompass record``
-============= ====================== ==========================================================
+                                       the platform inputs interpolated over each step
+``serial:``   :class:`SerialSource`    a live IMU on a serial port (a reader thread)
+``replay:``   :class:`ReplaySource`    a recording made with ``fogcompass record``
+============= ======================== ==========================================================
 
 Source string grammar
 ---------------------
@@ -473,17 +473,17 @@ def group_chunks(items):
 class StepResult(NamedTuple):
     """Outputs of one :meth:`Source.step`.
 
-    gyro_deg_h : (3,) mean angular rate over the step's samples or frames [deg/h] (None: none, hold)
-    accel_m_s2 : (3,) mean specific force [m/s^2] (None: none, hold)
-    frames : samples or frames averaged
-    expected : samples or frames due in the step by the sample clock or the nominal frame rate
-    missing : frames due in the step that did not arrive (lost or not yet received; simulated: 0)
-    invalid : frames with a bad status word (not averaged; simulated: 0)
-    sensor_ok : every due frame arrived with a good status and the port is not silent/disconnected
-        (simulated: the inputs were finite); a step with nothing due holds the last value
-    frames_dropped : frames due so far that have not arrived (lost by the counter or a silence, or still
-        missing; simulated: 0)
-    time_s : end of the last due sample or frame since the start [s]
+    * ``gyro_deg_h``: (3,) mean angular rate over the step's samples or frames [deg/h] (None: none, hold)
+    * ``accel_m_s2``: (3,) mean specific force [m/s^2] (None: none, hold)
+    * ``frames``: samples or frames averaged
+    * ``expected``: samples or frames due in the step by the sample clock or the nominal frame rate
+    * ``missing``: frames due in the step that did not arrive (lost or not yet received; simulated: 0)
+    * ``invalid``: frames with a bad status word (not averaged; simulated: 0)
+    * ``sensor_ok``: every due frame arrived with a good status and the port is not silent/disconnected
+      (simulated: the inputs were finite); a step with nothing due holds the last value
+    * ``frames_dropped``: frames due so far that have not arrived (lost by the counter or a silence, or still
+      missing; simulated: 0)
+    * ``time_s``: end of the last due sample or frame since the start [s]
     """
 
     gyro_deg_h: tuple | None

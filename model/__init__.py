@@ -33,28 +33,30 @@ Randomness
 
 Modules
 -------
-units        named unit-conversion constants and the one unit table (UNITS)
-site         the paper's test setup: latitude, sample rate, settling, Sage window, requirement
-signals      the signal contract: IMU and platform signal names with their units
-angles       angle wrapping (the one wrap)
-rng          counter-based random numbers (Philox4x64-10, ziggurat normals) shared with the native FMUs
-earth        Earth rate, normal gravity, attitude matrices, ideal IMU readings
-noise        per-axis FOG noise model, 3-axis IMU model, named profiles
-identify     ACF/PACF, Table 1 model choice, MA(1) theta (eq. 3), AR(inf) (eq. 2)
-allan        overlapping Allan deviation and the IEEE Std 952 read-offs
-kalman       the paper's OKF and SWAKF (eqs. 4-8) and Sage-Husa, batch and streaming
-kalman_weights  the filters as linear estimators: gains and sample weights
-covariance   covariance of the FOG noise model, quadratic forms w'Cw
-gls          the `best` estimator: GLS of a constant in the modelled noise
-estimators   the Earth-rate estimators (raw, okf, swakf, best) behind one interface, and their registry
-gyrocompass  levelling, eq. 9 and atan2 headings, estimators, sigma, 'aligned'
+================  ============================================================================================
+units             named unit-conversion constants and the one unit table (UNITS)
+site              the paper's test setup: latitude, sample rate, settling, Sage window, requirement
+signals           the signal contract: IMU and platform signal names with their units
+angles            angle wrapping (the one wrap)
+rng               counter-based random numbers (Philox4x64-10, ziggurat normals) shared with the native FMUs
+earth             Earth rate, normal gravity, attitude matrices, ideal IMU readings
+noise             per-axis FOG noise model, 3-axis IMU model, named profiles
+identify          ACF/PACF, Table 1 model choice, MA(1) theta (eq. 3), AR(inf) (eq. 2)
+allan             overlapping Allan deviation and the IEEE Std 952 read-offs
+kalman            the paper's OKF and SWAKF (eqs. 4-8) and Sage-Husa, batch and streaming
+kalman_weights    the filters as linear estimators: gains and sample weights
+covariance        covariance of the FOG noise model, quadratic forms w'Cw
+gls               the `best` estimator: GLS of a constant in the modelled noise
+estimators        the Earth-rate estimators (raw, okf, swakf, best) behind one interface, and their registry
+gyrocompass       levelling, eq. 9 and atan2 headings, estimators, sigma, 'aligned'
 alignment_stream  the gyrocompass updated sample by sample (or block by block) in bounded memory
-evaluation   truth-referenced Monte Carlo against the GLS bound
-parallel     single-threaded worker processes for Monte Carlo work
-table        table schedules: the angle of a table turning the IMU (static, positions, continuous, user)
-platform     platform motion: static, turntable, sway, with a table on it
-swaying      inertial-frame alignment on a swaying base (moored ship)
-indexing     two-position (180 deg indexed) heading and bias estimation
-rotation     turning-table gyrocompass (method indexed): recursive GLS of Earth rate, bias and table-rate
-             coupling, its dense reference, the stream the Gyrocompass FMU runs
+evaluation        truth-referenced Monte Carlo against the GLS bound
+parallel          single-threaded worker processes for Monte Carlo work
+table             table schedules: the angle of a table turning the IMU (static, positions, continuous, user)
+platform          platform motion: static, turntable, sway, with a table on it
+swaying           inertial-frame alignment on a swaying base (moored ship)
+indexing          two-position (180 deg indexed) heading and bias estimation
+rotation          turning-table gyrocompass (method indexed): recursive GLS of Earth rate, bias and table-rate
+                  coupling, its dense reference, the stream the Gyrocompass FMU runs
+================  ============================================================================================
 """

@@ -6,7 +6,7 @@ FMU runs the same operations in C, ``fmu/native/src/fc_gyrocompass.c``).  It tak
 samples of one communication step and their number).  A block is processed as ``m``
 sample ticks at the sensor rate holding the block mean; with one sample per block
 (a communication step no longer than the sample period) every estimator sees the
-sensor's samples and the result equals :func:`align` on them (to rounding; the tests
+sensor's samples and the result equals :func:`~fogcompass.model.gyrocompass.align` on them (to rounding; the tests
 hold them to 1e-9).
 
 Work and memory

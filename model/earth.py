@@ -149,7 +149,7 @@ class Euler(NamedTuple):
 
 
 def euler_from_dcm(c) -> Euler:
-    """Inverse of :func:`dcm_body_to_nav` (valid for |pitch| < 90 deg).
+    """Inverse of :func:`dcm_body_to_nav` (valid for ``|pitch| < 90 deg``).
 
     Parameters
     ----------

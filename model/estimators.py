@@ -4,15 +4,15 @@ The CLI's ``--method`` choices, the Gyrocompass FMU's ``method`` parameter (both
 Monte Carlo evaluation and the scenarios take the list of estimators from :data:`REGISTRY`;
 adding an estimator is one :class:`Estimator` subclass here plus its registry entry.
 
-========  ==========================================================================
-``raw``   the mean of the samples since power-on
-``okf``   the paper's procedure with the OKF: filter from power-on, average the
-          filtered signal after the settling time
-``swakf`` the same with the SWAKF (eqs. 4-8)
-``best``  the GLS (best linear unbiased) estimate of a constant in the modelled noise
-``indexed`` the GLS of the Earth rate and the gyro bias from an IMU on a turning table of
-          known angle (:mod:`fogcompass.model.rotation`; needs the table angle)
-========  ==========================================================================
+===========  ==========================================================================
+``raw``      the mean of the samples since power-on
+``okf``      the paper's procedure with the OKF: filter from power-on, average the
+             filtered signal after the settling time
+``swakf``    the same with the SWAKF (eqs. 4-8)
+``best``     the GLS (best linear unbiased) estimate of a constant in the modelled noise
+``indexed``  the GLS of the Earth rate and the gyro bias from an IMU on a turning table of
+             known angle (:mod:`fogcompass.model.rotation`; needs the table angle)
+===========  ==========================================================================
 
 ``indexed`` is not a weighted mean of one record (its measurement model turns with the table):
 its registry entry has ``table=True`` and no :class:`Estimator` class, and :func:`names` leaves it
@@ -134,7 +134,7 @@ class EstimatorDesign:
     swakf_window_s : float
         Sage window length [s].
     filter_options : tuple of (str, value)
-        Extra keyword arguments of :meth:`FilterConfig.from_noise`.
+        Extra keyword arguments of :meth:`~fogcompass.model.kalman.FilterConfig.from_noise`.
     capacity : int
         Longest record [samples] the cached gains cover (at least the record's length).
     """
@@ -169,7 +169,7 @@ class EstimatorDesign:
 class Estimator(abc.ABC):
     """An estimator of the three Earth-rate components, prepared on one record (the interface).
 
-    Subclasses set :attr:`method` and implement :meth:`_prepare`, :meth:`estimate` and
+    Subclasses set :attr:`method` and implement ``_prepare``, :meth:`estimate` and
     :meth:`weights`; :meth:`weight_terms` defaults to the terms of :meth:`weights`.
     """
 
@@ -347,14 +347,14 @@ class SwakfMean(FilteredMean):
 class EstimatorInfo:
     """What the rest of fogcompass needs to know of one estimator.
 
-    name : the registry key (a :class:`Method` value)
-    title : a few words for tables and plot legends
-    filtered : the paper's filter-then-average procedure: its estimate is only defined (and
-        may only be reported aligned) after twice the settling time, and it needs a noise
-        prior (or the data's first settling time) to design its filter
-    fmu : offered by the Gyrocompass FMU (both builds)
-    estimator : the :class:`Estimator` subclass that implements it (None for ``indexed``)
-    table : needs the table angle (:mod:`fogcompass.model.rotation`)
+    * ``name``: the registry key (a :class:`Method` value)
+    * ``title``: a few words for tables and plot legends
+    * ``filtered``: the paper's filter-then-average procedure: its estimate is only defined (and
+      may only be reported aligned) after twice the settling time, and it needs a noise
+      prior (or the data's first settling time) to design its filter
+    * ``fmu``: offered by the Gyrocompass FMU (both builds)
+    * ``estimator``: the :class:`Estimator` subclass that implements it (None for ``indexed``)
+    * ``table``: needs the table angle (:mod:`fogcompass.model.rotation`)
     """
 
     name: str

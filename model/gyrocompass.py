@@ -1,12 +1,12 @@
 """Static gyrocompassing: levelling and heading from averaged gyro and accelerometer signals.
 
 Procedure (for an alignment time T after power-on, samples 0..n_T-1)
--------------------------------------------------------------------
+--------------------------------------------------------------------
 1. Levelling: roll and pitch from the mean specific force,
    ``roll = atan2(-f_y, -f_z)``, ``pitch = atan2(f_x, sqrt(f_y^2 + f_z^2))``.
 2. Earth-rate components: the three gyro signals are reduced to three constant
    estimates by one of the estimators of :mod:`fogcompass.model.estimators`
-   (``raw``, ``okf``, ``swakf``, ``best``; :class:`Method`), prepared on the record and
+   (``raw``, ``okf``, ``swakf``, ``best``; :class:`~fogcompass.model.estimators.Method`), prepared on the record and
    evaluated at each alignment time.
 3. Heading (:class:`Formula`):
 
@@ -193,7 +193,7 @@ class GyrocompassConfig:
     on_motion : MotionPolicy or str
         ``warn`` (default), ``error`` or ``ignore``.
     filter_options : tuple of (str, value)
-        Extra keyword arguments of :meth:`FilterConfig.from_noise`
+        Extra keyword arguments of :meth:`~fogcompass.model.kalman.FilterConfig.from_noise`
         (``q_scaling``, ``residual``, ``process_noise`` ...).
     white_from_data : bool
         Take the white level and theta for the filters and the ``best``
@@ -283,7 +283,7 @@ class AcosHeading:
     heading : branch picked by the sign of the levelled y rate [rad]
     candidates : (psi, 2 pi - psi) [rad]
     argument : the acos argument before clipping to [-1, 1]
-    gain : 1 / |sin(psi)|, the factor by which eq. 9 amplifies x-gyro errors
+    gain : ``1 / |sin(psi)|``, the factor by which eq. 9 amplifies x-gyro errors
     """
 
     heading: float
@@ -346,6 +346,8 @@ def _heading_sigma(formula, gyro, accel, latitude, gyro_var, accel_var) -> float
 class MotionCheck:
     """Result of the static test.
 
+    Attributes
+    ----------
     static : bool
     gyro_ratio, accel_ratio : float
         Largest scatter of segment means over its noise-predicted value.

@@ -676,7 +676,7 @@ def ma1_theta_from_r1(r1: float, convention: str | MaConvention = "paper") -> fl
 
 #: largest |ACF(1)| the white-level estimator takes (an MA(1) has |ACF(1)| < 0.5)
 _R1_LIMIT = 0.49
-#: largest |theta| :func:`white_from_moments` returns: the MA(1) theta of ACF(1) = +-0.49
+#: largest ``|theta|`` :func:`white_from_moments` returns: the MA(1) theta of ACF(1) = +-0.49
 THETA_LIMIT = ma1_theta_from_r1(_R1_LIMIT)
 
 

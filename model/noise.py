@@ -123,7 +123,7 @@ class GyroNoise:
     arw_deg_sqrt_h : float
         Angle random walk N (Allan read-off) [deg/sqrt(h)].
     ma1_theta : float
-        MA(1) colouring coefficient theta of the white noise (paper eq. 1), |theta| < 1.
+        MA(1) colouring coefficient theta of the white noise (paper eq. 1), ``|theta| < 1``.
     bias_instability_deg_h : float
         Bias instability coefficient B (Allan floor 0.664 B) [deg/h].
     flicker_tau_min_s, flicker_tau_max_s : float

@@ -75,6 +75,7 @@ __all__ = [
     "CounterRng",
 ]
 
+#: whether the kernels run numba-compiled (False: the same functions as plain Python)
 HAVE_NUMBA = numba is not None
 
 #: second key word: "fogcompa" in ASCII (the first key word is the seed)

@@ -15,7 +15,7 @@ readable reference for the recursive estimator, limited to :data:`MAX_SAMPLES` s
 The run-to-run bias is part of b here, not of the noise.
 
 The recursive estimator (:class:`TableFilter`, :class:`IndexedGyrocompass`)
---------------------------------------------------------------------------
+---------------------------------------------------------------------------
 h here is the horizontal Earth rate in the *vehicle* frame (the table's zero mark; x forward, y right):
 the body axes are the vehicle's turned by theta about z, ``z_b = Rz(theta)^T w_v + b``, so the model above
 holds on a tilted vehicle too, and the vehicle's levelling comes from the accelerometers the same way
@@ -359,8 +359,8 @@ class TableFilter:
     """The recursive GLS of h and b (module docstring) for ``runs`` records sharing one table motion.
 
     The gains depend on the table motion and the noise model only, so runs of a Monte Carlo share one
-    covariance recursion.  :attr:`state` is ``[h_x, h_y, b_x, b_y, m_x, m_y, noise states...]`` per run,
-    :attr:`covariance` its (D, D) error covariance (the model's, the same for every run).
+    covariance recursion.  ``state`` is ``[h_x, h_y, b_x, b_y, m_x, m_y, noise states...]`` per run,
+    ``covariance`` its (D, D) error covariance (the model's, the same for every run).
 
     Parameters
     ----------

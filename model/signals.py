@@ -77,6 +77,7 @@ ATTITUDE = (
 BODY_RATE = tuple(Signal(f"rate_{a}_deg_s", "deg/s", f"body rate about {a} relative to NED") for a in "xyz")
 #: the platform signals the FogImu takes in: attitude then body rates
 PLATFORM = ATTITUDE + BODY_RATE
+#: their names
 PLATFORM_NAMES = tuple(s.name for s in PLATFORM)
 
 #: samples behind the IMU outputs of one communication step (0: none, outputs held)

@@ -7,16 +7,18 @@ body axes are the vehicle's turned by theta: ``C_b^v = Rz(theta)``.
 
 Kinds
 -----
-``static``       theta = 0 throughout (one position).
-``positions``    ``positions`` equally spaced positions ``0, 360/N, 2 x 360/N, ...`` deg (N = 2: 0/180,
-                 N = 4: 0/90/180/270), each held ``dwell_s``, turning between them in the same sense
-                 (a carousel: after the last position the table goes on to the first, 360 deg on) with a
-                 cosine rate profile of peak ``slew_rate`` (rate continuous, zero at the ends; a slew
-                 of step Delta lasts ``pi/2 Delta / slew_rate``).
-``continuous``   theta = rate t.
-``user``         a list of (time, angle) points: the angle holds before the first and after the last,
-                 and moves between neighbouring points with the same cosine profile (zero rate at
-                 every point).
+==============  =======================================================================================
+``static``      theta = 0 throughout (one position).
+``positions``   ``positions`` equally spaced positions ``0, 360/N, 2 x 360/N, ...`` deg (N = 2: 0/180,
+                N = 4: 0/90/180/270), each held ``dwell_s``, turning between them in the same sense
+                (a carousel: after the last position the table goes on to the first, 360 deg on) with a
+                cosine rate profile of peak ``slew_rate`` (rate continuous, zero at the ends; a slew
+                of step Delta lasts ``pi/2 Delta / slew_rate``).
+``continuous``  theta = rate t.
+``user``        a list of (time, angle) points: the angle holds before the first and after the last,
+                and moves between neighbouring points with the same cosine profile (zero rate at
+                every point).
+==============  =======================================================================================
 
 :meth:`TableSchedule.angle` is the unwrapped angle (it grows past 2 pi); the table encoder's reading is
 that angle modulo 360 deg.

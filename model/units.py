@@ -53,10 +53,10 @@ MRAD = 1e-3
 class Unit(NamedTuple):
     """One unit of the edges (CLI, CSV columns, FMU variables, frame profiles).
 
-    quantity : what it measures (the FMI ``quantity`` of an FMU variable in this unit)
-    factor : SI value = value x factor
-    base : SI base-unit exponents {kg, m, s, A, K, mol, cd, rad} for an FMI ``BaseUnit``;
-        None where the unit has no plain SI base form written (noise densities, degC)
+    * ``quantity``: what it measures (the FMI ``quantity`` of an FMU variable in this unit)
+    * ``factor``: SI value = value x factor
+    * ``base``: SI base-unit exponents {kg, m, s, A, K, mol, cd, rad} for an FMI ``BaseUnit``;
+      None where the unit has no plain SI base form written (noise densities, degC)
     """
 
     quantity: str

@@ -143,8 +143,8 @@ def _heading_task(args):
 def fmu_filter_check(fmu_dir, seconds: float, seed: int = 7) -> dict:
     """FogImu -> Swakf(okf), Swakf(swakf) at the sample period vs the model on the same samples.
 
-    Returns max |difference| of the FogImu samples against :class:`ImuModel` with the same seed
-    and of each Swakf output against :func:`kalman_filter` on the FogImu samples [deg/h].
+    Returns ``max |difference|`` of the FogImu samples against :class:`~fogcompass.model.noise.ImuModel` with the same seed
+    and of each Swakf output against :func:`~fogcompass.model.kalman.kalman_filter` on the FogImu samples [deg/h].
     """
     from pathlib import Path
 

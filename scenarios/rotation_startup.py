@@ -14,7 +14,7 @@ the circle:
 
 (a) **Monte Carlo (model level).**  Each run draws one sensor-error record (noise, bias, ...) and applies it
     to every schedule's true motion (the errors are linear in the true rate for these profiles -- checked
-    per run set against :class:`ImuModel` on the moving truth).  Schedules: static (method ``best``, the
+    per run set against :class:`~fogcompass.model.noise.ImuModel` on the moving truth).  Schedules: static (method ``best``, the
     single-position reference, on a longer static record), two positions (0/180 deg) and four positions
     (0/90/180/270 deg) with dwells that fill a 2, 2.5, 3 and 5 minute budget (slews at 10 deg/s peak),
     continuous rotation at 3, 6 and 12 deg/s (method ``indexed``).  Heading RMS and p95 against time,

@@ -6,11 +6,13 @@ and ``run(ctx) -> ScenarioResult``.  The runner gives it a :class:`Context`
 worker processes or a dask cluster, the paper's numbers, the FMUs) and writes
 what it returns:
 
-``DIR/results.json``   every number of the result (plus run metadata)
-``DIR/*.csv``          the tables (one file per table)
-``DIR/*.png``          the figures (written by the scenario)
-``DIR/report.md``      the report: each result beside the paper's number (with the unit
-                       reading used) and beside the physical bound
+====================  ================================================================
+``DIR/results.json``  every number of the result (plus run metadata)
+``DIR/*.csv``         the tables (one file per table)
+``DIR/*.png``         the figures (written by the scenario)
+``DIR/report.md``     the report: each result beside the paper's number (with the unit
+                      reading used) and beside the physical bound
+====================  ================================================================
 
 Determinism: tasks carry their own seeds (``Context.task_seed``); ``map``
 returns results in task order, so the numbers do not depend on the worker

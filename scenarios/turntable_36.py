@@ -3,7 +3,7 @@
 The paper (section 3.3) levels a turntable at its test site (:mod:`fogcompass.model.site`), turns it through 36 positions
 10 deg apart, computes the azimuth at each position from "a 3-minute data collection window
 after powering on" with three methods (raw mean, OKF, SWAKF), and reports the maximum over the
-positions of |(psi_k - psi_0) - k * 10 deg|: 56.3 / 38.6 / 18.2 arcmin.
+positions of ``|(psi_k - psi_0) - k * 10 deg|``: 56.3 / 38.6 / 18.2 arcmin.
 
 Readings measured here
 ----------------------

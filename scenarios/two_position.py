@@ -18,7 +18,7 @@ neither the paper nor the KVH datasheet gives a run-to-run figure), at the paper
     cosine slew with 10 deg/s peak, 28.3 s), one continuous noise realisation through the slew --
     reduced to the two dwell means (slew excluded).  Bound: the single-position GLS bound of the
     true model (with the bias floor) and, for the two-position estimate, its exact error sigma
-    ``sqrt(w^T C w) / (U cos(lat))`` with its own weights (:func:`two_position_sigma`; the bias
+    ``sqrt(w^T C w) / (U cos(lat))`` with its own weights (:func:`~fogcompass.model.indexing.two_position_sigma`; the bias
     cancels), beside the white limit ``N / (U cos(lat) sqrt(T))``.
 (b) **FMU chain.**  Platform (turntable mode, positions = 2, step_deg = 180, dwell_s = T/2,
     slew 10 deg/s) -> FogImu (``turn_on_bias_sigma_deg_h`` override) at a 1 s step, recording

@@ -7,13 +7,13 @@ linux64    the system C compiler ($CC, cc, gcc, clang) on an x86_64    ``<id>.so
            Linux host, with the glibc symbol versions of the math      libm.so.6, no glibc symbol
            functions pinned to GLIBC_2.2.5 (``fc_glibc_compat.h``);    newer than 2.17
            else ``zig cc -target x86_64-linux-gnu.2.17``
-win64      ``x86_64-w64-mingw32-gcc`` (Debian/Ubuntu package            ``<id>.dll``: system DLLs
+win64      ``x86_64-w64-mingw32-gcc`` (Debian/Ubuntu package           ``<id>.dll``: system DLLs
            gcc-mingw-w64-x86-64), else ``zig cc -target                only (KERNEL32, msvcrt or
            x86_64-windows-gnu``                                        the UCRT api sets)
 darwin64   ``zig cc`` twice, ``-target x86_64-macos.10.13`` and        ``<id>.dylib``: universal
            ``-target aarch64-macos.11.0``, joined into one universal   x86_64 + arm64, install
-           file (:func:`~fogcompass.fmu.native.binfmt.write_universal`) name ``@rpath/<id>.dylib``,
-                                                                       libSystem only
+           file                                                        name ``@rpath/<id>.dylib``,
+           (:func:`~fogcompass.fmu.native.binfmt.write_universal`)     libSystem only
 =========  ==========================================================  ===========================
 
 ``zig`` is the ``zig`` on PATH or the one of the ``ziglang`` Python package (``pip install

@@ -99,7 +99,7 @@ def align_indexed(gyro, accel, theta, sample_rate_hz: float, config, duration_s:
 
 
 def alignment_dict(res, noise_prior, true_heading_deg=None) -> dict:
-    """An :class:`fogcompass.model.gyrocompass.AlignmentResult` in the command's units (deg, deg/h), JSON-able.
+    """An :class:`~fogcompass.model.gyrocompass.Alignment` in the command's units (deg, deg/h), JSON-able.
 
     ``noise_prior`` is the name of the noise profile used as the prior (or None); with ``true_heading_deg``
     [deg] the heading error, wrapped into [-180, 180) deg, is added.

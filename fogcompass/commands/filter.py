@@ -47,7 +47,7 @@ class FilteredColumns(NamedTuple):
 
 def filter_columns(data, names, method: str, start_s: float, window: int, q_scaling: str,
                    diagnostics: bool) -> FilteredColumns:
-    """Filter the columns ``names`` of ``data`` (a :class:`fogcompass.datafile.DataFile`) with ``method``.
+    """Filter the columns ``names`` of ``data`` (a :class:`~fogcompass.datafile.CsvData`) with ``method``.
 
     The white-noise level and MA(1) theta of each column are identified from its first ``start_s`` seconds
     (at least 10 samples; :func:`fogcompass.model.identify.identify_white`), the filter set up from them

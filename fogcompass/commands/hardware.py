@@ -127,7 +127,7 @@ def _load_frame_profile(name):
 
 
 class StopFlag:
-    """SIGINT/SIGTERM set :attr:`event` (and call ``on_stop``) instead of killing the command; the previous
+    """SIGINT/SIGTERM set ``event`` (a :class:`threading.Event`; and call ``on_stop``) instead of killing the command; the previous
     handlers are restored on exit."""
 
     def __init__(self, on_stop=None):
