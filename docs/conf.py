@@ -106,8 +106,32 @@ def _resolve_alias(app, env, node, contnode):
     return None
 
 
+from sphinx.transforms import SphinxTransform  # noqa: E402
+
+
+class DocstringSectionsAreNotLabels(SphinxTransform):
+    """Keep the sections of a module docstring (``References``, ...) out of the global labels.
+
+    A Markdown page that renders a module docstring (``automodule`` in an ``eval-rst`` block) gets
+    that docstring's section titles as explicit names, so two such pages would both define the
+    label ``references``; the sections stay linkable inside their page.  Runs before the domains
+    collect the labels (priority 850).
+    """
+
+    default_priority = 840
+
+    def apply(self, **kwargs):
+        from docutils import nodes
+
+        for section in self.document.findall(nodes.section):
+            if "docstring of " in (section.get("source") or section.source or ""):
+                for name in section["names"]:
+                    self.document.nametypes[name] = False
+
+
 def setup(app):
     app.connect("missing-reference", _resolve_alias, priority=400)
+    app.add_transform(DocstringSectionsAreNotLabels)
 numpydoc_show_class_members = False
 numpydoc_xref_param_type = False
 numpydoc_validation_checks: set[str] = set()
