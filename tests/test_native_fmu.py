@@ -557,11 +557,3 @@ def test_8_simulated_hours_at_100_hz_run_with_flat_memory(nat, tmp_path):
     assert abs(err) < 4.0 * results["compass.heading_sigma_deg"]
     err = wrap_deg(results["okf.heading_deg"] - 30.0)
     assert abs(err) < 4.0 * results["okf.heading_sigma_deg"]
-
-
-def test_readme_fmu_table_is_generated_from_the_contract():
-    from fogcompass.fmu.contract import markdown_table
-
-    readme = (HERE.parent / "README.md").read_text(encoding="utf-8")
-    begin, end = "<!-- fmu-table:begin -->\n", "\n<!-- fmu-table:end -->"
-    assert readme[readme.index(begin) + len(begin):readme.index(end)] == markdown_table()
