@@ -40,13 +40,11 @@ html_theme = "alabaster"
 html_static_path: list[str] = []
 html_theme_options = {"page_width": "1100px", "body_max_width": "none"}
 
-# numpy-style docstrings through napoleon: the parameter types stay text (they carry shapes and
+# numpy-style docstrings through numpydoc: the parameter types stay text (they carry shapes and
 # units: "(n, 3) ndarray [rad/s]"), so nitpicky mode checks the signatures and the explicit roles
-napoleon_google_docstring = False
-napoleon_numpy_docstring = True
-napoleon_use_param = False
-napoleon_use_rtype = False
-napoleon_use_ivar = True
+numpydoc_show_class_members = False
+numpydoc_xref_param_type = False
+numpydoc_validation_checks: set[str] = set()
 
 autosummary_generate = True
 autosummary_imported_members = False
@@ -132,6 +130,3 @@ class DocstringSectionsAreNotLabels(SphinxTransform):
 def setup(app):
     app.connect("missing-reference", _resolve_alias, priority=400)
     app.add_transform(DocstringSectionsAreNotLabels)
-numpydoc_show_class_members = False
-numpydoc_xref_param_type = False
-numpydoc_validation_checks: set[str] = set()

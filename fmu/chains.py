@@ -5,24 +5,24 @@ Each chain is :func:`fogcompass.fmu.cosim.chain_spec` (aliases ``platform``, ``i
 settings of one start-up case.  ``fogcompass export-ssp CHAIN`` writes one as an SSP
 file with its FMUs inside (:func:`fogcompass.fmu.ssp.write_ssp`).
 
-=============  ====================================================================  =========
-chain          what it is                                                            FogImu
-=============  ====================================================================  =========
-static         a static vehicle, method ``best``, 10 min                             native
-turntable      the IMU on an indexing table: 4 positions (0, 90, 180, 270 deg), 27   native
-               s dwell, 10 deg/s slews; method ``indexed``, 5 min
-rotating       the IMU on a table turning continuously at 6 deg/s; method            native
+=============  ==================================================================  =============
+chain          what it is                                                          FogImu
+=============  ==================================================================  =============
+static         a static vehicle, method ``best``, 10 min                           native
+turntable      the IMU on an indexing table: 4 positions (0, 90, 180, 270 deg),    native
+               27 s dwell, 10 deg/s slews; method ``indexed``, 5 min
+rotating       the IMU on a table turning continuously at 6 deg/s; method          native
                ``indexed``, 5 min (the demo's rotating start-up)
-moored_ship    the Platform's default sway (roll 2 deg / 8 s, pitch 1 deg / 6 s, yaw    native
-               0.5 deg / 15 s), method ``best``, 10 min: the static methods fail on a
-               swaying base, and this chain shows it (the swaying-base alignment is
-               model-level, :mod:`fogcompass.model.swaying`)
-live           a live IMU on a serial port (``imu.source = serial:...``, default     Python
-               ``/dev/ttyUSB0``, kvh1750-a frames at 1000 Hz: the compass's          (shim)
+moored_ship    the Platform's default sway (roll 2 deg / 8 s, pitch 1 deg / 6 s,   native
+               yaw 0.5 deg / 15 s), method ``best``, 10 min: the static methods
+               fail on a swaying base, and this chain shows it (the swaying-base
+               alignment is model-level, :mod:`fogcompass.model.swaying`)
+live           a live IMU on a serial port (``imu.source = serial:...``, default   Python
+               ``/dev/ttyUSB0``, kvh1750-a frames at 1000 Hz: the compass's        (shim)
                ``sample_rate_hz`` = 1000), method ``best``, 10 min
-=============  ====================================================================  =========
+=============  ==================================================================  =============
 
-All chains step the FMUs at 1 s (100 IMU samples per step).  The live chain's FogImu
+All chains step the FMUs at 1 s (100 IMU samples per step, 1000 on the live chain).  The live chain's FogImu
 is the Python build (the serial and replay sources live there; it runs with the Python
 installation that built it); its Platform still runs but the IMU's data come from the
 port.  Set the port with ``--set imu.source=serial:PORT?frame_profile=P&baud=B``.
@@ -38,7 +38,7 @@ __all__ = ["Chain", "CHAINS", "chain_names", "standard_chain"]
 
 
 class Chain(NamedTuple):
-    """One standard chain: its name, a line on what it is, its :func:`chain_spec` settings, its FogImu build."""
+    """One standard chain: its name, a line on what it is, its :func:`~fogcompass.fmu.cosim.chain_spec` settings, its FogImu build."""
 
     name: str
     description: str
@@ -72,7 +72,7 @@ def chain_names() -> tuple:
 
 
 def standard_chain(name: str, fmu_dir, imu_dir=None) -> SystemSpec:
-    """The standard chain ``name`` as a :class:`SystemSpec` on the FMUs in ``fmu_dir``.
+    """The standard chain ``name`` as a :class:`~fogcompass.fmu.cosim.SystemSpec` on the FMUs in ``fmu_dir``.
 
     ``imu_dir``: where the FogImu of a chain whose FogImu is the Python build (``live``) is
     (default ``fmu_dir``).

@@ -9,7 +9,7 @@ unpacked form.  Both read into one :class:`~fogcompass.fmu.cosim.SystemSpec`, th
 system model of fogcompass: the master (:func:`fogcompass.fmu.cosim.run_system`), the
 libcosim runner, the C host and the container FMU all run that.  The text system file
 of :mod:`fogcompass.fmu.cosim` is a shorthand for the same model; :func:`write_ssp`
-turns any :class:`SystemSpec` into an ``.ssp``.
+turns any :class:`~fogcompass.fmu.cosim.SystemSpec` into an ``.ssp``.
 
 What is read
 ------------
@@ -524,7 +524,7 @@ def is_ssp(path) -> bool:
 
 
 def read_ssp(path, work_dir) -> SystemSpec:
-    """Read an SSP system into a :class:`SystemSpec`.
+    """Read an SSP system into a :class:`~fogcompass.fmu.cosim.SystemSpec`.
 
     Parameters
     ----------
@@ -557,7 +557,7 @@ def read_ssp(path, work_dir) -> SystemSpec:
 
 @contextlib.contextmanager
 def open_system(path):
-    """A :class:`SystemSpec` from an SSP system (``.ssp``, ``.ssd``, folder) or a text system file.
+    """A :class:`~fogcompass.fmu.cosim.SystemSpec` from an SSP system (``.ssp``, ``.ssd``, folder) or a text system file.
 
     The context manager removes an unpacked archive when the block ends.
     """
