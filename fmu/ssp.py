@@ -325,6 +325,17 @@ def _bindings(element, ssd_dir: Path, where: str) -> list:
     return out
 
 
+def _settable(md, alias: str, name: str, fmu_path, where: str = ""):
+    """The variable ``name`` of FMU ``alias`` (model description ``md``) if a parameter set may set it."""
+    var = next((v for v in md.modelVariables if v.name == name), None)
+    if var is None:
+        raise SspError(f"{where}parameter {alias}.{name}: the FMU {Path(fmu_path).name} has no such variable")
+    if var.causality not in ("parameter", "input"):
+        raise SspError(f"{where}parameter {alias}.{name}: the variable has causality {var.causality} "
+                       "(parameters and inputs can be set)")
+    return var
+
+
 def _md(path: Path, alias: str):
     from fmpy import read_model_description
 
@@ -397,12 +408,7 @@ def _read_ssd(ssd_path: Path) -> SystemSpec:
 
     def _apply(alias, name, ptype, value, unit, units, here):
         md = mds[alias]
-        var = next((v for v in md.modelVariables if v.name == name), None)
-        if var is None:
-            raise SspError(f"{here}: parameter {alias}.{name}: the FMU {spec.fmus[alias].name} has no such variable")
-        if var.causality not in ("parameter", "input"):
-            raise SspError(f"{here}: parameter {alias}.{name}: the variable has causality {var.causality} "
-                           "(parameters and inputs can be set)")
+        var = _settable(md, alias, name, spec.fmus[alias], f"{here}: ")
         if _KINDS.get(var.type) != ptype:
             raise SspError(f"{here}: parameter {alias}.{name} is given as {ptype} but the variable is {var.type}")
         if ptype == "Real" and unit:
@@ -685,13 +691,7 @@ def write_ssp(spec: SystemSpec, path, *, name: str = "fogcompass", description: 
 
     values = {alias: {} for alias in spec.fmus}
     for alias, var, value in spec.parameters:
-        md = mds[alias]
-        v = next((x for x in md.modelVariables if x.name == var), None)
-        if v is None:
-            raise SspError(f"parameter {alias}.{var}: the FMU {Path(spec.fmus[alias]).name} has no such variable")
-        if v.causality not in ("parameter", "input"):
-            raise SspError(f"parameter {alias}.{var}: the variable has causality {v.causality} "
-                           "(parameters and inputs can be set)")
+        v = _settable(mds[alias], alias, var, spec.fmus[alias])
         try:
             values[alias][var] = typed_value(v, value)
         except CosimError as exc:

@@ -130,9 +130,10 @@ def run_cosim(args) -> int:
                 spec.step = args.step
             if args.record:
                 spec.records = _records(args.record, spec)
-            elif not spec.records:
+            spec.validate()  # the times and references first: every output needs the FMUs opened
+            if not spec.records:
                 spec.records = ssp.all_outputs(spec)
-            spec.validate()
+                spec.validate()  # the record budget with every output
             res = run_system(spec)
     except CosimError as exc:
         raise CliError(str(exc)) from None
@@ -165,7 +166,11 @@ def run_export_ssp(args) -> int:
     from fogcompass.fmu import ssp
     from fogcompass.fmu.cache import ensure_fmus
     from fogcompass.fmu.chains import CHAINS, standard_chain
-    from fogcompass.fmu.cosim import CosimError, SystemSpec
+    from fogcompass.fmu.contract import CONTRACTS
+    import math
+    from types import SimpleNamespace
+
+    from fogcompass.fmu.cosim import CosimError, SystemSpec, typed_value
 
     out = Path(args.output)
     if out.suffix.lower() != ".ssp":
@@ -173,25 +178,9 @@ def run_export_ssp(args) -> int:
     if out.parent != Path("") and not out.parent.is_dir():
         raise CliError(f"-o {args.output}: the folder {out.parent} does not exist")
     settings = _settings(args.settings)
-    notes = []
-    try:
-        if args.chain in CHAINS:
-            chain = CHAINS[args.chain]
-            output_dir(args.fmu_dir, "--fmu-dir")
-            fmu_dir, built, note = ensure_fmus(args.fmu_dir, ("Platform", "FogImu", "Gyrocompass"))
-            notes += [note] if note else []
-            imu_dir = None
-            if chain.imu_binary != "native":
-                imu_dir, _, _ = ensure_fmus(f"{args.fmu_dir.rstrip('/')}-python", ("FogImu",), binary="shim")
-                notes.append(f"the {chain.name} chain's FogImu is the Python build ({imu_dir}/FogImu.fmu): it runs "
-                             "with the Python installation that built it")
-            spec = standard_chain(chain.name, fmu_dir, imu_dir)
-        else:
-            if not Path(args.chain).is_file():
-                raise CliError(f"{args.chain}: neither a chain ({', '.join(CHAINS)}) nor a system file")
-            refuse_overwriting_input(args.output, "-o", ("system file", args.chain))
-            spec = SystemSpec.load(args.chain)
-            spec.name = Path(args.chain).stem
+
+    def configured(spec):
+        """``spec`` with the --set values and --step/--stop, checked (no FMU is opened)."""
         for alias, var, value in settings:
             if alias not in spec.fmus:
                 raise CliError(f"--set {alias}.{var}={value}: the system has no FMU {alias!r} "
@@ -201,6 +190,45 @@ def run_export_ssp(args) -> int:
             spec.step = args.step
         if args.stop is not None:
             spec.stop = args.stop
+        spec.validate()
+        return spec
+
+    notes = []
+    try:
+        if args.chain in CHAINS:
+            chain = CHAINS[args.chain]
+            python_dir = f"{args.fmu_dir.rstrip('/')}-python" if chain.imu_binary != "native" else None
+            # everything that needs no FMU first: a bad --set, --step or --stop builds nothing
+            configured(standard_chain(chain.name, args.fmu_dir, python_dir))
+            types = {"platform": "Platform", "imu": "FogImu", "compass": "Gyrocompass"}
+            for alias, var, value in settings:
+                known = {v.name: v for v in CONTRACTS[types[alias]]}
+                if var not in known:
+                    raise CliError(f"--set {alias}.{var}={value}: {types[alias]} has no variable {var!r}")
+                try:
+                    typed = typed_value(SimpleNamespace(name=var, type=known[var].kind.capitalize()), value)
+                except CosimError as exc:
+                    raise CliError(f"--set {alias}.{exc}") from None
+                if isinstance(typed, float) and not math.isfinite(typed):
+                    raise CliError(f"--set {alias}.{var}={value}: not a finite number")
+                if known[var].choices and typed not in known[var].choices:
+                    raise CliError(f"--set {alias}.{var}={value}: expected one of {', '.join(known[var].choices)}")
+            output_dir(args.fmu_dir, "--fmu-dir")
+            fmu_dir, built, note = ensure_fmus(args.fmu_dir, ("Platform", "FogImu", "Gyrocompass"))
+            notes += [note] if note else []
+            imu_dir = None
+            if python_dir is not None:
+                imu_dir, _, _ = ensure_fmus(python_dir, ("FogImu",), binary="shim")
+                notes.append(f"the {chain.name} chain's FogImu is the Python build ({imu_dir}/FogImu.fmu): it runs "
+                             "with the Python installation that built it")
+            spec = configured(standard_chain(chain.name, fmu_dir, imu_dir))
+        else:
+            if not Path(args.chain).is_file():
+                raise CliError(f"{args.chain}: neither a chain ({', '.join(CHAINS)}) nor a system file")
+            refuse_overwriting_input(args.output, "-o", ("system file", args.chain))
+            spec = SystemSpec.load(args.chain)
+            spec.name = Path(args.chain).stem
+            configured(spec)
         ssp.write_ssp(spec, out, name=spec.name or "fogcompass")
     except CosimError as exc:
         raise CliError(str(exc)) from None
