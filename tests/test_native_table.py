@@ -142,7 +142,11 @@ def test_native_indexed_gyrocompass_equals_the_python_build(nat, py, tmp_path, t
 def test_native_indexed_on_a_tilted_vehicle_is_the_python_build_bit_for_bit(nat, py, tmp_path, table):
     """Roll 2 deg, pitch 1 deg, 150 s in 1 s blocks: the vertical rate comes from the known vertical Earth
     rate (vertical_rate) in the heading and in every central difference of its sigma; both builds equal
-    bit for bit at every step (measured), and the heading is the vehicle's within 4 sigma."""
+    at every step to the last bits, and the heading is the vehicle's within 4 sigma.
+
+    Bit for bit on a CPU without AVX-512; with it numpy's SIMD arctan2/arcsin/hypot differ from the C
+    library's (the native build's) by an ulp in up to 8 % of arguments, and the levelling carries that
+    into the heading: measured 2.9e-13 relative on an AMD EPYC with AVX512_ICL."""
     gyro, accel, angle = _imu_blocks(table, 150.0, 100, seed=11, pitch_deg=1.0, roll_deg=2.0)
     params = dict(method="indexed", noise_profile="imu500", sample_rate_hz=FS, required_accuracy_deg=0.5)
     runs = []
@@ -150,8 +154,8 @@ def test_native_indexed_on_a_tilted_vehicle_is_the_python_build_bit_for_bit(nat,
         s = Slave(fmu_dir, "Gyrocompass", tmp_path).start(**params)
         runs.append(_compass(s, gyro, accel, angle, 100))
         s.free()
+    _assert_same_compass(*runs)
     (ra, fa), (rb, fb) = runs
-    assert np.array_equal(ra, rb) and np.array_equal(fa, fb)
     assert abs(ra[-1, 3] - 2.0) < 0.1 and abs(ra[-1, 2] - 1.0) < 0.1  # the levelling sees the tilt
     assert abs(wrap_deg(ra[-1, 0] - HEADING)) < 4.0 * ra[-1, 1] < 2.0
 
