@@ -6,7 +6,7 @@ paths relative to the file)::
     fmu     platform  Platform.fmu
     fmu     imu       FogImu.fmu
     fmu     compass   Gyrocompass.fmu
-    set     platform.heading_deg = 30          # parameter / start value
+    set     platform.heading0_deg = 30         # parameter (or an input's start value)
     set     imu.noise_profile = imu500         # strings need no quotes
     connect platform.roll_deg -> imu.roll_deg  # output -> input
     connect platform.heading_deg -> imu.heading_deg scale 1 10   # input = 1 * output + 10

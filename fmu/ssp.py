@@ -331,8 +331,11 @@ def _settable(md, alias: str, name: str, fmu_path, where: str = ""):
     if var is None:
         raise SspError(f"{where}parameter {alias}.{name}: the FMU {Path(fmu_path).name} has no such variable")
     if var.causality not in ("parameter", "input"):
+        hint = next((f"; its start value follows the parameter {alias}.{v.name}, set that instead"
+                     for v in md.modelVariables if v.causality == "parameter"
+                     and f"sets the start value of {name}" in (v.description or "")), "")
         raise SspError(f"{where}parameter {alias}.{name}: the variable has causality {var.causality} "
-                       "(parameters and inputs can be set)")
+                       f"(parameters and inputs can be set){hint}")
     return var
 
 

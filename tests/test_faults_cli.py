@@ -363,6 +363,11 @@ CASES = [
      r"the system has no FMU 'plat' \(it has platform, imu, compass\)", {}),
     ("export-ssp-set-variable", ["export-ssp", "static", "-o", "x.ssp", "--set", "platform.headng0_deg=1"],
      r"Platform has no variable 'headng0_deg'", {}),
+    ("export-ssp-set-output", ["export-ssp", "static", "-o", "x.ssp", "--set", "platform.heading_deg=120"],
+     r"Platform\.heading_deg is an output \(parameters and inputs can be set\); its start value follows "
+     r"the parameter platform\.heading0_deg", {}),
+    ("export-ssp-set-range", ["export-ssp", "static", "-o", "x.ssp", "--set", "imu.latitude_deg=100"],
+     r"--set imu\.latitude_deg=100: out of range \[-90\.0, 90\.0\] deg", {}),
     ("export-ssp-set-type", ["export-ssp", "static", "-o", "x.ssp", "--set", "imu.seed=1.5"],
      r"--set imu\.seed: value '1\.5' is not a valid Integer", {}),
     ("export-ssp-set-nan", ["export-ssp", "static", "-o", "x.ssp", "--set", "platform.heading0_deg=nan"],

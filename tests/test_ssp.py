@@ -289,7 +289,10 @@ def test_a_parameter_in_another_unit_is_converted(chains, tmp_path):
     ("parameter type", ("imu.ssv", '<ssv:Integer value="0" />', '<ssv:Real value="0.5" />'),
      r"parameter imu\.seed is given as Real but the variable is Integer"),
     ("an output as parameter", ("compass.ssv", 'name="latitude_deg"', 'name="heading_deg"'),
-     r"compass\.heading_deg: the variable has causality output"),
+     r"compass\.heading_deg: the variable has causality output \(parameters and inputs can be set\)$"),
+    ("an output with a start parameter", ("platform.ssv", 'name="heading0_deg"', 'name="heading_deg"'),
+     r"platform\.heading_deg: the variable has causality output .*; its start value follows the parameter "
+     r"platform\.heading0_deg, set that instead"),
     ("connector unit", ("SystemStructure.ssd", '<ssc:Real unit="deg/h" />', '<ssc:Real unit="m/s2" />'),
      r"units 'm/s2' and 'deg/h' have different dimensions"),
     ("unknown connector", ("SystemStructure.ssd", 'endConnector="heading_deg"', 'endConnector="headin_deg"'),

@@ -57,7 +57,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("chain", metavar="CHAIN|SYSTEM.txt", help=f"one of {', '.join(CHAINS)}, or a text system file")
     p.add_argument("-o", "--output", required=True, metavar="FILE.ssp", help="the SSP file to write")
     p.add_argument("--set", action="append", default=[], metavar="ALIAS.VARIABLE=VALUE", dest="settings",
-                   help="set a parameter (repeatable), e.g. --set platform.heading_deg=120 --set imu.seed=7")
+                   help="set a parameter (repeatable), e.g. --set platform.heading0_deg=120 --set imu.seed=7")
     p.add_argument("--step", type=positive_float, metavar="S", help="communication step [s] (default the chain's)")
     p.add_argument("--stop", type=positive_float, metavar="S", help="stop time [s] (default the chain's)")
     p.add_argument("--fmu-dir", default="build/fmu", metavar="DIR",
@@ -205,12 +205,24 @@ def run_export_ssp(args) -> int:
                 known = {v.name: v for v in CONTRACTS[types[alias]]}
                 if var not in known:
                     raise CliError(f"--set {alias}.{var}={value}: {types[alias]} has no variable {var!r}")
+                if known[var].causality not in ("parameter", "input"):
+                    via = next((v.name for v in known.values() if v.sets == var), None)
+                    raise CliError(f"--set {alias}.{var}={value}: {types[alias]}.{var} is an {known[var].causality} "
+                                   "(parameters and inputs can be set)"
+                                   + (f"; its start value follows the parameter {alias}.{via}, set that instead"
+                                      if via else ""))
                 try:
                     typed = typed_value(SimpleNamespace(name=var, type=known[var].kind.capitalize()), value)
                 except CosimError as exc:
                     raise CliError(f"--set {alias}.{exc}") from None
                 if isinstance(typed, float) and not math.isfinite(typed):
                     raise CliError(f"--set {alias}.{var}={value}: not a finite number")
+                lo, hi = known[var].min, known[var].max
+                if isinstance(typed, (int, float)) and not isinstance(typed, bool) and (
+                        (lo is not None and typed < lo) or (hi is not None and typed > hi)):
+                    unit = f" {known[var].unit}" if known[var].unit else ""
+                    raise CliError(f"--set {alias}.{var}={value}: out of range [{lo if lo is not None else '-inf'}, "
+                                   f"{hi if hi is not None else 'inf'}]{unit}")
                 if known[var].choices and typed not in known[var].choices:
                     raise CliError(f"--set {alias}.{var}={value}: expected one of {', '.join(known[var].choices)}")
             output_dir(args.fmu_dir, "--fmu-dir")
