@@ -291,8 +291,8 @@ class _Unit:
 def typed_value(var, value):
     """A system-file value (text or Python) as the type of the FMU variable ``var`` (fmpy's model variable).
 
-    Real: ``float``; Integer/Enumeration: ``int``; Boolean: text ``1``/``true``/``yes`` (any case) is
-    True, any other text False; String: the text, one pair of surrounding quotes removed.  An error
+    Real: ``float``; Integer/Enumeration: ``int``; Boolean: text ``1``/``true``/``yes``/``on`` (any case) is
+    True, ``0``/``false``/``no``/``off`` False, any other text an error; String: the text, one pair of surrounding quotes removed.  An error
     names the variable, the value and its type.
     """
     t = var.type
@@ -305,7 +305,12 @@ def typed_value(var, value):
             return int(value)
         if t == "Boolean":
             if isinstance(value, str):
-                return value.strip().lower() in ("1", "true", "yes")
+                word = value.strip().lower()
+                if word in ("1", "true", "yes", "on"):
+                    return True
+                if word in ("0", "false", "no", "off"):
+                    return False
+                raise ValueError(value)
             return bool(value)
     except (TypeError, ValueError):
         raise CosimError(f"{var.name}: value {value!r} is not a valid {t}") from None

@@ -9,6 +9,7 @@ one the exporter uses on itself.  libcosim runs each file with its own SSP loade
 import math
 import zipfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ import pytest
 from fogcompass.cli import main
 from fogcompass.fmu import ssp
 from fogcompass.fmu.chains import CHAINS, standard_chain
-from fogcompass.fmu.cosim import CosimError, chain_spec, run_system
+from fogcompass.fmu.cosim import CosimError, chain_spec, run_system, typed_value
 from fogcompass.hw.emulator import Emulator
 from fogcompass.hw.profiles import load_profile
 from fogcompass.model.angles import wrap_deg
@@ -401,3 +402,15 @@ def test_cleanup_of_the_unpacked_archive(chains):
         folder = Path(spec.fmus["imu"]).parent.parent
         assert (folder / "SystemStructure.ssd").is_file()
     assert not folder.exists()
+
+
+@pytest.mark.parametrize("text, value", [("1", True), ("True", True), (" yes ", True), ("ON", True),
+                                         ("0", False), ("false", False), ("No", False), ("off", False)])
+def test_boolean_text_values(text, value):
+    assert typed_value(SimpleNamespace(name="override_theta", type="Boolean"), text) is value
+
+
+@pytest.mark.parametrize("text", ["2", "", "maybe", "truee"])
+def test_a_boolean_that_is_no_boolean_is_refused(text):
+    with pytest.raises(CosimError, match=rf"override_theta: value {text!r} is not a valid Boolean"):
+        typed_value(SimpleNamespace(name="override_theta", type="Boolean"), text)
