@@ -168,6 +168,8 @@ class SystemSpec:
                 raise CosimError(f"a scaling is given for {da}.{dv}, which no connection feeds")
             if not (math.isfinite(factor) and math.isfinite(offset)):
                 raise CosimError(f"the scaling of {da}.{dv} (factor {factor!r}, offset {offset!r}) is not finite")
+        if not self.stop_given:
+            raise CosimError("the system's file gives no stop time (DefaultExperiment stopTime): pass --stop S")
         for name in ("start", "step", "stop"):
             if not math.isfinite(getattr(self, name)):
                 hint = " (the system's file gives none: pass --step S)" if name == "step" else ""

@@ -410,7 +410,7 @@ def run_ssp_libcosim(path, records=None, *, stop: float | None = None, isolate: 
     path = Path(path).resolve()
     with ssp.open_system(path) as spec:  # our reader, for the stop time, step and outputs only
         if stop is not None:
-            spec.stop = float(stop)
+            spec.stop, spec.stop_given = float(stop), True
         if not math.isfinite(spec.step):
             raise CosimError(f"{path}: the SSD gives no step (osp:FixedStepAlgorithm baseStepSize), which "
                              "libcosim needs")

@@ -14,14 +14,16 @@ turns any :class:`~fogcompass.fmu.cosim.SystemSpec` into an ``.ssp``.
 What is read
 ------------
 * ``ssd:Component`` elements of type ``application/x-fmu-sharedlibrary`` with a
-  relative ``source`` (URI relative to the SSD, e.g. ``resources/FogImu.fmu``); the
-  component name is the alias.  Nested systems, signal dictionaries, system-level
+  relative ``source`` (URI relative to the SSD, e.g. ``resources/FogImu.fmu``, inside
+  the SSD's folder: absolute paths, ``file:`` and other schemes and ``..`` out of the
+  folder are refused); the component name is the alias.  Nested systems, signal dictionaries, system-level
   connectors and parameter mappings are refused with a message naming them.
 * ``ssd:Connector`` elements: each must be a variable of its FMU with a matching kind
   (input/output/parameter) and type; a Real connector's ``unit`` must be the FMU's unit
   or one of the same dimension (SSP units: ``ssc:Unit`` with ``ssc:BaseUnit`` exponents,
   factor and offset).
-* ``ssd:Connection``: output -> input of two components.  A Real value is converted from
+* ``ssd:Connection``: an output and an input of two components, either way round
+  (start and end do not denote the direction; the connector kinds do).  A Real value is converted from
   the start FMU's unit into the end connector's unit, an ``ssc:LinearTransformation``
   (``factor``, ``offset``) is applied there, and the result is converted into the end
   FMU's unit (SSP 1.0: unit conversion before the transformation; with
@@ -29,10 +31,11 @@ What is read
   offset of the connection (``SystemSpec.scaling``).
 * ``ssd:ParameterBindings`` of the system (parameter names ``component.variable``) and
   of components (names relative to the component), inline (``ssd:ParameterValues``) or
-  in an ``.ssv`` file (``source`` relative to the SSD); ``prefix`` is stripped; later
-  bindings override earlier ones, component bindings override system ones.  Every
-  parameter must name a variable of the FMU with a parameter or input causality and
-  the parameter's type (SSP lets a tool ignore a parameter it cannot apply; this reader
+  in an ``.ssv`` file (``source`` relative to the SSD, as above); a binding's ``prefix``
+  is prepended to every name of its source; a later binding overrides an earlier one
+  and a system binding a component one (SSP 1.0 sec. 5.3.4).  Every parameter must name
+  a variable of the FMU that a parameter set may set (a parameter or an input, or a
+  non-constant variable with ``initial`` exact or approx) and have its type (SSP lets a tool ignore a parameter it cannot apply; this reader
   stops at it, naming it, since a mistyped name would otherwise run a different
   system).  A Real value with a ``unit`` is converted into the FMU variable's unit.
 * ``ssd:DefaultExperiment``: ``startTime``, ``stopTime`` and the communication step
@@ -46,7 +49,10 @@ and outputs as connectors with their types and units, the units used, the
 connections, one parameter binding per component to ``resources/ALIAS.ssv``, the
 default experiment with the step as above), the ``.ssv`` parameter sets (values typed
 from the FMU's model description, Real values with their unit) and each FMU once under
-``resources/``.  The prefixes ``ssd``, ``ssc``, ``ssv`` and ``osp`` are the ones the
+``resources/``.  Only parameters and inputs are written into a parameter set (libcosim's
+loader refuses values for other variables), and a connection between two different units
+is written with ``suppressUnitConversion`` (its value passes as it is, scaled only by its
+LinearTransformation, as in the fogcompass master and in libcosim, which reads no units).  The prefixes ``ssd``, ``ssc``, ``ssv`` and ``osp`` are the ones the
 standard's examples use (libcosim's parser reads them literally).  Each XML document is
 validated against the SSP 1.0 schemas (``fmu/ssp_schema``, from the standard's
 repository) before the archive is published (atomically; entries in a fixed order
@@ -55,8 +61,8 @@ variables of a text system file have no place in SSP and are not written.
 
 Reading is bounded: at most :data:`MAX_ENTRIES` archive entries and
 :data:`MAX_UNPACKED_BYTES` unpacked, each XML document at most :data:`MAX_XML_BYTES`, no
-document type declarations (no entity expansion), no entry outside the archive's
-folder.
+document type declarations (refused by the parser, in any encoding: no entity
+expansion), no entry outside the archive's folder.
 
 References
 ----------
@@ -74,7 +80,9 @@ import math
 import shutil
 import tempfile
 import urllib.parse
+import os
 import xml.etree.ElementTree as ET
+import xml.parsers.expat
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -223,25 +231,39 @@ def _parse_xml(path: Path, what: str):
     if size > MAX_XML_BYTES:
         raise SspError(f"{what} {path}: {size} bytes, more than {MAX_XML_BYTES} for an SSP document")
     data = path.read_bytes()
-    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+    # a document type declaration (entities) is refused by the parser itself, in any encoding
+    scan = xml.parsers.expat.ParserCreate()
+
+    def refuse(*_):
         raise SspError(f"{what} {path}: has a document type declaration (not allowed in SSP documents)")
+
+    scan.StartDoctypeDeclHandler = scan.EntityDeclHandler = refuse
     try:
+        scan.Parse(data, True)
         return ET.fromstring(data), data
-    except ET.ParseError as exc:
+    except (xml.parsers.expat.ExpatError, ET.ParseError) as exc:
         raise SspError(f"{what} {path}: not well-formed XML ({exc})") from None
 
 
 def _local_path(base: Path, uri: str, what: str) -> Path:
-    """A relative URI (or file: URI) resolved against ``base``; other schemes are refused."""
+    """A relative URI resolved against ``base``, the SSD's folder; anything that leads out of it is refused.
+
+    An absolute path, a ``file:`` or any other scheme, and ``..`` steps that leave the folder would let
+    a system file load an FMU (a shared library) or a parameter set from anywhere on the machine.
+    """
     parts = urllib.parse.urlsplit(uri)
-    if parts.scheme == "file":
-        return Path(urllib.parse.unquote(parts.path))
     if parts.scheme or parts.netloc:
-        raise SspError(f"{what}: source {uri!r} is not a file in the system (only relative or file: URIs are read)")
+        raise SspError(f"{what}: source {uri!r} is not a file in the system (only URIs relative to the SSD, "
+                       "inside its folder, are read)")
     rel = PurePosixPath(urllib.parse.unquote(parts.path))
-    if rel.is_absolute():
-        return Path(rel)
-    return base / Path(*rel.parts)
+    if rel.is_absolute() or not rel.parts:
+        raise SspError(f"{what}: source {uri!r} is not a file in the system (only URIs relative to the SSD, "
+                       "inside its folder, are read)")
+    root = os.path.normpath(os.path.abspath(base))
+    target = os.path.normpath(os.path.join(root, *rel.parts))
+    if os.path.commonpath([root, target]) != root or target == root:
+        raise SspError(f"{what}: source {uri!r} points outside the system's folder")
+    return Path(target)
 
 
 def _typed_param(el, what: str):
@@ -255,13 +277,17 @@ def _typed_param(el, what: str):
             raise SspError(f"{what}: {kind} value missing")
         try:
             if kind == "Real":
-                return "Real", float(raw), child.get("unit")
+                x = float(raw)
+                if not math.isfinite(x):
+                    raise ValueError(f"value {raw!r} is not finite")
+                return "Real", x, child.get("unit")
             if kind == "Integer":
                 return "Integer", int(raw), None
             if kind == "Boolean":
-                if raw not in ("true", "false", "1", "0"):
+                word = raw.strip()  # xs:boolean collapses white space
+                if word not in ("true", "false", "1", "0"):
                     raise ValueError(f"{raw!r} is not an xs:boolean")
-                return "Boolean", raw in ("true", "1"), None
+                return "Boolean", word in ("true", "1"), None
         except ValueError as exc:
             raise SspError(f"{what}: {exc}") from None
         if kind == "Enumeration":
@@ -317,25 +343,34 @@ def _bindings(element, ssd_dir: Path, where: str) -> list:
                 continue
             params, units = _parameter_set(inline, here)
         for name, ptype, value, unit in params:
-            if prefix:
-                if not name.startswith(prefix):
-                    raise SspError(f"{here}: parameter {name!r} does not start with the binding's prefix {prefix!r}")
-                name = name[len(prefix):]
-            out.append((name, ptype, value, unit, units, here))
+            # SSP 1.0, ParameterBinding/@prefix: prepended to every name of the parameter source
+            out.append((prefix + name, ptype, value, unit, units, here))
     return out
 
 
-def _settable(md, alias: str, name: str, fmu_path, where: str = ""):
-    """The variable ``name`` of FMU ``alias`` (model description ``md``) if a parameter set may set it."""
+def _settable(md, alias: str, name: str, fmu_path, where: str = "", portable: bool = False):
+    """The variable ``name`` of FMU ``alias`` (model description ``md``) if a parameter set may set it.
+
+    SSP 1.0 (sec. 5.3.4) lets a parameter set give any FMI 2.0 variable that is not constant and has
+    ``initial`` exact or approx (parameters, inputs, such outputs).  ``portable``: only parameters and
+    inputs, the ones libcosim's SSP loader applies (it refuses a value for any other causality), so that
+    a written file runs the same there.
+    """
     var = next((v for v in md.modelVariables if v.name == name), None)
     if var is None:
         raise SspError(f"{where}parameter {alias}.{name}: the FMU {Path(fmu_path).name} has no such variable")
-    if var.causality not in ("parameter", "input"):
-        hint = next((f"; its start value follows the parameter {alias}.{v.name}, set that instead"
-                     for v in md.modelVariables if v.causality == "parameter"
-                     and f"sets the start value of {name}" in (v.description or "")), "")
-        raise SspError(f"{where}parameter {alias}.{name}: the variable has causality {var.causality} "
-                       f"(parameters and inputs can be set){hint}")
+    if var.causality in ("parameter", "input"):
+        return var
+    hint = next((f"; its start value follows the parameter {alias}.{v.name}, set that instead"
+                 for v in md.modelVariables if v.causality == "parameter"
+                 and f"sets the start value of {name}" in (v.description or "")), "")
+    if var.variability == "constant" or var.initial not in ("exact", "approx"):
+        raise SspError(f"{where}parameter {alias}.{name}: the variable has causality {var.causality} and initial "
+                       f"{var.initial or 'calculated'} (a parameter set sets parameters, inputs and variables "
+                       f"with initial exact or approx){hint}")
+    if portable:
+        raise SspError(f"{where}parameter {alias}.{name}: the variable is an {var.causality}; libcosim's SSP loader "
+                       f"refuses a parameter value for it, so the file would not run the same there{hint}")
     return var
 
 
@@ -405,6 +440,8 @@ def _read_ssd(ssd_path: Path) -> SystemSpec:
                 unit = ctype_el.get("unit") if t == "Real" else None
             if unit:
                 _conversion(unit, ssd_units, _variable_unit(var), fmu_units, here)  # compatible, or an error
+            if (name, cname) in connectors:
+                raise SspError(f"{here}: declared twice")
             connectors[(name, cname)] = (var, unit or _variable_unit(var), kind)
     if not spec.fmus:
         raise SspError(f"{where}: the system has no components")
@@ -420,16 +457,19 @@ def _read_ssd(ssd_path: Path) -> SystemSpec:
             value = a * value + b
         params[(alias, name)] = value
 
+    # SSP 1.0 sec. 5.3.4: a later binding wins over an earlier one on the same level, and a binding at a
+    # higher level over a lower one -- the components' first, then the system's
     params = {}
-    for name, ptype, value, unit, units, here in _bindings(system, ssd_dir, f"{where}: system"):
-        alias, dot, var = name.partition(".")
-        if not dot or alias not in spec.fmus:
-            raise SspError(f"{here}: system parameter {name!r} does not name COMPONENT.VARIABLE of a component here")
-        _apply(alias, var, ptype, value, unit, units, here)
     for el in (elements if elements is not None else []):
         alias = el.get("name")
         for name, ptype, value, unit, units, here in _bindings(el, ssd_dir, f"{where}: component {alias!r}"):
             _apply(alias, name, ptype, value, unit, units, here)
+    by_length = sorted(spec.fmus, key=len, reverse=True)  # a component name may hold dots: the longest match
+    for name, ptype, value, unit, units, here in _bindings(system, ssd_dir, f"{where}: system"):
+        alias = next((a for a in by_length if name.startswith(a + ".") and len(name) > len(a) + 1), None)
+        if alias is None:
+            raise SspError(f"{here}: system parameter {name!r} does not name COMPONENT.VARIABLE of a component here")
+        _apply(alias, name[len(alias) + 1:], ptype, value, unit, units, here)
     spec.parameters = [(a, v, val) for (a, v), val in params.items()]
 
     connections = system.find(_q(_SSD, "Connections"))
@@ -446,8 +486,13 @@ def _read_ssd(ssd_path: Path) -> SystemSpec:
             if (a, v) not in connectors:
                 raise SspError(f"{here}: component {a!r} declares no connector {v!r}")
         (svar, sunit, skind), (dvar, dunit, dkind) = connectors[(sa, sv)], connectors[(da, dv)]
+        if skind == "input" and dkind in ("output", "inout"):
+            # start and end do not denote the direction of the data flow (SSP 1.0 sec. 5.3.6): the kinds do
+            sa, sv, da, dv = da, dv, sa, sv
+            (svar, sunit, skind), (dvar, dunit, dkind) = (dvar, dunit, dkind), (svar, sunit, skind)
         if skind not in ("output", "inout") or dkind not in ("input", "inout"):
-            raise SspError(f"{here}: connects a {skind} to a {dkind} (output -> input)")
+            raise SspError(f"{here}: joins {_article(skind)} and {_article(dkind)}; a connection runs from an "
+                           "output to an input")
         is_real = _KINDS[svar.type] == "Real" and _KINDS[dvar.type] == "Real"
         suppress = c.get("suppressUnitConversion", "false") in ("true", "1")
         src_defs, dst_defs = {**ssd_units, **_fmu_unit_defs(mds[sa])}, {**ssd_units, **_fmu_unit_defs(mds[da])}
@@ -462,7 +507,8 @@ def _read_ssd(ssd_path: Path) -> SystemSpec:
                 raise SspError(f"{here}: {t} is not supported (LinearTransformation is)")
             if not is_real:
                 raise SspError(f"{here}: a LinearTransformation needs Real connectors")
-            f, o = float(x.get("factor", "1")), float(x.get("offset", "0"))
+            f = _finite(x.get("factor", "1"), f"{here}: LinearTransformation factor")
+            o = _finite(x.get("offset", "0"), f"{here}: LinearTransformation offset")
             a, b = f * a, f * b + o
         if is_real and not suppress:
             # from the end connector's unit into the end FMU's
@@ -475,17 +521,36 @@ def _read_ssd(ssd_path: Path) -> SystemSpec:
     exp = root.find(_q(_SSD, "DefaultExperiment"))
     step = None
     if exp is not None:
-        spec.start = float(exp.get("startTime", "0"))
+        spec.start = _finite(exp.get("startTime", "0"), f"{where}: DefaultExperiment startTime")
         if exp.get("stopTime") is not None:
-            spec.stop = float(exp.get("stopTime"))
+            spec.stop = _finite(exp.get("stopTime"), f"{where}: DefaultExperiment stopTime")
         for ann in exp.iter(_q(_SSC, "Annotation")):
             if ann.get("type") == OSP_ANNOTATION:
                 fixed = ann.find(f"{_q(_OSP, 'Algorithm')}/{_q(_OSP, 'FixedStepAlgorithm')}")
                 if fixed is not None and fixed.get("baseStepSize") is not None:
-                    step = float(fixed.get("baseStepSize"))
+                    step = _finite(fixed.get("baseStepSize"),
+                                   f"{where}: DefaultExperiment osp:FixedStepAlgorithm baseStepSize")
+                    if not step > 0:
+                        raise SspError(f"{where}: DefaultExperiment osp:FixedStepAlgorithm baseStepSize = "
+                                       f"{fixed.get('baseStepSize')!r} is not > 0")
     spec.step = step if step is not None else math.nan
     spec.stop_given = exp is not None and exp.get("stopTime") is not None
     return spec
+
+
+def _finite(text, what: str) -> float:
+    """``text`` as a finite float, or an SspError naming ``what``."""
+    try:
+        x = float(text)
+    except (TypeError, ValueError):
+        raise SspError(f"{what} = {text!r} is not a number") from None
+    if not math.isfinite(x):
+        raise SspError(f"{what} = {text!r} is not finite")
+    return x
+
+
+def _article(kind: str) -> str:
+    return f"an {kind}" if kind[0] in "aeiou" else f"a {kind}"
 
 
 def _unpack(archive: Path, into: Path) -> Path:
@@ -558,7 +623,11 @@ def read_ssp(path, work_dir) -> SystemSpec:
     elif p.suffix.lower() == ".ssd":
         ssd = p
     elif p.is_file():
-        ssd = _unpack(p, Path(work_dir)) / SSD_NAME
+        root = _unpack(p, Path(work_dir))
+        try:
+            return _read_ssd(root / SSD_NAME)
+        except SspError as exc:  # name the archive, not the folder it was unpacked into (removed after the run)
+            raise SspError(str(exc).replace(str(root), str(p))) from None
     else:
         raise SspError(f"{p}: no such file or folder")
     return _read_ssd(ssd)
@@ -694,7 +763,7 @@ def write_ssp(spec: SystemSpec, path, *, name: str = "fogcompass", description: 
 
     values = {alias: {} for alias in spec.fmus}
     for alias, var, value in spec.parameters:
-        v = _settable(mds[alias], alias, var, spec.fmus[alias])
+        v = _settable(mds[alias], alias, var, spec.fmus[alias], portable=True)
         try:
             values[alias][var] = typed_value(v, value)
         except CosimError as exc:
@@ -741,12 +810,18 @@ def write_ssp(spec: SystemSpec, path, *, name: str = "fogcompass", description: 
     if spec.connections:
         conns = ET.SubElement(system, _q(_SSD, "Connections"))
         for sa, sv, da, dv in spec.connections:
+            ends = []
             for a, v, causality in ((sa, sv, "output"), (da, dv, "input")):
                 var = next((x for x in mds[a].modelVariables if x.name == v), None)
                 if var is None or var.causality != causality:
                     raise SspError(f"connection {sa}.{sv} -> {da}.{dv}: {a}.{v} is not an {causality} of its FMU")
+                ends.append(_variable_unit(var) if _KINDS.get(var.type) == "Real" else None)
             c = ET.SubElement(conns, _q(_SSD, "Connection"), startElement=sa, startConnector=sv, endElement=da,
                               endConnector=dv)
+            if ends[0] and ends[1] and ends[0] != ends[1]:
+                # the system passes the value as it is (scaled only by its LinearTransformation), as the
+                # fogcompass master and libcosim (which reads no units) do
+                c.set("suppressUnitConversion", "true")
             if (da, dv) in spec.scaling:
                 f, o = spec.scaling[(da, dv)]
                 ET.SubElement(c, _q(_SSC, "LinearTransformation"), factor=_fmt_real(f), offset=_fmt_real(o))

@@ -364,8 +364,8 @@ CASES = [
     ("export-ssp-set-variable", ["export-ssp", "static", "-o", "x.ssp", "--set", "platform.headng0_deg=1"],
      r"Platform has no variable 'headng0_deg'", {}),
     ("export-ssp-set-output", ["export-ssp", "static", "-o", "x.ssp", "--set", "platform.heading_deg=120"],
-     r"Platform\.heading_deg is an output \(parameters and inputs can be set\); its start value follows "
-     r"the parameter platform\.heading0_deg", {}),
+     r"Platform\.heading_deg is an output; a parameter set of the file sets parameters and inputs only "
+     r"\(libcosim's SSP loader refuses others\); its start value follows the parameter platform\.heading0_deg", {}),
     ("export-ssp-set-range", ["export-ssp", "static", "-o", "x.ssp", "--set", "imu.latitude_deg=100"],
      r"--set imu\.latitude_deg=100: out of range \[-90\.0, 90\.0\] deg", {}),
     ("export-ssp-set-type", ["export-ssp", "static", "-o", "x.ssp", "--set", "imu.seed=1.5"],

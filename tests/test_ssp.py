@@ -17,7 +17,7 @@ import pytest
 from fogcompass.cli import main
 from fogcompass.fmu import ssp
 from fogcompass.fmu.chains import CHAINS, standard_chain
-from fogcompass.fmu.cosim import CosimError, chain_spec, run_system, typed_value
+from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system, typed_value
 from fogcompass.hw.emulator import Emulator
 from fogcompass.hw.profiles import load_profile
 from fogcompass.model.angles import wrap_deg
@@ -290,10 +290,8 @@ def test_a_parameter_in_another_unit_is_converted(chains, tmp_path):
     ("parameter type", ("imu.ssv", '<ssv:Integer value="0" />', '<ssv:Real value="0.5" />'),
      r"parameter imu\.seed is given as Real but the variable is Integer"),
     ("an output as parameter", ("compass.ssv", 'name="latitude_deg"', 'name="heading_deg"'),
-     r"compass\.heading_deg: the variable has causality output \(parameters and inputs can be set\)$"),
-    ("an output with a start parameter", ("platform.ssv", 'name="heading0_deg"', 'name="heading_deg"'),
-     r"platform\.heading_deg: the variable has causality output .*; its start value follows the parameter "
-     r"platform\.heading0_deg, set that instead"),
+     r"compass\.heading_deg: the variable has causality output and initial calculated \(a parameter set sets "
+     r"parameters, inputs and variables with initial exact or approx\)$"),
     ("connector unit", ("SystemStructure.ssd", '<ssc:Real unit="deg/h" />', '<ssc:Real unit="m/s2" />'),
      r"units 'm/s2' and 'deg/h' have different dimensions"),
     ("unknown connector", ("SystemStructure.ssd", 'endConnector="heading_deg"', 'endConnector="headin_deg"'),
@@ -304,6 +302,35 @@ def test_a_parameter_in_another_unit_is_converted(chains, tmp_path):
      r"not a valid SSP 1\.0 system structure description: line \d+"),
     ("remote FMU", ("SystemStructure.ssd", 'source="resources/FogImu.fmu"', 'source="http://x/FogImu.fmu"'),
      r"source 'http://x/FogImu\.fmu' is not a file in the system"),
+    ("absolute source", ("SystemStructure.ssd", 'source="resources/FogImu.fmu"', 'source="/tmp/FogImu.fmu"'),
+     r"source '/tmp/FogImu\.fmu' is not a file in the system \(only URIs relative to the SSD, inside its folder"),
+    ("file URI", ("SystemStructure.ssd", 'source="resources/FogImu.fmu"', 'source="file:///tmp/FogImu.fmu"'),
+     r"source 'file:///tmp/FogImu\.fmu' is not a file in the system"),
+    ("out of the folder", ("SystemStructure.ssd", 'source="resources/FogImu.fmu"', 'source="../x/../../FogImu.fmu"'),
+     r"source '\.\./x/\.\./\.\./FogImu\.fmu' points outside the system's folder"),
+    ("parameter set out of the folder", ("SystemStructure.ssd", 'source="resources/imu.ssv"',
+                                         'source="resources/../../imu.ssv"'),
+     r"component 'imu', ParameterBinding 1: source 'resources/\.\./\.\./imu\.ssv' points outside"),
+    ("non-finite parameter", ("imu.ssv", '<ssv:Real value="21.0278" unit="deg" />',
+                              '<ssv:Real value="NaN" unit="deg" />'),
+     r"\(resources/imu\.ssv\): parameter 'latitude_deg': value 'NaN' is not finite"),
+    ("step not a number", ("SystemStructure.ssd", 'baseStepSize="1.0"', 'baseStepSize="one"'),
+     r"DefaultExperiment osp:FixedStepAlgorithm baseStepSize = 'one' is not a number"),
+    ("step not finite", ("SystemStructure.ssd", 'baseStepSize="1.0"', 'baseStepSize="INF"'),
+     r"baseStepSize = 'INF' is not finite"),
+    ("step not positive", ("SystemStructure.ssd", 'baseStepSize="1.0"', 'baseStepSize="-1"'),
+     r"baseStepSize = '-1' is not > 0"),
+    ("transformation not finite", ("SystemStructure.ssd",
+                                   'endElement="imu" endConnector="heading_deg" />',
+                                   'endElement="imu" endConnector="heading_deg"><ssc:LinearTransformation factor="NaN" />'
+                                   '</ssd:Connection>'),
+     r"connection \d+ \(platform\.heading_deg -> imu\.heading_deg\): LinearTransformation factor = 'NaN' is not finite"),
+    ("two outputs", ("SystemStructure.ssd", 'endElement="imu" endConnector="heading_deg"',
+                     'endElement="compass" endConnector="heading_deg"'),
+     r"joins an output and an output; a connection runs from an output to an input"),
+    ("connector twice", ("SystemStructure.ssd", '<ssd:Connector name="pitch_deg" kind="output" description="pitch, nose up',
+                         '<ssd:Connector name="roll_deg" kind="output" description="pitch, nose up'),
+     r"connector platform\.roll_deg: declared twice"),
     ("entity", ("SystemStructure.ssd", "<?xml version='1.0' encoding='UTF-8'?>",
                 "<?xml version='1.0'?><!DOCTYPE x [<!ENTITY a 'b'>]>"),
      r"has a document type declaration"),
@@ -414,3 +441,95 @@ def test_boolean_text_values(text, value):
 def test_a_boolean_that_is_no_boolean_is_refused(text):
     with pytest.raises(CosimError, match=rf"override_theta: value {text!r} is not a valid Boolean"):
         typed_value(SimpleNamespace(name="override_theta", type="Boolean"), text)
+
+
+def test_a_document_type_declaration_in_another_encoding_is_refused(chains, tmp_path):
+    d = _unpacked(chains, "static", tmp_path)
+    ssd = d / "SystemStructure.ssd"
+    text = ssd.read_text().replace("<?xml version='1.0' encoding='UTF-8'?>",
+                                   '<?xml version="1.0" encoding="UTF-16"?><!DOCTYPE x [<!ENTITY e "expanded">]>')
+    ssd.write_bytes(text.encode("utf-16"))
+    with pytest.raises(ssp.SspError, match="has a document type declaration"):
+        ssp.read_ssp(d, tmp_path / "w")
+
+
+def test_prefix_and_the_precedence_of_the_system_s_bindings(chains, tmp_path):
+    """SSP 1.0 sec. 5.3.4: a binding's prefix is prepended to the names of its source, and a system binding
+    wins over a component one.  The platform's own set (bare names) bound at the system with prefix
+    'platform.', at heading 45: the component's binding says 30, the system's 45 wins."""
+    d = _unpacked(chains, "static", tmp_path)
+    ssv = (d / "resources" / "platform.ssv").read_text()
+    assert '<ssv:Real value="30.0" unit="deg" />' in ssv
+    (d / "resources" / "system.ssv").write_text(ssv.replace('"30.0"', '"45.0"'))
+    _edit(d / "SystemStructure.ssd", '<ssd:System name="static">',
+          '<ssd:System name="static"><ssd:ParameterBindings>'
+          '<ssd:ParameterBinding source="resources/system.ssv" prefix="platform." /></ssd:ParameterBindings>')
+    spec = ssp.read_ssp(d, tmp_path / "w")
+    assert dict(((a, v), x) for a, v, x in spec.parameters)[("platform", "heading0_deg")] == 45.0
+    spec.stop, spec.records = 2.0, [("platform", "heading_deg")]
+    assert run_system(spec)["platform.heading_deg"] == pytest.approx([45.0] * 3, abs=1e-12)
+
+
+def test_start_and_end_do_not_give_the_direction(chains, tmp_path):
+    d = _unpacked(chains, "static", tmp_path)
+    want = ssp.read_ssp(d, tmp_path / "w").connections
+    _edit(d / "SystemStructure.ssd",
+          'startElement="platform" startConnector="heading_deg" endElement="imu" endConnector="heading_deg"',
+          'startElement="imu" startConnector="heading_deg" endElement="platform" endConnector="heading_deg"')
+    assert ssp.read_ssp(d, tmp_path / "w2").connections == want
+
+
+def test_a_system_without_stop_time_needs_stop(chains, tmp_path, capsys):
+    d = _unpacked(chains, "static", tmp_path)
+    _edit(d / "SystemStructure.ssd", 'stopTime="600.0"', "")
+    assert main(["cosim", str(d), "-o", str(tmp_path / "o.csv")]) == 2
+    assert "gives no stop time (DefaultExperiment stopTime): pass --stop S" in capsys.readouterr().err
+    assert not (tmp_path / "o.csv").exists()
+    assert main(["cosim", str(d), "--stop", "2", "-o", str(tmp_path / "o.csv")]) == 0
+    assert len((tmp_path / "o.csv").read_text().splitlines()) == 4  # the header, t = 0, 1, 2
+
+
+def test_cosim_does_not_write_over_the_system_s_files(chains, tmp_path, capsys):
+    d = _unpacked(chains, "static", tmp_path)
+    before = {p: p.read_bytes() for p in d.rglob("*") if p.is_file()}
+    for target in (d / "SystemStructure.ssd", d / "resources" / "imu.ssv", d / "resources" / "FogImu.fmu"):
+        assert main(["cosim", str(d), "--stop", "2", "-o", str(target)]) == 2
+        assert "is a file of the system" in capsys.readouterr().err
+    assert {p: p.read_bytes() for p in d.rglob("*") if p.is_file()} == before
+
+
+def test_an_output_with_initial_exact_in_a_parameter_set(chains, tmp_path):
+    """SSP lets a parameter set give an output with initial exact (Platform.heading_deg): the reader applies
+    it as the standard says; the writer refuses it (libcosim refuses it) and names the parameter to use."""
+    d = _unpacked(chains, "static", tmp_path)
+    _edit(d / "resources" / "platform.ssv", 'name="heading0_deg"', 'name="heading_deg"')
+    spec = ssp.read_ssp(d, tmp_path / "w")
+    assert ("platform", "heading_deg", 30.0) in spec.parameters
+    spec.stop, spec.records = 2.0, [("platform", "heading_deg")]
+    assert run_system(spec)["platform.heading_deg"] == pytest.approx([30.0] * 3, abs=1e-12)
+    with pytest.raises(ssp.SspError, match=r"platform\.heading_deg: the variable is an output; libcosim's SSP loader "
+                                           r"refuses .*; its start value follows the parameter platform\.heading0_deg, set that instead"):
+        ssp.write_ssp(spec, tmp_path / "x.ssp")
+    assert not (tmp_path / "x.ssp").exists()
+
+
+@pytest.mark.parametrize("scale", ["", " scale 3600 0"])
+def test_a_text_system_between_two_units_exports_to_the_same_numbers(nat, tmp_path, scale):
+    """The text master passes a value as it is (times its scale); the exported file says so with
+    suppressUnitConversion, so our SSP reader (which converts units otherwise) and libcosim (which reads no
+    units) run what the text file runs."""
+    text = tmp_path / "sys.txt"
+    text.write_text(f"fmu platform {nat}/Platform.fmu\nfmu compass {nat}/Gyrocompass.fmu\nset platform.mode = sway\n"
+                    f"connect platform.rate_z_deg_s -> compass.gyro_z_deg_h{scale}\n"
+                    "connect platform.heading_deg -> compass.gyro_x_deg_h\n"
+                    "record platform.rate_z_deg_s compass.gyro_z_deg_h compass.gyro_x_deg_h\nstep 1\nstop 5\n")
+    spec = SystemSpec.load(text)
+    archive = ssp.write_ssp(spec, tmp_path / "sys.ssp")
+    with zipfile.ZipFile(archive) as zf:
+        assert zf.read("SystemStructure.ssd").count(b'suppressUnitConversion="true"') == 2
+    back = ssp.read_ssp(archive, tmp_path / "w")
+    back.records = spec.records
+    want, got = run_system(spec), run_system(back)
+    assert np.abs(want["platform.rate_z_deg_s"]).max() > 0.01  # the platform sways: a real signal
+    for k in want.values:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)

@@ -122,10 +122,11 @@ def run_cosim(args) -> int:
 
     if args.output:
         refuse_overwriting_input(args.output, "-o", ("system file", args.system))
+        _refuse_writing_into_the_system(args.output, args.system)
     try:
         with ssp.open_system(args.system) as spec:
             if args.stop is not None:
-                spec.stop = args.stop
+                spec.stop, spec.stop_given = args.stop, True
             if args.step is not None:
                 spec.step = args.step
             if args.record:
@@ -147,6 +148,24 @@ def run_cosim(args) -> int:
         for k, v in res.values.items():
             print(f"{k:<32} {v[-1]:.6g}   (at t = {res.time[-1]:g} s)")
     return 0
+
+
+def _refuse_writing_into_the_system(output, system) -> None:
+    """A CliError if ``output`` is one of the files of an unpacked SSP system (its SSD, a parameter set, an FMU)."""
+    from pathlib import Path
+
+    sys_path = Path(system)
+    folder = sys_path if sys_path.is_dir() else sys_path.parent if sys_path.suffix.lower() == ".ssd" else None
+    out = Path(output)
+    if folder is None or not out.is_file():
+        return
+    try:
+        inside = out.resolve().is_relative_to(folder.resolve())
+    except OSError:
+        return
+    if inside and out.suffix.lower() in (".ssd", ".ssv", ".fmu"):
+        raise CliError(f"-o {output}: is a file of the system {system}; writing it would destroy the system -- "
+                       "name another output file")
 
 
 def _settings(items) -> list:
@@ -207,8 +226,9 @@ def run_export_ssp(args) -> int:
                     raise CliError(f"--set {alias}.{var}={value}: {types[alias]} has no variable {var!r}")
                 if known[var].causality not in ("parameter", "input"):
                     via = next((v.name for v in known.values() if v.sets == var), None)
-                    raise CliError(f"--set {alias}.{var}={value}: {types[alias]}.{var} is an {known[var].causality} "
-                                   "(parameters and inputs can be set)"
+                    raise CliError(f"--set {alias}.{var}={value}: {types[alias]}.{var} is an {known[var].causality}; "
+                                   "a parameter set of the file sets parameters and inputs only (libcosim's SSP "
+                                   "loader refuses others)"
                                    + (f"; its start value follows the parameter {alias}.{via}, set that instead"
                                       if via else ""))
                 try:
