@@ -500,7 +500,8 @@ def _read_ssd(ssd_path: Path) -> SystemSpec:
         if is_real and not suppress:
             # the source FMU's value in the end connector's unit (the connectors' units must agree in dimension)
             _conversion(sunit, src_defs, dunit, dst_defs, here)
-            a, b = _conversion(_variable_unit(svar), src_defs, dunit, dst_defs, here)
+            # an FMU variable without a unit is in its connector's unit
+            a, b = _conversion(_variable_unit(svar) or sunit, src_defs, dunit, dst_defs, here)
         for x in (x for x in c if x.tag.startswith("{" + _SSC + "}")):
             t = x.tag.split("}", 1)[-1]
             if t != "LinearTransformation":
@@ -512,7 +513,7 @@ def _read_ssd(ssd_path: Path) -> SystemSpec:
             a, b = f * a, f * b + o
         if is_real and not suppress:
             # from the end connector's unit into the end FMU's
-            a2, b2 = _conversion(dunit, dst_defs, _variable_unit(dvar), dst_defs, here)
+            a2, b2 = _conversion(dunit, dst_defs, _variable_unit(dvar) or dunit, dst_defs, here)
             a, b = a2 * a, a2 * b + b2
         spec.connections.append((sa, sv, da, dv))
         if (a, b) != (1.0, 0.0):

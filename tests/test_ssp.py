@@ -533,3 +533,29 @@ def test_a_text_system_between_two_units_exports_to_the_same_numbers(nat, tmp_pa
     assert np.abs(want["platform.rate_z_deg_s"]).max() > 0.01  # the platform sways: a real signal
     for k in want.values:
         np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+
+
+def test_a_connector_unit_stands_for_an_fmu_variable_without_one(chains, tmp_path):
+    """SSP: a connector's unit applies to its variable; where the FMU gives the variable no unit, the value is
+    in the connector's.  The platform's heading output stripped of its unit in the FMU and declared in rad on
+    its connector: the IMU (deg) gets it times 180/pi."""
+    d = _unpacked(chains, "static", tmp_path)
+    fmu = d / "resources" / "Platform.fmu"
+    with zipfile.ZipFile(fmu) as src:
+        entries = [(i, src.read(i)) for i in src.infolist()]
+    md = next(data for i, data in entries if i.filename == "modelDescription.xml").decode()
+    at = md.index('name="heading_deg"')
+    end = md.index("/>", md.index("<Real", at))
+    assert 'unit="deg"' in md[at:end] and 'declaredType="type_deg"' in md[at:end]
+    md = md[:at] + md[at:end].replace(' unit="deg"', "").replace(' declaredType="type_deg"', "") + md[end:]
+    with zipfile.ZipFile(fmu, "w") as zf:
+        for i, data in entries:
+            zf.writestr(i, md.encode() if i.filename == "modelDescription.xml" else data)
+    ssd = d / "SystemStructure.ssd"
+    _edit(ssd, '<ssd:Connector name="heading_deg" kind="output" description="heading from true north, clockwise; '
+               'start = mean/first heading (heading0_deg)">\n            <ssc:Real unit="deg" />',
+          '<ssd:Connector name="heading_deg" kind="output" description="heading from true north, clockwise; '
+          'start = mean/first heading (heading0_deg)">\n            <ssc:Real unit="rad" />')
+    _edit(ssd, '</ssd:Units>', '<ssc:Unit name="rad"><ssc:BaseUnit rad="1" /></ssc:Unit></ssd:Units>')
+    spec = ssp.read_ssp(d, tmp_path / "w")
+    assert spec.scaling[("imu", "heading_deg")] == pytest.approx((180.0 / math.pi, 0.0), rel=1e-15)
