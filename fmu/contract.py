@@ -224,6 +224,12 @@ GYROCOMPASS = (
 CONTRACTS = {"Platform": PLATFORM, "FogImu": FOG_IMU, "Swakf": SWAKF, "Gyrocompass": GYROCOMPASS}
 
 
+def start_parameter(model: str, name: str) -> str | None:
+    """The parameter of FMU ``model`` (a key of :data:`CONTRACTS`) that sets the start value of its output
+    ``name`` (``Var.sets``), or None (also for a model that is not one of these)."""
+    return next((v.name for v in CONTRACTS.get(model, ()) if v.sets == name), None)
+
+
 def format_value(value) -> str:
     """A parameter value as the error messages of both builds print it (C's %g for numbers, '...' for text)."""
     if isinstance(value, bool):

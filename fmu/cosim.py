@@ -293,9 +293,9 @@ class _Unit:
 def typed_value(var, value):
     """A system-file value (text or Python) as the type of the FMU variable ``var`` (fmpy's model variable).
 
-    Real: ``float``; Integer/Enumeration: ``int``; Boolean: text ``1``/``true``/``yes``/``on`` (any case) is
-    True, ``0``/``false``/``no``/``off`` False, any other text an error; String: the text, one pair of surrounding quotes removed.  An error
-    names the variable, the value and its type.
+    Real: ``float``; Integer/Enumeration: ``int``; Boolean: text ``1``/``true``/``yes``/``on`` (any
+    case) is True, ``0``/``false``/``no``/``off`` False, any other text an error; String: the text, one
+    pair of surrounding quotes removed.  An error names the variable, the value and its type.
     """
     t = var.type
     try:

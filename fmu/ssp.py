@@ -13,51 +13,53 @@ turns any :class:`~fogcompass.fmu.cosim.SystemSpec` into an ``.ssp``.
 
 What is read
 ------------
-* ``ssd:Component`` elements of type ``application/x-fmu-sharedlibrary`` with a
-  relative ``source`` (URI relative to the SSD, e.g. ``resources/FogImu.fmu``, inside
-  the SSD's folder: absolute paths, ``file:`` and other schemes and ``..`` out of the
-  folder are refused); the component name is the alias.  Nested systems, signal dictionaries, system-level
-  connectors and parameter mappings are refused with a message naming them.
+* ``ssd:Component`` elements of type ``application/x-fmu-sharedlibrary`` with a relative
+  ``source`` (URI relative to the SSD, e.g. ``resources/FogImu.fmu``, inside the SSD's
+  folder: absolute paths, ``file:`` and other schemes and ``..`` out of the folder are
+  refused); the component name is the alias.  Nested systems, signal dictionaries,
+  system-level connectors and parameter mappings are refused with a message naming them.
 * ``ssd:Connector`` elements: each must be a variable of its FMU with a matching kind
   (input/output/parameter) and type; a Real connector's ``unit`` must be the FMU's unit
   or one of the same dimension (SSP units: ``ssc:Unit`` with ``ssc:BaseUnit`` exponents,
   factor and offset).
-* ``ssd:Connection``: an output and an input of two components, either way round
-  (start and end do not denote the direction; the connector kinds do).  A Real value is converted from
-  the start FMU's unit into the end connector's unit, an ``ssc:LinearTransformation``
-  (``factor``, ``offset``) is applied there, and the result is converted into the end
-  FMU's unit (SSP 1.0: unit conversion before the transformation; with
-  ``suppressUnitConversion`` only the transformation).  The whole is one factor and
-  offset of the connection (``SystemSpec.scaling``).
+* ``ssd:Connection``: an output and an input of two components, either way round (start
+  and end do not denote the direction; the connector kinds do).  A Real value is
+  converted from the start FMU's unit into the end connector's unit, an
+  ``ssc:LinearTransformation`` (``factor``, ``offset``) is applied there, and the result
+  is converted into the end FMU's unit (SSP 1.0: unit conversion before the
+  transformation; with ``suppressUnitConversion`` only the transformation).  The whole
+  is one factor and offset of the connection (``SystemSpec.scaling``).
 * ``ssd:ParameterBindings`` of the system (parameter names ``component.variable``) and
   of components (names relative to the component), inline (``ssd:ParameterValues``) or
   in an ``.ssv`` file (``source`` relative to the SSD, as above); a binding's ``prefix``
-  is prepended to every name of its source; a later binding overrides an earlier one
-  and a system binding a component one (SSP 1.0 sec. 5.3.4).  Every parameter must name
-  a variable of the FMU that a parameter set may set (a parameter or an input, or a
-  non-constant variable with ``initial`` exact or approx) and have its type (SSP lets a tool ignore a parameter it cannot apply; this reader
-  stops at it, naming it, since a mistyped name would otherwise run a different
-  system).  A Real value with a ``unit`` is converted into the FMU variable's unit.
-* ``ssd:DefaultExperiment``: ``startTime``, ``stopTime`` and the communication step
-  from the Open Simulation Platform annotation (``osp:FixedStepAlgorithm``
-  ``baseStepSize``, which libcosim reads too) -- SSP 1.0 itself has no step.
+  is prepended to every name of its source; a later binding overrides an earlier one and
+  a system binding a component one (SSP 1.0 sec. 5.3.4).  Every parameter must name a
+  variable of the FMU that a parameter set may set (a parameter or an input, or a
+  non-constant variable with ``initial`` exact or approx) and have its type (SSP lets a
+  tool ignore a parameter it cannot apply; this reader stops at it, naming it, since a
+  mistyped name would otherwise run a different system).  A Real value with a ``unit``
+  is converted into the FMU variable's unit.
+* ``ssd:DefaultExperiment``: ``startTime``, ``stopTime`` and the communication step from
+  the Open Simulation Platform annotation (``osp:FixedStepAlgorithm`` ``baseStepSize``,
+  which libcosim reads too) -- SSP 1.0 itself has no step.
 
 What is written
 ---------------
 :func:`write_ssp` writes ``SystemStructure.ssd`` (one component per alias, its inputs
-and outputs as connectors with their types and units, the units used, the
-connections, one parameter binding per component to ``resources/ALIAS.ssv``, the
-default experiment with the step as above), the ``.ssv`` parameter sets (values typed
-from the FMU's model description, Real values with their unit) and each FMU once under
-``resources/``.  Only parameters and inputs are written into a parameter set (libcosim's
-loader refuses values for other variables), and a connection between two different units
-is written with ``suppressUnitConversion`` (its value passes as it is, scaled only by its
-LinearTransformation, as in the fogcompass master and in libcosim, which reads no units).  The prefixes ``ssd``, ``ssc``, ``ssv`` and ``osp`` are the ones the
-standard's examples use (libcosim's parser reads them literally).  Each XML document is
-validated against the SSP 1.0 schemas (``fmu/ssp_schema``, from the standard's
-repository) before the archive is published (atomically; entries in a fixed order
-with fixed time stamps, so the same system gives the same bytes).  The recorded
-variables of a text system file have no place in SSP and are not written.
+and outputs as connectors with their types and units, the units used, the connections,
+one parameter binding per component to ``resources/ALIAS.ssv``, the default experiment
+with the step as above), the ``.ssv`` parameter sets (values typed from the FMU's model
+description, Real values with their unit) and each FMU once under ``resources/``.  Only
+parameters and inputs are written into a parameter set (libcosim's loader refuses values
+for other variables), and a connection between two different units is written with
+``suppressUnitConversion`` (its value passes as it is, scaled only by its
+LinearTransformation, as in the fogcompass master and in libcosim, which reads no
+units).  The prefixes ``ssd``, ``ssc``, ``ssv`` and ``osp`` are the ones the standard's
+examples use (libcosim's parser reads them literally).  Each XML document is validated
+against the SSP 1.0 schemas (``fmu/ssp_schema``, from the standard's repository) before
+the archive is published (atomically; entries in a fixed order with fixed time stamps,
+so the same system gives the same bytes).  The recorded variables of a text system file
+have no place in SSP and are not written.
 
 Reading is bounded: at most :data:`MAX_ENTRIES` archive entries and
 :data:`MAX_UNPACKED_BYTES` unpacked, each XML document at most :data:`MAX_XML_BYTES`, no
@@ -77,15 +79,16 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import shutil
 import tempfile
 import urllib.parse
-import os
 import xml.etree.ElementTree as ET
 import xml.parsers.expat
 import zipfile
 from pathlib import Path, PurePosixPath
 
+from fogcompass.fmu.contract import start_parameter
 from fogcompass.fmu.cosim import CosimError, SystemSpec, typed_value
 
 __all__ = ["SspError", "read_ssp", "write_ssp", "open_system", "all_outputs", "is_ssp", "schema_problems", "SSD_NAME",
@@ -252,11 +255,8 @@ def _local_path(base: Path, uri: str, what: str) -> Path:
     a system file load an FMU (a shared library) or a parameter set from anywhere on the machine.
     """
     parts = urllib.parse.urlsplit(uri)
-    if parts.scheme or parts.netloc:
-        raise SspError(f"{what}: source {uri!r} is not a file in the system (only URIs relative to the SSD, "
-                       "inside its folder, are read)")
     rel = PurePosixPath(urllib.parse.unquote(parts.path))
-    if rel.is_absolute() or not rel.parts:
+    if parts.scheme or parts.netloc or rel.is_absolute() or not rel.parts:
         raise SspError(f"{what}: source {uri!r} is not a file in the system (only URIs relative to the SSD, "
                        "inside its folder, are read)")
     root = os.path.normpath(os.path.abspath(base))
@@ -361,9 +361,8 @@ def _settable(md, alias: str, name: str, fmu_path, where: str = "", portable: bo
         raise SspError(f"{where}parameter {alias}.{name}: the FMU {Path(fmu_path).name} has no such variable")
     if var.causality in ("parameter", "input"):
         return var
-    hint = next((f"; its start value follows the parameter {alias}.{v.name}, set that instead"
-                 for v in md.modelVariables if v.causality == "parameter"
-                 and f"sets the start value of {name}" in (v.description or "")), "")
+    via = start_parameter(md.modelName, name)
+    hint = f"; its start value follows the parameter {alias}.{via}, set that instead" if via else ""
     if var.variability == "constant" or var.initial not in ("exact", "approx"):
         raise SspError(f"{where}parameter {alias}.{name}: the variable has causality {var.causality} and initial "
                        f"{var.initial or 'calculated'} (a parameter set sets parameters, inputs and variables "

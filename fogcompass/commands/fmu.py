@@ -185,7 +185,7 @@ def run_export_ssp(args) -> int:
     from fogcompass.fmu import ssp
     from fogcompass.fmu.cache import ensure_fmus
     from fogcompass.fmu.chains import CHAINS, standard_chain
-    from fogcompass.fmu.contract import CONTRACTS
+    from fogcompass.fmu.contract import CONTRACTS, start_parameter
     import math
     from types import SimpleNamespace
 
@@ -225,7 +225,7 @@ def run_export_ssp(args) -> int:
                 if var not in known:
                     raise CliError(f"--set {alias}.{var}={value}: {types[alias]} has no variable {var!r}")
                 if known[var].causality not in ("parameter", "input"):
-                    via = next((v.name for v in known.values() if v.sets == var), None)
+                    via = start_parameter(types[alias], var)
                     raise CliError(f"--set {alias}.{var}={value}: {types[alias]}.{var} is an {known[var].causality}; "
                                    "a parameter set of the file sets parameters and inputs only (libcosim's SSP "
                                    "loader refuses others)"
