@@ -75,6 +75,8 @@ class Var(NamedTuple):
 
 
 _NOISE_PROFILES = tuple(profile_names())
+#: Gyrocompass heading_sigma_deg when there is no estimate (its start value and declared maximum)
+NO_ESTIMATE_SIGMA_DEG = 180.0
 
 PLATFORM = (
     Var("mode", "string", "parameter", "static", "motion: static | turntable | sway",
@@ -209,14 +211,24 @@ GYROCOMPASS = (
         "method indexed uses it, the others take it as a fixed mount angle", "deg"),
     Var("heading_deg", "real", "output", 0.0, "vehicle heading (the table's zero mark), clockwise from true north, "
         "0..360", "deg", 0.0, 360.0),
-    Var("heading_sigma_deg", "real", "output", 180.0, "estimated 1-sigma of the heading (180: no estimate yet)", "deg",
-        0.0, None),
+    Var("heading_sigma_deg", "real", "output", NO_ESTIMATE_SIGMA_DEG,
+        "estimated 1-sigma of heading_deg at the end of the step (180: no estimate -- too few samples or "
+        "block means, no gravity in the accelerometer inputs, or an unusable geometry)", "deg",
+        0.0, NO_ESTIMATE_SIGMA_DEG),
     Var("pitch_deg", "real", "output", 0.0, "pitch from levelling", "deg", -90.0, 90.0),
     Var("roll_deg", "real", "output", 0.0, "roll from levelling", "deg", -180.0, 180.0),
-    Var("aligned", "boolean", "output", False, "sigma <= requirement, static, settled"),
-    Var("alignment_time_s", "real", "output", -1.0, "time of first 'aligned' (-1: not yet)", "s"),
-    Var("static", "boolean", "output", True, "no motion detected"),
-    Var("status_ok", "boolean", "output", True, "inputs finite"),
+    Var("aligned", "boolean", "output", False,
+        "the heading can be used: heading_sigma_deg <= the requirement AND the method's model holds (static "
+        "methods: the motion test had at least 32 samples and step means and found the base static; filters: "
+        "settled); false while undecided"),
+    Var("alignment_time_s", "real", "output", -1.0,
+        "start of the current stretch of aligned = true, from the start time (-1: not aligned now)", "s"),
+    Var("static", "boolean", "output", False,
+        "the motion test decided and found no motion (false while it has too few samples to decide; "
+        "always true for method indexed, which does not apply it)"),
+    Var("status_ok", "boolean", "output", False,
+        "the inputs of the last step with samples were finite and the specific force looked like gravity "
+        "(0.5 g .. 1.5 g); false before the first such step"),
     Var("samples", "integer", "output", 0, "samples used"),
 )
 

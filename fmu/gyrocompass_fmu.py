@@ -20,8 +20,16 @@ filters and the GLS and supplies bias instability, rate random walk and
 run-to-run bias to sigma, the data the white level.  Every method is recursive:
 O(1) memory and time per sample, every sample used, no duration limit (the
 SWAKF's accumulators grow with the square of its window and are allocated, and
-checked against a memory budget, at initialisation).  ``alignment_time_s`` is -1
-until the first time ``aligned`` becomes true.
+checked against a memory budget, at initialisation).
+
+``aligned`` is raised only when the estimate can be used: sigma within the requirement and the
+method's model holding -- for the static methods the motion test has at least
+:data:`~fogcompass.model.gyrocompass.MIN_DECISION_BLOCKS` samples and step means and finds the
+base static (``static`` is false while it cannot decide), and sigma is 180 deg (no estimate) until
+the white level has that many step means behind it.  ``alignment_time_s`` is the start of the
+current stretch of ``aligned`` (-1 while not aligned): a system that acts on it knows how long the
+flag has held.  ``status_ok`` is false before the first step with samples, after a non-finite
+input, and while the specific force is not gravity-like (an unconnected accelerometer).
 
 ``table_angle_deg`` is the IMU's angle on its table at the end of the step (an encoder; connect
 Platform.table_angle_deg, 0 when unconnected).  Method ``indexed``
@@ -36,12 +44,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pythonfmu.enums import Fmi2Status
 
 from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import SAMPLE_CLOCK_SLACK, FogcompassSlave, require, state_number
 from fogcompass.model import estimators, units
 from fogcompass.model.alignment_stream import GyrocompassStream
-from fogcompass.model.gyrocompass import GyrocompassConfig, check_latitude
+from fogcompass.model.gyrocompass import LEVELLING_SPECIFIC_FORCE, GyrocompassConfig, check_latitude
 from fogcompass.model.noise import get_profile
 from fogcompass.model.rotation import IndexedGyrocompass
 from fogcompass.model.signals import IMU_NAMES, TABLE_ANGLE
@@ -110,15 +119,20 @@ class Gyrocompass(FogcompassSlave):
             if res is not None:
                 self._last_update = t
                 self.heading_deg = math.degrees((res.heading - mount) % (2.0 * math.pi)) % 360.0
-                self.heading_sigma_deg = math.degrees(res.heading_sigma)
+                self.heading_sigma_deg = sigma_output_deg(res.heading_sigma)
                 self.pitch_deg = math.degrees(res.pitch)
                 self.roll_deg = math.degrees(res.roll)
-                self.aligned = bool(res.aligned)
                 self.static = bool(res.static)
-                if res.aligned and self.alignment_time_s < 0:
-                    self.alignment_time_s = t - self._t0
+                self.alignment_time_s = stretch_start(bool(res.aligned), bool(self.aligned), self.alignment_time_s,
+                                                      t - self._t0)
+                self.aligned = bool(res.aligned)
         self.samples = self._stream.samples
-        self.status_ok = True
+        gravity = _gravity_like(x[3:6])
+        if not gravity and (self.status_ok or self._stream.received == m):  # on the first step and on each change
+            self.log(f"specific force ({x[3]:g}, {x[4]:g}, {x[5]:g}) m/s^2 at t = {current_time:g} s is not gravity "
+                     f"({_F_LO:g} .. {_F_HI:g} m/s^2 in magnitude): are the accel inputs connected? status_ok = false",
+                     Fmi2Status.warning)
+        self.status_ok = gravity
         return True
 
     def internal_state(self):
@@ -131,6 +145,28 @@ class Gyrocompass(FogcompassSlave):
         if last is not None:
             last = state_number(internal, "last_update")
         return {"_config": config, "_stream": stream, "_last_update": last, "_t0": state_number(internal, "t0")}
+
+
+_F_LO, _F_HI = LEVELLING_SPECIFIC_FORCE
+_NO_SIGMA = next(v.max for v in contract.GYROCOMPASS if v.name == "heading_sigma_deg")
+
+
+def _gravity_like(f) -> bool:
+    """The step's mean specific force (3,) [m/s^2] has the magnitude of gravity (:data:`LEVELLING_SPECIFIC_FORCE`)."""
+    return bool(_F_LO <= math.sqrt(sum(float(a) * float(a) for a in f)) <= _F_HI)
+
+
+def sigma_output_deg(sigma: float) -> float:
+    """heading_sigma_deg of a sigma [rad]: in degrees, 180 (no estimate) for a larger or non-finite one."""
+    deg = math.degrees(sigma)
+    return deg if deg < _NO_SIGMA else _NO_SIGMA
+
+
+def stretch_start(aligned: bool, was_aligned: bool, start_s: float, now_s: float) -> float:
+    """alignment_time_s after an update: the time the current aligned stretch began, -1 when not aligned."""
+    if not aligned:
+        return -1.0
+    return start_s if was_aligned and start_s >= 0 else now_s
 
 
 def _stream(p, table_angle):

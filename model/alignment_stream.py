@@ -71,7 +71,11 @@ theta) / m^2``, and the lag-one covariance of neighbouring blocks, ``s_e^2 theta
 (m_b m_{b+1})``; with blocks of one sample these are the sample estimator of
 :func:`~fogcompass.model.identify.white_from_moments`.  The motion test's noise level
 comes from differences of neighbouring block means, normalised by
-``sqrt(1 / m_b + 1 / m_{b-1})``.
+``sqrt(1 / m_b + 1 / m_{b-1})``.  Motion within the blocks (a sway slower than a long step, which
+the segment means of held blocks cannot see) inflates that level; with a noise prior the test also
+calls a gyro level above :data:`~fogcompass.model.gyrocompass.MOTION_NOISE_EXCESS` times the
+prior's white level motion, so it works at any communication step (at a 1 s step the 2/1/0.5 deg
+sway of the moored_ship chain gives thousands of times the prior's level).
 
 References
 ----------
@@ -100,6 +104,8 @@ from fogcompass.model.gyrocompass import (
     MotionWarning,
     _GYRO_MOTION_FLOOR,
     _ACCEL_MOTION_FLOOR,
+    MIN_DECISION_BLOCKS,
+    MOTION_NOISE_EXCESS,
     MOTION_SEGMENTS,
     MOTION_THRESHOLD,
     _heading,
@@ -597,6 +603,8 @@ class GyrocompassStream:
         low = self._cov_low
         self._low_a = np.array([math.exp(-1.0 / (fs * t)) for t in low.gm_correlation_times_s])
         self._low_s2 = np.array([s * s for s in low.gm_sigma])
+        #: the prior's white level of a block difference [rad/s] (0: no prior), for the motion test's noise excess
+        self._white_ref = cov.white_sigma * (1.0 + abs(cov.theta)) if cov is not None else 0.0
         self._best = method is Method.BEST
         self._gls_a, self._gls_q, self._gls_p0, self._gls_r = gls_design(cov, fs) if self._best else (
             np.ones(1), np.zeros(1), np.ones(1), 1.0)
@@ -798,18 +806,21 @@ class GyrocompassStream:
         return rate, WeightTerms(a, b, c)
 
     def _static(self, n):
-        """The motion test of :func:`~fogcompass.model.gyrocompass.detect_motion` on the accumulators."""
+        """The motion test of :func:`~fogcompass.model.gyrocompass.detect_motion` on the accumulators:
+        (static, decided, gyro ratio, accel ratio, noise excess); undecided (not static) before
+        :data:`~fogcompass.model.gyrocompass.MIN_DECISION_BLOCKS` samples and block means."""
         s = self._s
         seg_l = int(s["ic"][3])
         diffs = int(s["ic"][6])
-        if n < 2 * MOTION_SEGMENTS or diffs < 2:
-            return True, 0.0, 0.0  # too short for the test (or no noise level yet)
+        if n < 2 * MOTION_SEGMENTS or diffs + 1 < MIN_DECISION_BLOCKS:
+            return False, False, 0.0, 0.0, 0.0  # too short to decide: no noise level from block differences yet
         k = int(s["ic"][4])
         low = self._cov_low
         allowance = 0.0
         if low.gm_sigma or low.rrw_step:
             allowance = math.sqrt(sum(x * x for x in low.gm_sigma) + low.rrw_step**2 * n)
         ratios = [0.0, 0.0]
+        excess = 0.0
         for c in range(6):
             means = s["seg"][c, :k] / seg_l
             scatter = float(np.std(means))
@@ -819,7 +830,10 @@ class GyrocompassStream:
             floor = _GYRO_MOTION_FLOOR if gyro else _ACCEL_MOTION_FLOOR
             predicted = math.sqrt(noise2 / seg_l + (allowance**2 if gyro else 0.0) + floor**2)
             ratios[0 if gyro else 1] = max(ratios[0 if gyro else 1], scatter / predicted)
-        return max(ratios) <= MOTION_THRESHOLD, ratios[0], ratios[1]
+            if gyro and self._white_ref > 0.0:  # motion within the blocks inflates their differences
+                excess = max(excess, math.sqrt(noise2) / self._white_ref)
+        static = max(ratios) <= MOTION_THRESHOLD and excess <= MOTION_NOISE_EXCESS
+        return static, True, ratios[0], ratios[1], excess
 
     def result(self) -> Alignment | None:
         """Alignment from the samples so far (None before 4 samples).
@@ -853,11 +867,17 @@ class GyrocompassStream:
         roll, pitch = level(f_mean)
         heading = _heading(cfg.formula, rate, f_mean, cfg.latitude)
         sigma = _heading_sigma(cfg.formula, rate, f_mean, cfg.latitude, rate_var, f_var)
-        static, g_ratio, a_ratio = self._static(n)
+        if blocks < MIN_DECISION_BLOCKS:  # too few block means to estimate the white level: no sigma
+            sigma = math.inf
+        static, decided, g_ratio, a_ratio, excess = self._static(n)
         notes = ()
-        if not static:
+        if not decided:
+            notes = (f"too few samples and block means for the motion test ({n} and {blocks}, "
+                     f"{MIN_DECISION_BLOCKS} each needed): undecided, not aligned",)
+        elif not static:
             msg = (f"the IMU is not static: segment-mean scatter {g_ratio:.1f}x (gyro) and {a_ratio:.1f}x (accel) "
-                   f"the noise prediction, threshold {MOTION_THRESHOLD:g}x")
+                   f"the noise prediction, threshold {MOTION_THRESHOLD:g}x; gyro noise from block differences "
+                   f"{excess:.1f}x the prior's white level, threshold {MOTION_NOISE_EXCESS:g}x")
             if cfg.on_motion is MotionPolicy.ERROR:
                 raise ValueError(msg)
             if cfg.on_motion is MotionPolicy.WARN:
@@ -870,7 +890,7 @@ class GyrocompassStream:
             acos = heading_acos(rate, float(roll), float(pitch), cfg.latitude)
         return Alignment(float(heading), float(sigma), float(roll), float(pitch), aligned, cfg.method.value,
                          cfg.formula.value, n / self.sample_rate_hz, rate, np.sqrt(rate_var), static,
-                         cfg.requirement, acos, notes)
+                         cfg.requirement, acos, notes, decided)
 
     # --- state -------------------------------------------------------------------------
     def get_state(self) -> dict:

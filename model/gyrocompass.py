@@ -35,8 +35,17 @@ minutes of data -- come from the noise prior (a
 Without a prior only the white part is counted.  The heading sigma propagates
 the variances of the six estimated means through the heading formula by a
 central-difference Jacobian.  'Aligned' means ``sigma <= required accuracy``
-(default 0.3 deg * sec(lat), the SINS500K specification), the input is
-static and, for the filters, T >= 2 x the settling time.
+(default 0.3 deg * sec(lat), the SINS500K specification), the motion test has
+decided that the input is static and, for the filters, T >= 2 x the settling time.
+
+What sigma and 'aligned' need (:data:`MIN_DECISION_BLOCKS`): the white level is
+estimated from the data, so with fewer than 32 block means (samples, or the
+step means a Gyrocompass FMU receives) sigma is infinite -- no estimate -- and
+the motion test is undecided (``static`` False, ``motion_decided`` False), so
+'aligned' cannot be raised on a record too short to check.  Levelling needs
+gravity: a mean specific force outside 0.5 g .. 1.5 g
+(:data:`LEVELLING_SPECIFIC_FORCE`, an unconnected or failed accelerometer)
+gives an infinite sigma too.
 
 Limits
 ------
@@ -94,6 +103,9 @@ __all__ = [
     "estimator_design",
     "motion_segment_length",
     "MOTION_SEGMENTS",
+    "MIN_DECISION_BLOCKS",
+    "MOTION_NOISE_EXCESS",
+    "LEVELLING_SPECIFIC_FORCE",
     "THETA_LIMIT",
     "DEFAULT_MAX_LATITUDE_DEG",
     "DEFAULT_SETTLING_S",
@@ -106,6 +118,9 @@ DEFAULT_SWAKF_WINDOW_S = site.SWAKF_WINDOW_S
 MOTION_THRESHOLD = 8.0
 _GYRO_MOTION_FLOOR = 1e-3 * units.DEG_PER_H
 _ACCEL_MOTION_FLOOR = 1e-5
+#: least and most mean specific force [m/s^2] levelling accepts (0.5 g .. 1.5 g, g = 9.80665 m/s^2); outside it
+#: the accelerometers do not see gravity (unconnected, failed, free fall) and sigma is infinite
+LEVELLING_SPECIFIC_FORCE = (0.5 * 9.80665, 1.5 * 9.80665)
 
 
 class Formula(str, enum.Enum):
@@ -320,7 +335,11 @@ def _heading(formula: Formula, gyro, accel, latitude) -> float:
 
 
 def _heading_sigma(formula, gyro, accel, latitude, gyro_var, accel_var) -> float:
-    """Propagate the variances of the six means through the heading formula."""
+    """Propagate the variances of the six means through the heading formula (inf: no estimate, a heading
+    that is not finite or a mean specific force outside :data:`LEVELLING_SPECIFIC_FORCE`)."""
+    lo, hi = LEVELLING_SPECIFIC_FORCE
+    if not lo <= math.sqrt(sum(float(a) * float(a) for a in accel)) <= hi:
+        return math.inf
     base = _heading(formula, gyro, accel, latitude)
     total = 0.0
     for vec, var, step in ((gyro, gyro_var, 1e-3 * EARTH_RATE), (accel, accel_var, 1e-6 * 9.8)):
@@ -349,19 +368,30 @@ class MotionCheck:
     Attributes
     ----------
     static : bool
+        True only when the test decided and found no motion.
     gyro_ratio, accel_ratio : float
         Largest scatter of segment means over its noise-predicted value.
     message : str
+    decided : bool
+        False when the record is too short to test (fewer than :data:`MIN_DECISION_BLOCKS` samples); ``static``
+        is False then.
     """
 
     static: bool
     gyro_ratio: float
     accel_ratio: float
     message: str
+    decided: bool = True
 
 
 #: the motion test cuts the record into MOTION_SEGMENTS..2*MOTION_SEGMENTS-1 segments of a power-of-two length
 MOTION_SEGMENTS = 16
+#: motion when the gyro noise level from (block) differences exceeds the prior's white level this many times
+#: (motion within a block inflates the differences of block means; a static unit gives 0.9-1.4x)
+MOTION_NOISE_EXCESS = 3.0
+#: least number of block means (samples, or an FMU's step means) behind a white level and a motion decision:
+#: with fewer, sigma is infinite and the motion test undecided, so 'aligned' stays false
+MIN_DECISION_BLOCKS = 2 * MOTION_SEGMENTS
 
 
 def motion_segment_length(n: int) -> int:
@@ -373,7 +403,8 @@ def motion_segment_length(n: int) -> int:
 
 
 def detect_motion(gyro, accel, sample_rate_hz: float, segments: int = MOTION_SEGMENTS,
-                  threshold: float = MOTION_THRESHOLD, gyro_allowance: float = 0.0) -> MotionCheck:
+                  threshold: float = MOTION_THRESHOLD, gyro_allowance: float = 0.0,
+                  gyro_white: float = 0.0) -> MotionCheck:
     """Segment-mean test for a static IMU.
 
     The record is cut into K segments of L samples, L the power of two with
@@ -393,6 +424,9 @@ def detect_motion(gyro, accel, sample_rate_hz: float, segments: int = MOTION_SEG
         Least number of segments (default 16).
     gyro_allowance : float
         Extra allowed std of gyro segment means (slow bias wander) [rad/s].
+    gyro_white : float
+        The prior's white level of a sample difference over sqrt(2), ``s_e (1 + |theta|)`` [rad/s]; a gyro noise
+        level above :data:`MOTION_NOISE_EXCESS` times it is motion too (0: not tested).
     """
     gyro = np.asarray(gyro, dtype=float)
     accel = np.asarray(accel, dtype=float)
@@ -401,19 +435,24 @@ def detect_motion(gyro, accel, sample_rate_hz: float, segments: int = MOTION_SEG
     while 2 * segments * seg <= n:
         seg *= 2
     if n < 2 * segments:
-        return MotionCheck(True, 0.0, 0.0, "record too short for the static test")
+        return MotionCheck(False, 0.0, 0.0, f"record too short for the motion test ({n} samples, "
+                           f"{2 * segments} needed): undecided, not aligned", decided=False)
     count = n // seg
     ratios = []
+    excess = 0.0
     for data, floor, allowance in ((gyro, _GYRO_MOTION_FLOOR, gyro_allowance), (accel, _ACCEL_MOTION_FLOOR, 0.0)):
         d = data[: seg * count].reshape(count, seg, 3)
         means = d.sum(axis=1) / seg
         noise = np.std(np.diff(data, axis=0), axis=0) / math.sqrt(2.0)
         predicted = np.sqrt(noise**2 / seg + allowance**2 + floor**2)
         ratios.append(float(np.max(np.std(means, axis=0) / predicted)))
-    static = max(ratios) <= threshold
+        if data is gyro and gyro_white > 0:
+            excess = float(np.max(noise)) / gyro_white
+    static = max(ratios) <= threshold and excess <= MOTION_NOISE_EXCESS
     msg = ("static" if static else
            f"the IMU is not static: segment-mean scatter {ratios[0]:.1f}x (gyro) and {ratios[1]:.1f}x (accel) "
-           f"the noise prediction, threshold {threshold:g}x")
+           f"the noise prediction, threshold {threshold:g}x; gyro noise {excess:.1f}x the prior's white level, "
+           f"threshold {MOTION_NOISE_EXCESS:g}x")
     return MotionCheck(static, ratios[0], ratios[1], msg)
 
 
@@ -512,6 +551,7 @@ class AlignmentCurve:
     rate_sigma : (k, 3) their 1-sigma [rad/s]
     aligned : (k,) bool
     static : bool
+        The motion test decided and found no motion.
     method, formula : str
     requirement : float [rad]
     alignment_time_s : float
@@ -533,6 +573,7 @@ class AlignmentCurve:
     requirement: float
     alignment_time_s: float
     warnings: tuple = ()
+    motion_decided: bool = True
 
 
 @dataclass(frozen=True)
@@ -545,9 +586,12 @@ class Alignment:
     duration_s : float
     rate, rate_sigma : (3,) [rad/s]
     static : bool
+        The motion test decided and found no motion (False while undecided).
     requirement : float [rad]
     acos : AcosHeading or None (with formula acos)
     warnings : tuple of str
+    motion_decided : bool
+        The motion test had enough data to decide (:data:`MIN_DECISION_BLOCKS`).
     """
 
     heading: float
@@ -564,6 +608,7 @@ class Alignment:
     requirement: float
     acos: AcosHeading | None = None
     warnings: tuple = ()
+    motion_decided: bool = True
 
 
 def _check_record(gyro, accel, sample_rate_hz):
@@ -652,14 +697,19 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
         # sigma: the estimate's weight terms with the data's white level, through the heading formula
         rate_var = np.array([estimator.weight_terms(n, ax).variance(*white.at(n, ax)) for ax in range(3)])
         out_sigma[t_i] = _heading_sigma(config.formula, rate, f_mean, config.latitude, rate_var, f_var)
+        if n < MIN_DECISION_BLOCKS:  # too few samples to estimate the white level: no sigma
+            out_sigma[t_i] = math.inf
         out_rate[t_i], out_rate_sigma[t_i] = rate, np.sqrt(rate_var)
 
     cov_low = design.noise_low
     allowance = 0.0
     if cov_low.gm_sigma or cov_low.rrw_step:
         allowance = math.sqrt(sum(s * s for s in cov_low.gm_sigma) + cov_low.rrw_step**2 * n_max)
-    motion = detect_motion(gyro, accel, fs, gyro_allowance=allowance)
-    if not motion.static:
+    white_ref = design.noise.white_sigma * (1.0 + abs(design.noise.theta)) if config.noise is not None else 0.0
+    motion = detect_motion(gyro, accel, fs, gyro_allowance=allowance, gyro_white=white_ref)
+    if not motion.decided:
+        notes.append(motion.message)
+    elif not motion.static:
         if config.on_motion is MotionPolicy.ERROR:
             raise ValueError(motion.message)
         if config.on_motion is MotionPolicy.WARN:
@@ -671,7 +721,7 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
     t_aligned = float(times[first[0]]) if first.size else math.nan
     return AlignmentCurve(times, out_heading, out_sigma, out_roll, out_pitch, out_rate, out_rate_sigma,
                           aligned, motion.static, config.method.value, config.formula.value, config.requirement,
-                          t_aligned, tuple(notes))
+                          t_aligned, tuple(notes), motion.decided)
 
 
 def align(gyro, accel, sample_rate_hz: float, config: GyrocompassConfig, duration_s: float | None = None,
@@ -748,7 +798,7 @@ def _alignment(curve: AlignmentCurve, config: GyrocompassConfig) -> Alignment:
     return Alignment(float(curve.heading[0]), float(curve.heading_sigma[0]), float(curve.roll[0]),
                      float(curve.pitch[0]), bool(curve.aligned[0]), curve.method, curve.formula,
                      float(curve.times_s[0]), curve.rate[0], curve.rate_sigma[0], curve.static,
-                     curve.requirement, acos, curve.warnings)
+                     curve.requirement, acos, curve.warnings, curve.motion_decided)
 
 
 def with_method(config: GyrocompassConfig, method) -> GyrocompassConfig:

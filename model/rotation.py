@@ -646,7 +646,15 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
     de-rotated samples over n, plus ``config.accel_bias_sigma``) through the heading formula by central
     differences.
     """
-    from fogcompass.model.gyrocompass import Alignment, Formula, _heading, heading_acos, level
+    from fogcompass.model.gyrocompass import (
+        LEVELLING_SPECIFIC_FORCE,
+        MIN_DECISION_BLOCKS,
+        Alignment,
+        Formula,
+        _heading,
+        heading_acos,
+        level,
+    )
 
     n = float(sums[0])
     f_mean = sums[3:6] / n
@@ -678,9 +686,12 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
             dn[i] -= f_step
             var += (diff(heading_of(h, up), heading_of(h, dn)) / (2.0 * f_step)) ** 2 * f_var[i]
     sigma = math.sqrt(var) if math.isfinite(heading) else math.inf
+    lo, hi = LEVELLING_SPECIFIC_FORCE
+    if not lo <= math.sqrt(sum(float(a) * float(a) for a in f_mean)) <= hi:  # the accelerometers do not see gravity
+        sigma = math.inf
     roll, pitch = level(f_mean)
     rate = np.array([h[0], h[1], vertical_rate(h, f_mean, lat)])
-    aligned = bool(math.isfinite(heading) and sigma <= config.requirement)
+    aligned = bool(math.isfinite(heading) and sigma <= config.requirement and n >= MIN_DECISION_BLOCKS)
     acos = heading_acos(rate, float(roll), float(pitch), lat) if config.formula is Formula.ACOS else None
     dz = np.array([math.sin(pitch), -math.sin(roll) * math.cos(pitch)]) / (math.cos(roll) * math.cos(pitch))
     rate_sigma = np.sqrt(np.array([max(p[0, 0], 0.0), max(p[1, 1], 0.0), max(float(dz @ p @ dz), 0.0)]))

@@ -89,7 +89,7 @@ def _c_string(s: str) -> str:
 
 
 def _tables() -> tuple[str, str]:
-    from fogcompass.model import earth, rng, rotation, units
+    from fogcompass.model import earth, gyrocompass, rng, rotation, units
     from fogcompass.model.noise import PROFILES, flicker_components, profile_names
 
     names = profile_names()
@@ -111,10 +111,13 @@ def _tables() -> tuple[str, str]:
         "FC_E2": earth._E2, "FC_M_RATIO": earth._M, "FC_MEMORY_BUDGET_BYTES": float(MEMORY_BUDGET_BYTES),
         "FC_TABLE_RATE_PRIOR_SCALE": rotation.RATE_PRIOR_SCALE,
         "FC_TABLE_COUPLING_SIGMA": rotation.DEFAULT_COUPLING_SIGMA, "FC_TABLE_MIN_VARIANCE": rotation._MIN_VARIANCE,
+        "FC_MOTION_NOISE_EXCESS": gyrocompass.MOTION_NOISE_EXCESS,
+        "FC_LEVEL_F_MIN": gyrocompass.LEVELLING_SPECIFIC_FORCE[0], "FC_LEVEL_F_MAX": gyrocompass.LEVELLING_SPECIFIC_FORCE[1],
     }
     for k, v in consts.items():
         h.append(f"#define {k} ({_hex(v)}) /* {v!r} */")
     h += [f"#define FC_KEY_TAG UINT64_C(0x{rng.KEY_TAG:016X})", f"#define FC_MAX_GM_AXIS {max_axis}",
+          f"#define FC_MIN_DECISION_BLOCKS {int(gyrocompass.MIN_DECISION_BLOCKS)}",
           "#define FC_MAX_GM (3 * FC_MAX_GM_AXIS)", "",
           "typedef struct {",
           "    double arw_deg_sqrt_h, ma1_theta, bias_instability_deg_h, rrw_deg_h_sqrt_h, rate_ramp_deg_h_h;",

@@ -692,8 +692,10 @@ static double wrap_pi(double a)
 static double heading_sigma(int formula, const double w[3], const double f[3], double latitude,
                             const double w_var[3], const double f_var[3])
 {
-    double base = heading_of(formula, w, f, latitude), total = 0.0;
+    double base = heading_of(formula, w, f, latitude), total = 0.0, fn = sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
     int pass, i;
+    if (!(fn >= FC_LEVEL_F_MIN && fn <= FC_LEVEL_F_MAX))
+        return INFINITY; /* the accelerometers do not see gravity: no levelling, no estimate */
     for (pass = 0; pass < 2; ++pass) {
         const double *vec = pass == 0 ? w : f, *var = pass == 0 ? w_var : f_var;
         double step = pass == 0 ? 1e-3 * FC_EARTH_RATE : 1e-6 * 9.8;
@@ -851,13 +853,16 @@ static double rate_terms(const fc_gc_config *c, fc_gc_stream *s, int ax, double 
     }
 }
 
+/* 1 static, 0 motion, -1 undecided (too few samples or block means: GyrocompassStream._static) */
 static int is_static(const fc_gc_config *c, const fc_gc_stream *s, double *g_ratio, double *a_ratio)
 {
-    double allowance = 0.0, ratios[2] = {0.0, 0.0}, n = (double)s->n;
+    double allowance = 0.0, ratios[2] = {0.0, 0.0}, n = (double)s->n, excess = 0.0;
+    /* the prior's white level of a block difference (0: no prior): motion within the blocks inflates it */
+    double white_ref = c->prior.present ? c->prior.white_sigma * (1.0 + fabs(c->prior.theta)) : 0.0;
     int cc, j;
     *g_ratio = *a_ratio = 0.0;
-    if (s->n < 2 * FC_GC_SEGMENTS || s->diffs < 2)
-        return 1;
+    if (s->n < 2 * FC_GC_SEGMENTS || s->diffs + 1 < FC_MIN_DECISION_BLOCKS)
+        return -1;
     if (c->prior.nlow > 0 || c->prior.rrw_step != 0) {
         double ss = 0.0;
         for (j = 0; j < c->prior.nlow; ++j)
@@ -883,10 +888,12 @@ static int is_static(const fc_gc_config *c, const fc_gc_stream *s, double *g_rat
         pred = sqrt(noise2 / (double)s->seg_l + (gyro ? allowance * allowance : 0.0) + floor_ * floor_);
         if (scatter / pred > ratios[gyro ? 0 : 1])
             ratios[gyro ? 0 : 1] = scatter / pred;
+        if (gyro && white_ref > 0.0 && sqrt(noise2) / white_ref > excess)
+            excess = sqrt(noise2) / white_ref;
     }
     *g_ratio = ratios[0];
     *a_ratio = ratios[1];
-    return (ratios[0] > ratios[1] ? ratios[0] : ratios[1]) <= MOTION_THRESHOLD;
+    return (ratios[0] > ratios[1] ? ratios[0] : ratios[1]) <= MOTION_THRESHOLD && excess <= FC_MOTION_NOISE_EXCESS;
 }
 
 int fc_gc_result_get(const fc_gc_config *c, fc_gc_stream *s, fc_gc_result *r)
@@ -912,7 +919,13 @@ int fc_gc_result_get(const fc_gc_config *c, fc_gc_stream *s, fc_gc_result *r)
     level(f_mean, &r->roll, &r->pitch);
     r->heading = heading_of(c->formula, r->rate, f_mean, c->latitude);
     r->heading_sigma = heading_sigma(c->formula, r->rate, f_mean, c->latitude, rate_var, f_var);
-    r->is_static = is_static(c, s, &r->gyro_ratio, &r->accel_ratio);
+    if (s->blocks < FC_MIN_DECISION_BLOCKS)
+        r->heading_sigma = INFINITY; /* too few block means to estimate the white level: no sigma */
+    {
+        int st = is_static(c, s, &r->gyro_ratio, &r->accel_ratio);
+        r->motion_decided = st >= 0;
+        r->is_static = st == 1;
+    }
     settled = (c->method == FC_GC_OKF || c->method == FC_GC_SWAKF) ? s->n > 2 * c->settle_n : 1;
     r->aligned = r->heading_sigma <= c->requirement && settled && r->is_static && isfinite(r->heading);
     r->duration_s = n / c->fs;

@@ -86,7 +86,7 @@ typedef struct {
 typedef struct {
     double heading, heading_sigma, roll, pitch, duration_s;
     double rate[3], rate_sigma[3];
-    int aligned, is_static;
+    int aligned, is_static, motion_decided; /* is_static: decided and no motion (0 while undecided) */
     double gyro_ratio, accel_ratio;
 } fc_gc_result;
 

@@ -267,9 +267,15 @@ int fc_indexed_result(const fc_gc_config *c, const fc_indexed *s, fc_gc_result *
         var += q * q * f_var[i];
     }
     r->heading_sigma = isfinite(r->heading) ? sqrt(var) : INFINITY;
+    {
+        double fn = sqrt(f_mean[0] * f_mean[0] + f_mean[1] * f_mean[1] + f_mean[2] * f_mean[2]);
+        if (!(fn >= FC_LEVEL_F_MIN && fn <= FC_LEVEL_F_MAX))
+            r->heading_sigma = INFINITY; /* the accelerometers do not see gravity */
+    }
     fc_gc_level(f_mean, &r->roll, &r->pitch);
-    r->aligned = isfinite(r->heading) && r->heading_sigma <= c->requirement;
+    r->aligned = isfinite(r->heading) && r->heading_sigma <= c->requirement && n >= FC_MIN_DECISION_BLOCKS;
     r->is_static = 1; /* the motion test is not applied by the indexed method (the table turns) */
+    r->motion_decided = 1;
     r->duration_s = n / c->fs;
     r->rate[0] = h[0];
     r->rate[1] = h[1];

@@ -189,17 +189,30 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
             m->have_update = 1;
             m->last_update = tt;
             in->r[VR_heading_deg] = fc_gc_mod(fc_gc_mod(r.heading - mount, 2.0 * FC_PI) * FC_RAD_TO_DEG, 360.0);
-            in->r[VR_heading_sigma_deg] = r.heading_sigma * FC_RAD_TO_DEG;
+            double sd = r.heading_sigma * FC_RAD_TO_DEG, no_sigma = fc_vars[VR_heading_sigma_deg].max;
+            in->r[VR_heading_sigma_deg] = sd < no_sigma ? sd : no_sigma; /* 180: no estimate (also inf, NaN) */
             in->r[VR_pitch_deg] = r.pitch * FC_RAD_TO_DEG;
             in->r[VR_roll_deg] = r.roll * FC_RAD_TO_DEG;
-            in->iv[VR_aligned] = r.aligned ? 1 : 0;
             in->iv[VR_static] = r.is_static ? 1 : 0;
-            if (r.aligned && in->r[VR_alignment_time_s] < 0)
+            /* alignment_time_s: the start of the current aligned stretch, -1 when not aligned */
+            if (!r.aligned)
+                in->r[VR_alignment_time_s] = -1.0;
+            else if (!(in->iv[VR_aligned] && in->r[VR_alignment_time_s] >= 0))
                 in->r[VR_alignment_time_s] = tt - in->t0;
+            in->iv[VR_aligned] = r.aligned ? 1 : 0;
         }
     }
     in->iv[VR_samples] = (int)(used_of(m) > 2147483647 ? 2147483647 : used_of(m));
-    in->iv[VR_status_ok] = 1;
+    {
+        double fn = sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5]);
+        int gravity = fn >= FC_LEVEL_F_MIN && fn <= FC_LEVEL_F_MAX;
+        if (!gravity && (in->iv[VR_status_ok] || received_of(m) == mm)) /* the first step and each change */
+            fc_log(in, fmi2Warning,
+                   "specific force (%g, %g, %g) m/s^2 at t = %g s is not gravity (%g .. %g m/s^2 in magnitude): are "
+                   "the accel inputs connected? status_ok = false",
+                   x[3], x[4], x[5], t, FC_LEVEL_F_MIN, FC_LEVEL_F_MAX);
+        in->iv[VR_status_ok] = gravity;
+    }
     return fmi2OK;
 }
 
