@@ -148,7 +148,8 @@ def test_a_gyrocompass_with_unconnected_inputs_has_no_estimate_and_no_ok_status(
     (sigma,) = s.real("heading_sigma_deg")
     assert sigma == 180.0
     assert s.fmu.getBoolean([s.vr["status_ok"], s.vr["aligned"]]) == [False, False]
-    assert any("is not gravity" in m for m in s.messages)
+    warnings = [m for status, m in s.messages if "is not gravity" in m]
+    assert len(warnings) == 1 and "specific force (0, 0, 0) m/s^2 at t = 0 s" in warnings[0], s.messages
     s.free()
 
 
