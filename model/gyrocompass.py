@@ -585,13 +585,11 @@ class Alignment:
     method, formula : str
     duration_s : float
     rate, rate_sigma : (3,) [rad/s]
-    static : bool
-        The motion test decided and found no motion (False while undecided).
+    static : bool (the motion test decided and found no motion; False while undecided)
     requirement : float [rad]
     acos : AcosHeading or None (with formula acos)
     warnings : tuple of str
-    motion_decided : bool
-        The motion test had enough data to decide (:data:`MIN_DECISION_BLOCKS`).
+    motion_decided : bool (the motion test had enough data to decide, :data:`MIN_DECISION_BLOCKS`)
     """
 
     heading: float

@@ -436,14 +436,19 @@ def test_fmpy_loading_the_python_build_a_thousand_times_keeps_the_heap_flat(unzi
 
 @pytest.mark.parametrize("build", BUILDS)
 def test_the_gyrocompass_claims_no_accuracy_before_its_first_estimate(unzipped, tmp_path, build):
-    """Before 4 samples there is no heading: sigma 180 deg (anything), not 0 (perfect), and not aligned."""
-    s = _slave(unzipped, tmp_path, build, "Gyrocompass").start()
+    """Before 32 samples (MIN_DECISION_BLOCKS) there is no white level: sigma 180 deg (anything), not 0
+    (perfect), and not aligned; the heading itself is output from 4 samples."""
+    s = _slave(unzipped, tmp_path, build, "Gyrocompass").start(update_interval_s=0.0)
+    rng = np.random.default_rng(3)
     seen = [s.real("heading_sigma_deg")[0]]
-    for k in range(5):
-        s.set(gyro_x_deg_h=14.0, gyro_y_deg_h=0.1, accel_z_m_s2=-9.78)
+    headings = []
+    for k in range(33):
+        s.set(gyro_x_deg_h=14.0 + rng.normal(0.0, 0.5), gyro_y_deg_h=0.1 + rng.normal(0.0, 0.5), accel_z_m_s2=-9.78)
         s.fmu.doStep(0.01 * k, 0.01)
         seen.append(s.real("heading_sigma_deg")[0])
+        headings.append(s.real("heading_deg")[0])
         assert s.fmu.getBoolean([s.vr["aligned"]]) == [False]
-    assert seen[:4] == [180.0] * 4  # after initialisation and 3 samples
-    assert 0.0 < seen[4] < 180.0  # the first estimate, from 4 samples
+    assert seen[:32] == [180.0] * 32  # after initialisation and 31 samples
+    assert 0.0 < seen[32] < 180.0  # the first estimate, from 32 samples
+    assert headings[2] == 0.0 and headings[3] != 0.0  # a heading from 4 samples
     s.free()

@@ -249,17 +249,18 @@ def test_ideal_live_stream_gives_the_true_heading(fmu_dir):
 @pytest.mark.slow
 @pytest.mark.pty
 def test_noisy_live_stream_heading_within_the_reported_sigma(fmu_dir):
-    """kvh1750 noise (ARW 0.012 deg/sqrt(h), BI 0.05 deg/h), 30 s at 1 kHz, true heading 30 deg.
+    """kvh1750 noise (ARW 0.012 deg/sqrt(h), BI 0.05 deg/h), 40 s at 1 kHz, true heading 30 deg.
 
-    The white-noise limit for a two-axis estimate is N / (U cos(lat) sqrt(T)) = 0.54 deg at T = 30 s; the
-    Gyrocompass's data-based sigma must be of that size and the error within 4 of its sigmas.
+    The white-noise limit for a two-axis estimate is N / (U cos(lat) sqrt(T)) = 0.47 deg at T = 40 s; the
+    Gyrocompass's data-based sigma must be of that size and the error within 4 of its sigmas.  (At 1 s steps
+    it has a sigma only from 32 step means on: MIN_DECISION_BLOCKS.)
     """
     em = Emulator(KVH, heading_deg=30.0, latitude_deg=LAT, noise_profile="kvh1750", seed=21)
-    res, _ = _live_run(fmu_dir, em, 30.0, compass_profile="kvh1750")
+    res, _ = _live_run(fmu_dir, em, 40.0, compass_profile="kvh1750")
     assert np.all(res["imu.sensor_ok"] == 1) and res["imu.frames_dropped"][-1] == 0
     bound = math.degrees(0.012 * units.DEG_PER_SQRT_H / (earth.EARTH_RATE * math.cos(math.radians(LAT))
-                                                           * math.sqrt(30.0)))
-    assert bound == pytest.approx(0.54, abs=0.01)
+                                                           * math.sqrt(40.0)))
+    assert bound == pytest.approx(0.47, abs=0.01)
     sigma = res["compass.heading_sigma_deg"][-1]
     err = _err(res["compass.heading_deg"][-1], 30.0)
     assert 0.6 * bound < sigma < 3.0 * bound

@@ -31,6 +31,7 @@ from fogcompass.model.kalman import FilterConfig, KalmanStream
 from fogcompass.model.noise import ImuModel, get_profile, profile_names
 from fogcompass.model.platform import PlatformConfig, platform_motion
 from fmu_slave import Slave
+from fogcompass.fmu.gyrocompass_fmu import sigma_output_deg
 from needs import assert_compliant, compliance_checker, require_tool
 
 HERE = Path(__file__).parent
@@ -203,7 +204,7 @@ def test_native_outputs_equal_the_model_at_every_communication_point(nat, mode, 
                     r = stream.result()
                     if r is not None:
                         last = t[k]
-                        heading[k], sigma[k] = math.degrees(r.heading), math.degrees(r.heading_sigma)
+                        heading[k], sigma[k] = math.degrees(r.heading), sigma_output_deg(r.heading_sigma)
             np.testing.assert_allclose(res[f"{alias}.heading_deg"], heading, rtol=1e-9, atol=1e-9, err_msg=alias)
             np.testing.assert_allclose(res[f"{alias}.heading_sigma_deg"], sigma, rtol=1e-9, atol=1e-12,
                                        err_msg=alias)
