@@ -1,7 +1,8 @@
 """Platform FMU: static base, turntable or swaying (moored-ship) motion, with a table turning the IMU.
 
 Outputs the attitude and the body rates (FRD, relative to NED) at the end of
-every communication step.  ``roll_deg``, ``pitch_deg`` and ``heading_deg`` are
+every communication step, and in initialisation mode the values at the start time (computed from the
+parameters set so far at every get).  ``roll_deg``, ``pitch_deg`` and ``heading_deg`` are
 outputs with ``initial="exact"``: their start values, settable before
 initialisation, are the platform's mean (static/sway) or first (turntable)
 attitude.  ``table_mode`` puts a table on the platform turning the IMU about the vehicle's z axis
@@ -46,6 +47,16 @@ class Platform(FogcompassSlave):
         self._attitude0 = (float(self.roll_deg), float(self.pitch_deg), float(self.heading_deg))
         self._publish(self._t0)
         self.initialized = True
+
+    def initial_outputs(self):
+        """The outputs at the start time from the parameters set so far (initialisation mode): the body rates of a
+        sway or a turning table are not zero at t0, and a master that reads initial outputs must see them."""
+        try:
+            self.check_declared()
+            self._config = _config(self, (self.roll_deg, self.pitch_deg, self.heading_deg))
+        except ValueError:
+            return  # not a valid parameter set yet: fmi2ExitInitializationMode names the problem
+        self._publish(self._t0)
 
     def _publish(self, t):
         m = platform_motion(self._config, np.array([t - self._t0]))

@@ -222,20 +222,33 @@ class FogcompassSlave(Fmi2Slave):
             if v is None or v.kind != kind:
                 raise ValueError(f"{fn}: value reference {vr} is not a variable of this type")
 
+    def initial_outputs(self) -> None:
+        """In initialisation mode, compute the outputs that follow from the parameters and inputs set so far
+        (called before every get there; a parameter set that is not valid yet leaves them as they are, the
+        error comes at fmi2ExitInitializationMode).  Default: nothing to compute."""
+
+    def _in_init(self) -> None:
+        if self._phase == INIT_MODE:
+            self.initial_outputs()
+
     def get_real(self, vrs):
         self._check_type("fmi2GetReal", vrs, "real")
+        self._in_init()
         return super().get_real(vrs)
 
     def get_integer(self, vrs):
         self._check_type("fmi2GetInteger", vrs, "integer")
+        self._in_init()
         return super().get_integer(vrs)
 
     def get_boolean(self, vrs):
         self._check_type("fmi2GetBoolean", vrs, "boolean")
+        self._in_init()
         return super().get_boolean(vrs)
 
     def get_string(self, vrs):
         self._check_type("fmi2GetString", vrs, "string")
+        self._in_init()
         return super().get_string(vrs)
 
     def set_real(self, vrs, values):

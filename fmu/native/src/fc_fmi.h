@@ -85,6 +85,8 @@ void fc_log(fc_inst *in, fmi2Status status, const char *fmt, ...)
     __attribute__((format(printf, 3, 4)))
 #endif
     ;
+/* 1 when every parameter keeps its declared range and allowed strings (nothing logged), else 0 */
+int fc_declared_ok(fc_inst *in);
 /* a parameter value as the messages print it: %g, %d, 'text' */
 const char *fc_fmt_value(const fc_inst *in, int vr, char *buf, size_t len);
 
@@ -93,6 +95,9 @@ const char *fc_fmt_value(const fc_inst *in, int vr, char *buf, size_t len);
    in->model and compute the initial outputs; on error log and return fmi2Error */
 fmi2Status fc_model_exit_init(fc_inst *in);
 fmi2Status fc_model_do_step(fc_inst *in, double t, double h);
+/* in initialisation mode, before every get: the outputs that follow from the parameters set so far (nothing
+   when they are not valid yet: fc_model_exit_init reports that); most models have none to compute */
+void fc_model_init_outputs(fc_inst *in);
 void fc_model_free(fc_inst *in);
 /* rebuild in->model from the parameters (as fc_model_exit_init, without touching the outputs)
    and read its dynamic state; 0 or -1 (r->why says why) */

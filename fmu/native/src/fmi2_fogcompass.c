@@ -256,7 +256,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 }
 
 /* the declared ranges and allowed strings of fogcompass.fmu.contract.check_parameters */
-static int check_declared(fc_inst *in)
+static int declared_check(fc_inst *in, int log)
 {
     int vr;
     char buf[FC_MAX_STRING + 8], lo[40], hi[40];
@@ -265,7 +265,8 @@ static int check_declared(fc_inst *in)
         if (v->causality != FC_PARAMETER)
             continue;
         if (v->type == FC_REAL && !isfinite(in->r[vr])) {
-            fc_log(in, fmi2Error, "%s = %s is not finite", v->name, fc_fmt_value(in, vr, buf, sizeof(buf)));
+            if (log)
+                fc_log(in, fmi2Error, "%s = %s is not finite", v->name, fc_fmt_value(in, vr, buf, sizeof(buf)));
             return 0;
         }
         if ((v->type == FC_REAL || v->type == FC_INTEGER) && (v->has_min || v->has_max)) {
@@ -279,8 +280,9 @@ static int check_declared(fc_inst *in)
                     snprintf(hi, sizeof(hi), v->type == FC_INTEGER ? "%.0f" : "%g", v->max);
                 else
                     snprintf(hi, sizeof(hi), "inf");
-                fc_log(in, fmi2Error, "%s = %s is outside %s..%s", v->name, fc_fmt_value(in, vr, buf, sizeof(buf)),
-                       lo, hi);
+                if (log)
+                    fc_log(in, fmi2Error, "%s = %s is outside %s..%s", v->name,
+                           fc_fmt_value(in, vr, buf, sizeof(buf)), lo, hi);
                 return 0;
             }
         }
@@ -301,14 +303,19 @@ static int check_declared(fc_inst *in)
                         break;
                     used += (size_t)k;
                 }
-                fc_log(in, fmi2Error, "%s = %s is not one of %s", v->name, fc_fmt_value(in, vr, buf, sizeof(buf)),
-                       list);
+                if (log)
+                    fc_log(in, fmi2Error, "%s = %s is not one of %s", v->name,
+                           fc_fmt_value(in, vr, buf, sizeof(buf)), list);
                 return 0;
             }
         }
     }
     return 1;
 }
+
+static int check_declared(fc_inst *in) { return declared_check(in, 1); }
+
+int fc_declared_ok(fc_inst *in) { return declared_check(in, 0); }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
@@ -385,6 +392,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     size_t i;
     if (!in_phase(in, "fmi2GetReal", GET_ALLOWED))
         return fmi2Error;
+    if (in->phase == FC_INIT_MODE)
+        fc_model_init_outputs(in);
     for (i = 0; i < nvr; ++i) {
         if (!check_vr(in, "fmi2GetReal", vr[i], FC_REAL))
             return fmi2Error;
@@ -399,6 +408,8 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     size_t i;
     if (!in_phase(in, "fmi2GetInteger", GET_ALLOWED))
         return fmi2Error;
+    if (in->phase == FC_INIT_MODE)
+        fc_model_init_outputs(in);
     for (i = 0; i < nvr; ++i) {
         if (!check_vr(in, "fmi2GetInteger", vr[i], FC_INTEGER))
             return fmi2Error;
@@ -413,6 +424,8 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     size_t i;
     if (!in_phase(in, "fmi2GetBoolean", GET_ALLOWED))
         return fmi2Error;
+    if (in->phase == FC_INIT_MODE)
+        fc_model_init_outputs(in);
     for (i = 0; i < nvr; ++i) {
         if (!check_vr(in, "fmi2GetBoolean", vr[i], FC_BOOLEAN))
             return fmi2Error;
@@ -427,6 +440,8 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     size_t i;
     if (!in_phase(in, "fmi2GetString", GET_ALLOWED))
         return fmi2Error;
+    if (in->phase == FC_INIT_MODE)
+        fc_model_init_outputs(in);
     for (i = 0; i < nvr; ++i) {
         if (!check_vr(in, "fmi2GetString", vr[i], FC_STRING))
             return fmi2Error;

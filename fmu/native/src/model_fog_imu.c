@@ -168,6 +168,8 @@ static double py_mod(double x, double md)
     return r;
 }
 
+void fc_model_init_outputs(fc_inst *in) { (void)in; } /* nothing before the first step */
+
 fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
 {
     imu_model *m = (imu_model *)in->model;

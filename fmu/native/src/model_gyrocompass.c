@@ -128,6 +128,8 @@ fmi2Status fc_model_exit_init(fc_inst *in)
     return fmi2OK;
 }
 
+void fc_model_init_outputs(fc_inst *in) { (void)in; } /* nothing before the first step */
+
 fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
 {
     gc_model *m = (gc_model *)in->model;

@@ -102,6 +102,19 @@ fmi2Status fc_model_exit_init(fc_inst *in)
     return fmi2OK;
 }
 
+/* the outputs at the start time from the parameters set so far (platform_fmu.Platform.initial_outputs) */
+void fc_model_init_outputs(fc_inst *in)
+{
+    platform_model tmp, *saved = (platform_model *)in->model;
+    double roll = in->r[VR_roll_deg], pitch = in->r[VR_pitch_deg], heading = in->r[VR_heading_deg];
+    if (!isfinite(roll) || !isfinite(heading) || !(fabs(pitch) < 90.0) || table_error(in) || !fc_declared_ok(in))
+        return; /* not valid yet: fc_model_exit_init names the problem */
+    configure(in, &tmp, roll * FC_DEG_TO_RAD, pitch * FC_DEG_TO_RAD, heading * FC_DEG_TO_RAD);
+    in->model = &tmp;
+    publish(in, in->t0);
+    in->model = saved;
+}
+
 fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
 {
     publish(in, t + h);

@@ -54,6 +54,8 @@ fmi2Status fc_model_exit_init(fc_inst *in)
     return configure(in, m) == 0 ? fmi2OK : fmi2Error;
 }
 
+void fc_model_init_outputs(fc_inst *in) { (void)in; } /* nothing before the first step */
+
 fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
 {
     swakf_model *m = (swakf_model *)in->model;
