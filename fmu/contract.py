@@ -101,14 +101,20 @@ PLATFORM = (
         1e-3, 1e4),
     Var("table_rate_deg_s", "real", "parameter", 6.0, "table rate of table_mode = continuous (non-zero)", "deg/s",
         -1e4, 1e4),
-    Var(_ROLL.name, "real", "output", 0.0, "roll, right wing down; start = mean roll (roll0_deg)", _ROLL.unit, -180.0, 180.0, True),
-    Var(_PITCH.name, "real", "output", 0.0, "pitch, nose up; start = mean pitch (pitch0_deg)", _PITCH.unit, -90.0, 90.0, True),
-    Var(_HEADING.name, "real", "output", 0.0, "heading from true north, clockwise; start = mean/first heading (heading0_deg)",
+    Var(_ROLL.name, "real", "output", 0.0, "roll of the IMU's body frame (FRD) relative to NED, positive right wing down, at the end of the step; "
+        "start = mean roll (roll0_deg)", _ROLL.unit, -180.0, 180.0, True),
+    Var(_PITCH.name, "real", "output", 0.0, "pitch of the body frame relative to NED, positive nose up, at the end of the step; start = mean pitch "
+        "(pitch0_deg)", _PITCH.unit, -90.0, 90.0, True),
+    Var(_HEADING.name, "real", "output", 0.0, "heading (yaw) of the body x axis, clockwise from true north, at the end of the step; start = mean/first "
+        "heading (heading0_deg)",
         _HEADING.unit, -360.0, 720.0, True),
     *_ports(signals.BODY_RATE, "output",
-            (f"body rate about {a} ({d}) relative to NED" for a, d in zip("xyz", ("forward", "right", "down")))),
+            (f"angular rate of the body frame relative to NED about body {a} ({d}), right-handed, at the end of the "
+             "step (the Earth rate is not included: the FogImu adds it)"
+             for a, d in zip("xyz", ("forward", "right", "down")))),
     Var(signals.TABLE_ANGLE.name, "real", "output", 0.0,
-        "IMU angle on its table (encoder), clockwise from the vehicle's forward mark, 0..360", "deg", 0.0, 360.0),
+        "IMU angle on its table (encoder), clockwise seen from above from the vehicle's forward mark, 0..360, at "
+        "the end of the step", "deg", 0.0, 360.0),
     # the attitude as parameters (an SSP parameter set, e.g. libcosim's, sets parameters only): each sets its
     # output's start value, so the output reads it already in initialisation mode (the last one set wins)
     Var("roll0_deg", "real", "parameter", 0.0, "mean roll; sets the start value of roll_deg", _ROLL.unit,
@@ -138,17 +144,32 @@ FOG_IMU = (
         "deg/h", -1.0, 1e5),
     Var("override_theta", "boolean", "parameter", False, "use ma1_theta instead of the profile's"),
     Var("ma1_theta", "real", "parameter", 0.0576, "MA(1) theta (paper eq. 1) when override_theta", None, -0.999, 0.999),
-    *_ports(signals.PLATFORM, "input", ("platform roll", "platform pitch", "platform heading",
-                                        *(f"platform body rate {a}" for a in "xyz"))),
+    *_ports(signals.PLATFORM, "input", (
+        "platform roll relative to NED, right wing down, at the end of the step (connect Platform.roll_deg; "
+        "interpolated linearly over the step from the previous communication point)",
+        "platform pitch relative to NED, nose up, at the end of the step (connect Platform.pitch_deg; interpolated)",
+        "platform heading, clockwise from true north, at the end of the step (connect Platform.heading_deg; "
+        "interpolated the short way round)",
+        *(f"angular rate of the body frame relative to NED about body {a} ({d}), at the end of the step (connect "
+          f"Platform.rate_{a}_deg_s; interpolated)" for a, d in zip("xyz", ("forward", "right", "down"))))),
     Var(TABLE_ENCODER, "real", "input", 0.0,
         "table encoder reading (connect Platform.table_angle_deg); passed on as table_angle_deg with the samples",
         "deg"),
-    *_ports(signals.GYRO, "output", (f"gyro {a}, mean of the samples of the last step" for a in "xyz")),
-    *_ports(signals.ACCEL, "output", (f"specific force {a}, mean of the samples of the last step" for a in "xyz")),
-    Var("sensor_ok", "boolean", "output", True, "all samples of the step valid"),
+    *_ports(signals.GYRO, "output", (f"gyro {a}: angular rate of the body relative to inertial space (Earth rate "
+                                     f"included) about body {a} ({d}), mean of the samples whose intervals end in "
+                                     "the last step (held when it had none)"
+                                     for a, d in zip("xyz", ("forward", "right", "down")))),
+    *_ports(signals.ACCEL, "output", (f"specific force along body {a} ({d}); at rest about (0, 0, -g): the "
+                                      "reaction to gravity points up; mean of the samples of the last step"
+                                      for a, d in zip("xyz", ("forward", "right", "down")))),
+    Var("sensor_ok", "boolean", "output", True, "all samples of the last step valid (live sources: no frame "
+        "missing, no bad status bit, port open)"),
     Var("frames_dropped", "integer", "output", 0, "frames lost since power-on (live sources)"),
-    Var(signals.SAMPLES_IN_STEP.name, "integer", "output", 0, "samples in the last step (0: none, outputs held)"),
-    Var("time_since_power_on_s", "real", "output", 0.0, "end of the last sample interval", "s"),
+    Var(signals.SAMPLES_IN_STEP.name, "integer", "output", 0,
+        "samples averaged into the outputs of the last step (0: none, outputs held); connect "
+        "Gyrocompass.samples_in_step"),
+    Var("time_since_power_on_s", "real", "output", 0.0, "end of the last sample interval, from the start time",
+        "s"),
     Var(signals.TABLE_ANGLE.name, "real", "output", 0.0,
         "the table_encoder_deg input of this step, paired with its samples (connect Gyrocompass.table_angle_deg: "
         "any master then delays angle and samples alike)", "deg"),
@@ -202,21 +223,28 @@ GYROCOMPASS = (
     Var("bias_prior_deg_h", "real", "parameter", 1.0, "indexed: prior 1-sigma of the horizontal gyro bias",
         "deg/h", 1e-6, 1e4),
     _SAMPLE_RATE,
-    *_ports(signals.GYRO, "input", (f"gyro {a} (mean of the step's samples)" for a in "xyz")),
-    *_ports(signals.ACCEL, "input", (f"specific force {a} (mean of the step's samples)" for a in "xyz"),
+    *_ports(signals.GYRO, "input", (f"gyro {a}: angular rate relative to inertial space about body {a} ({d}), "
+                                    "mean of the samples of the step (connect FogImu." + f"gyro_{a}_deg_h)"
+                                    for a, d in zip("xyz", ("forward", "right", "down")))),
+    *_ports(signals.ACCEL, "input", (f"specific force along body {a} ({d}), about (0, 0, -g) at rest, mean of "
+                                     f"the samples of the step (connect FogImu.accel_{a}_m_s2)"
+                                     for a, d in zip("xyz", ("forward", "right", "down"))),
             (0.0, 0.0, -9.78)),
     _SAMPLES_IN,
     Var(signals.TABLE_ANGLE.name, "real", "input", 0.0,
         "IMU angle on its table at the end of the step's samples (connect FogImu.table_angle_deg; 0 unconnected); "
         "method indexed uses it, the others take it as a fixed mount angle", "deg"),
     Var("heading_deg", "real", "output", 0.0, "vehicle heading (the table's zero mark), clockwise from true north, "
-        "0..360", "deg", 0.0, 360.0),
+        "0..360, estimated from the samples up to the end of the step (recomputed every update_interval_s)", "deg",
+        0.0, 360.0),
     Var("heading_sigma_deg", "real", "output", NO_ESTIMATE_SIGMA_DEG,
         "estimated 1-sigma of heading_deg at the end of the step (180: no estimate -- too few samples or "
         "block means, no gravity in the accelerometer inputs, or an unusable geometry)", "deg",
         0.0, NO_ESTIMATE_SIGMA_DEG),
-    Var("pitch_deg", "real", "output", 0.0, "pitch from levelling", "deg", -90.0, 90.0),
-    Var("roll_deg", "real", "output", 0.0, "roll from levelling", "deg", -180.0, 180.0),
+    Var("pitch_deg", "real", "output", 0.0, "IMU pitch relative to NED, nose up, from levelling (the mean specific "
+        "force)", "deg", -90.0, 90.0),
+    Var("roll_deg", "real", "output", 0.0, "IMU roll relative to NED, right wing down, from levelling", "deg",
+        -180.0, 180.0),
     Var("aligned", "boolean", "output", False,
         "the heading can be used: heading_sigma_deg <= the requirement AND the method's model holds (static "
         "methods: the motion test had at least 32 samples and step means and found the base static; filters: "
@@ -229,7 +257,7 @@ GYROCOMPASS = (
     Var("status_ok", "boolean", "output", False,
         "the inputs of the last step with samples were finite and the specific force looked like gravity "
         "(0.5 g .. 1.5 g); false before the first such step"),
-    Var("samples", "integer", "output", 0, "samples used"),
+    Var("samples", "integer", "output", 0, "samples used so far (sample ticks of the steps)"),
 )
 
 #: FMU name -> its table

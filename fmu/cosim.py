@@ -380,6 +380,21 @@ class CoSimulation:
     def __exit__(self, *exc):
         self.close()
 
+    def unconnected_inputs(self) -> list:
+        """``(alias, variable, start, unit)`` of every FMU input that no connection feeds and no parameter line
+        sets, in the system's order: each keeps its start value for the whole run (often a wiring mistake,
+        e.g. a vehicle FMU whose body rates are not connected to the FogImu)."""
+        fed = {(da, dv) for _, _, da, dv in self.spec.connections}
+        fed |= {(a, v) for a, v, _ in self.spec.parameters}
+        out = []
+        for alias in self.spec.fmus:
+            for v in self.units[alias].md.modelVariables:
+                if v.causality == "input" and (alias, v.name) not in fed:
+                    declared = getattr(v, "declaredType", None)
+                    unit = getattr(v, "unit", None) or (getattr(declared, "unit", None) if declared else None)
+                    out.append((alias, v.name, v.start, unit))
+        return out
+
     def _fail(self, alias, what, t, exc):
         msgs = "; ".join(m for s, _, m in self.logs.get(alias, []) if s >= 2) or "no log message"
         raise CosimError(f"{alias}: {what} at t = {t:g} s failed ({exc}); log: {msgs}") from None
@@ -545,9 +560,17 @@ class CoSimulation:
         shutil.rmtree(self._tmp, ignore_errors=True)
 
 
-def run_system(spec: SystemSpec, timing: bool = False) -> CosimResult:
-    """Load, run and close a system (``timing``: record each FMU's doStep wall time)."""
+def run_system(spec: SystemSpec, timing: bool = False, warn=None) -> CosimResult:
+    """Load, run and close a system (``timing``: record each FMU's doStep wall time).
+
+    ``warn``: a callable given one message per unconnected FMU input (:meth:`CoSimulation.unconnected_inputs`)
+    before the run, e.g. a print to stderr; None: not checked.
+    """
     with CoSimulation(spec) as sim:
+        if warn is not None:
+            for alias, name, start, unit in sim.unconnected_inputs():
+                warn(f"{alias}.{name} is an input that nothing connects or sets: it keeps its start value "
+                     f"{start if start is not None else 0}{' ' + unit if unit else ''} for the whole run")
         return sim.run(timing=timing)
 
 

@@ -99,3 +99,36 @@ def test_one_step_of_a_day_and_more_runs_in_bounded_memory(py, tmp_path, name):
     n, hwm_kb = (int(v) for v in proc.stdout.split())
     assert n == 10_000_000
     assert hwm_kb < 1024 * 1024, f"peak RSS {hwm_kb / 1024:.0f} MiB for one 1e5 s step"
+
+
+def test_cosim_warns_on_stderr_for_every_unconnected_input_and_not_for_a_standard_chain(nat, tmp_path):
+    """A vehicle FMU of one's own that forgets to connect the body rates and the accelerometers: each input that
+    keeps its start value is named on stderr with that value and unit; the run still completes."""
+    system = tmp_path / "own.txt"
+    system.write_text(textwrap.dedent(f"""\
+        fmu imu {nat / 'FogImu.fmu'}
+        fmu compass {nat / 'Gyrocompass.fmu'}
+        set imu.heading_deg = 30
+        connect imu.gyro_x_deg_h -> compass.gyro_x_deg_h
+        connect imu.gyro_y_deg_h -> compass.gyro_y_deg_h
+        connect imu.gyro_z_deg_h -> compass.gyro_z_deg_h
+        connect imu.samples_in_step -> compass.samples_in_step
+        step 1
+        stop 2
+        """), encoding="utf-8")
+    out = tmp_path / "own.csv"
+    proc = subprocess.run([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    warned = [line for line in proc.stderr.splitlines() if "is an input that nothing connects or sets" in line]
+    names = [line.split("warning: ")[1].split(" ")[0] for line in warned]
+    assert names == ["imu.roll_deg", "imu.pitch_deg", "imu.rate_x_deg_s", "imu.rate_y_deg_s", "imu.rate_z_deg_s",
+                     "imu.table_encoder_deg", "compass.accel_x_m_s2", "compass.accel_y_m_s2", "compass.accel_z_m_s2",
+                     "compass.table_angle_deg"]
+    assert "compass.accel_z_m_s2 is an input that nothing connects or sets: it keeps its start value -9.78 m/s2" \
+        in proc.stderr
+    assert out.is_file()
+    spec = chain_spec(nat, stop=1.0)  # the standard chain connects every input
+    warnings = []
+    run_system(spec, warn=warnings.append)
+    assert warnings == []

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from fogcompass.cli import CliError, output_dir, positive_float, refuse_overwriting_input
 
 
@@ -135,7 +137,7 @@ def run_cosim(args) -> int:
             if not spec.records:
                 spec.records = ssp.all_outputs(spec)
                 spec.validate()  # the record budget with every output
-            res = run_system(spec)
+            res = run_system(spec, warn=lambda msg: print(f"fogcompass cosim: warning: {msg}", file=sys.stderr))
     except CosimError as exc:
         raise CliError(str(exc)) from None
     cols = {"time": res.time}
