@@ -91,6 +91,20 @@ PLATFORM = (
     Var("sway_roll_period_s", "real", "parameter", 8.0, "sway roll period", "s", 1e-3, 1e6),
     Var("sway_pitch_period_s", "real", "parameter", 6.0, "sway pitch period", "s", 1e-3, 1e6),
     Var("sway_yaw_period_s", "real", "parameter", 15.0, "sway yaw period", "s", 1e-3, 1e6),
+    Var("heave_amplitude_m", "real", "parameter", 0.0,
+        "sway mode: heave of the roll/pitch centre, A sin(2 pi t / T), positive down", "m", -100.0, 100.0),
+    Var("heave_period_s", "real", "parameter", 10.0, "heave period", "s", 1e-3, 1e6),
+    Var("surge_amplitude_m", "real", "parameter", 0.0,
+        "sway mode: surge of the roll/pitch centre along the mean heading, A sin(2 pi t / T)", "m", -100.0, 100.0),
+    Var("surge_period_s", "real", "parameter", 10.0, "surge period", "s", 1e-3, 1e6),
+    Var("lateral_amplitude_m", "real", "parameter", 0.0,
+        "sway mode: lateral motion of the roll/pitch centre to the right of the mean heading, A sin(2 pi t / T)", "m",
+        -100.0, 100.0),
+    Var("lateral_period_s", "real", "parameter", 10.0, "lateral motion period", "s", 1e-3, 1e6),
+    *(Var(f"lever_arm_{a}_m", "real", "parameter", 0.0,
+          f"the IMU's position from the roll/pitch centre along vehicle {a} ({d}); e.g. lever_arm_z_m = -2.3 puts "
+          "it 2.3 m above the roll axis (0.22 m/s^2 of horizontal acceleration at 5 deg / 6 s roll)", "m",
+          -1e3, 1e3) for a, d in zip("xyz", ("forward", "right", "down"))),
     Var("table_mode", "string", "parameter", "static",
         "table turning the IMU about the vehicle's z axis: static | positions | continuous",
         choices=("static", "positions", "continuous")),
@@ -112,6 +126,10 @@ PLATFORM = (
             (f"angular rate of the body frame relative to NED about body {a} ({d}), right-handed, at the end of the "
              "step (the Earth rate is not included: the FogImu adds it)"
              for a, d in zip("xyz", ("forward", "right", "down")))),
+    *_ports(signals.IMU_ACCEL, "output",
+            (f"acceleration of the IMU relative to the Earth, {d} (NED), at the end of the step: heave, surge, lateral "
+             "motion and the lever arm's tangential and centripetal terms (0 at rest; gravity not included)"
+             for d in ("north", "east", "down"))),
     Var(signals.TABLE_ANGLE.name, "real", "output", 0.0,
         "IMU angle on its table (encoder), clockwise seen from above from the vehicle's forward mark, 0..360, at "
         "the end of the step", "deg", 0.0, 360.0),
@@ -151,7 +169,10 @@ FOG_IMU = (
         "platform heading, clockwise from true north, at the end of the step (connect Platform.heading_deg; "
         "interpolated the short way round)",
         *(f"angular rate of the body frame relative to NED about body {a} ({d}), at the end of the step (connect "
-          f"Platform.rate_{a}_deg_s; interpolated)" for a, d in zip("xyz", ("forward", "right", "down"))))),
+          f"Platform.rate_{a}_deg_s; interpolated)" for a, d in zip("xyz", ("forward", "right", "down"))),
+        *(f"acceleration of the IMU relative to the Earth, {d} (NED), at the end of the step (connect "
+          f"Platform.accel_{a}_m_s2; interpolated; 0 unconnected: at rest); the accelerometers read "
+          "C_n^b (a - g)" for a, d in (("n", "north"), ("e", "east"), ("d", "down"))))),
     Var(TABLE_ENCODER, "real", "input", 0.0,
         "table encoder reading (connect Platform.table_angle_deg); passed on as table_angle_deg with the samples",
         "deg"),

@@ -20,7 +20,7 @@ import numpy as np
 from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import FogcompassSlave, require, state_array, state_number
 from fogcompass.model.platform import PlatformConfig, PlatformMode, platform_motion
-from fogcompass.model.signals import TABLE_ANGLE
+from fogcompass.model.signals import IMU_ACCEL, TABLE_ANGLE
 from fogcompass.model.table import TableKind, TableSchedule
 
 _D = math.radians
@@ -64,6 +64,8 @@ class Platform(FogcompassSlave):
         self.pitch_deg = math.degrees(float(m.pitch[0]))
         self.heading_deg = math.degrees(float(m.heading[0]))
         self.rate_x_deg_s, self.rate_y_deg_s, self.rate_z_deg_s = (math.degrees(float(v)) for v in m.body_rate[0])
+        for sig, value in zip(IMU_ACCEL, m.accel[0]):
+            setattr(self, sig.name, float(value))
         setattr(self, TABLE_ANGLE.name, math.degrees(float(m.table_angle[0])) % 360.0)
 
     def do_step(self, current_time, step_size):
@@ -91,6 +93,9 @@ def _config(p, attitude_deg) -> PlatformConfig:
         sway_amplitude=(_D(p.sway_roll_amplitude_deg), _D(p.sway_pitch_amplitude_deg), _D(p.sway_yaw_amplitude_deg)),
         sway_period_s=(p.sway_roll_period_s, p.sway_pitch_period_s, p.sway_yaw_period_s),
         table=_table(p),
+        heave_amplitude_m=p.heave_amplitude_m, heave_period_s=p.heave_period_s, surge_amplitude_m=p.surge_amplitude_m,
+        surge_period_s=p.surge_period_s, lateral_amplitude_m=p.lateral_amplitude_m, lateral_period_s=p.lateral_period_s,
+        lever_arm_m=(p.lever_arm_x_m, p.lever_arm_y_m, p.lever_arm_z_m),
     )
 
 

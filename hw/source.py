@@ -700,12 +700,19 @@ def noise_model(params) -> ImuModel:
     return ImuModel(profile, float(params.sample_rate_hz), int(params.seed))
 
 
+#: the platform inputs without the IMU acceleration (attitude and body rates): the acceleration is then 0
+_ROTATION_INPUTS = 6
+
+
 def _platform_inputs(inputs, what: str) -> np.ndarray:
-    """``inputs`` as a float array of the platform signals (ValueError naming ``what`` otherwise)."""
+    """``inputs`` as a float array of the platform signals (ValueError naming ``what`` otherwise); the six
+    attitude and rate inputs alone mean an IMU without acceleration (zeros appended)."""
     arr = np.asarray([] if inputs is None else inputs, dtype=float)
+    if arr.shape == (_ROTATION_INPUTS,):
+        arr = np.concatenate([arr, np.zeros(len(PLATFORM_NAMES) - _ROTATION_INPUTS)])
     if arr.shape != (len(PLATFORM_NAMES),):
         raise ValueError(f"{what}: inputs = {inputs!r} is not the {len(PLATFORM_NAMES)} platform inputs "
-                         f"({', '.join(PLATFORM_NAMES)})")
+                         f"({', '.join(PLATFORM_NAMES)}) or the first {_ROTATION_INPUTS} of them")
     return arr
 
 
@@ -721,8 +728,8 @@ def _fmu_helpers():
 class SimulatedSource(Source):
     """The FOG IMU noise model on its own sample clock, driven by the platform inputs.
 
-    The inputs (attitude, body rates; :data:`~fogcompass.model.signals.PLATFORM_NAMES`) are
-    interpolated linearly over each communication step, from the value at the previous
+    The inputs (attitude, body rates, the IMU's acceleration relative to the Earth in NED;
+    :data:`~fogcompass.model.signals.PLATFORM_NAMES`) are interpolated linearly over each communication step, from the value at the previous
     communication point (at the first step: the value at initialisation) to the current one; the
     heading along the shorter way round.  The sensor samples at ``params.sample_rate_hz`` from
     power-on (``start_time``), whatever steps the master takes: a step from t to t + h produces

@@ -232,9 +232,13 @@ def _ideal_kernel(w_ie, g, att_deg, deg_to_rad, gyro, accel):  # pragma: no cove
         gyro[k, 0] = (c00 * w_ie[0] + c10 * w_ie[1] + c20 * w_ie[2]) + att_deg[k, 3] * deg_to_rad
         gyro[k, 1] = (c01 * w_ie[0] + c11 * w_ie[1] + c21 * w_ie[2]) + att_deg[k, 4] * deg_to_rad
         gyro[k, 2] = (c02 * w_ie[0] + c12 * w_ie[1] + c22 * w_ie[2]) + att_deg[k, 5] * deg_to_rad
-        accel[k, 0] = c20 * -g
-        accel[k, 1] = c21 * -g
-        accel[k, 2] = c22 * -g
+        # f = C_n^b (a - g), g = [0, 0, g]; a = 0 without acceleration columns (the sums then equal c2j * -g)
+        a_n = att_deg[k, 6] if att_deg.shape[1] > 6 else 0.0
+        a_e = att_deg[k, 7] if att_deg.shape[1] > 6 else 0.0
+        a_d = att_deg[k, 8] if att_deg.shape[1] > 6 else 0.0
+        accel[k, 0] = (c00 * a_n + c10 * a_e) + c20 * (a_d - g)
+        accel[k, 1] = (c01 * a_n + c11 * a_e) + c21 * (a_d - g)
+        accel[k, 2] = (c02 * a_n + c12 * a_e) + c22 * (a_d - g)
 
 
 if numba is not None:
@@ -253,8 +257,10 @@ def ideal_imu_sequential(latitude: float, attitude_deg, height: float = 0.0) -> 
     ----------
     latitude : float
         Geodetic latitude [rad].
-    attitude_deg : array_like, shape (n, 6)
-        Roll, pitch, heading [deg] and the body rate relative to NED [deg/s] of each sample.
+    attitude_deg : array_like, shape (n, 6) or (n, 9)
+        Roll, pitch, heading [deg] and the body rate relative to NED [deg/s] of each sample, and optionally the
+        IMU's acceleration relative to the Earth, NED [m/s^2] (the accelerometers then read ``C_n^b (a - g)``;
+        the Coriolis term ``2 w_ie x v`` is left out: 1e-5 m/s^2 at 0.1 m/s).
     height : float
         Ellipsoidal height [m].
 
@@ -264,8 +270,8 @@ def ideal_imu_sequential(latitude: float, attitude_deg, height: float = 0.0) -> 
         gyro (n, 3) [rad/s], accel (n, 3) [m/s^2].
     """
     att = np.ascontiguousarray(attitude_deg, dtype=float)
-    if att.ndim != 2 or att.shape[1] != 6:
-        raise ValueError(f"attitude_deg must have shape (n, 6), got {att.shape}")
+    if att.ndim != 2 or att.shape[1] not in (6, 9):
+        raise ValueError(f"attitude_deg must have shape (n, 6) or (n, 9), got {att.shape}")
     lat = float(latitude)
     w_ie = np.array([EARTH_RATE * math.cos(lat), EARTH_RATE * 0.0, EARTH_RATE * -math.sin(lat)])
     s = math.sin(lat)

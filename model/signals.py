@@ -30,6 +30,7 @@ __all__ = [
     "BODY_RATE",
     "PLATFORM",
     "PLATFORM_NAMES",
+    "IMU_ACCEL",
     "SAMPLES_IN_STEP",
     "TABLE_ANGLE",
     "UNIT_SUFFIX",
@@ -75,8 +76,11 @@ ATTITUDE = (
 )
 #: body rates relative to NED (body FRD)
 BODY_RATE = tuple(Signal(f"rate_{a}_deg_s", "deg/s", f"body rate about {a} relative to NED") for a in "xyz")
-#: the platform signals the FogImu takes in: attitude then body rates
-PLATFORM = ATTITUDE + BODY_RATE
+#: acceleration of the IMU relative to the Earth, NED (heave, surge, lever-arm terms; 0 at rest)
+IMU_ACCEL = tuple(Signal(f"accel_{a}_m_s2", "m/s2", f"acceleration of the IMU relative to the Earth, {d} (NED)")
+                  for a, d in (("n", "north"), ("e", "east"), ("d", "down")))
+#: the platform signals the FogImu takes in: attitude, body rates, then the IMU's acceleration
+PLATFORM = ATTITUDE + BODY_RATE + IMU_ACCEL
 #: their names
 PLATFORM_NAMES = tuple(s.name for s in PLATFORM)
 

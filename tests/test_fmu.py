@@ -319,3 +319,24 @@ def test_platform_attitude_parameters_set_the_outputs_start_values(fmu_dir, tmp_
     q.start()
     assert q.real("heading_deg") == pytest.approx([45.0], abs=1e-12)
     q.free()
+
+
+@pytest.mark.parametrize("heading,a_ned,want", [
+    (0.0, (1.0, 0.0, 0.0), (1.0, 0.0, 0.0)),     # accelerating north, facing north: +x
+    (90.0, (1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),   # facing east: north is to the left, -y
+    (0.0, (0.0, 0.0, 0.5), (0.0, 0.0, 0.5)),     # heaving down at 0.5 m/s^2: the -g reading is 0.5 less
+])
+def test_the_imu_acceleration_input_adds_to_the_specific_force_in_body_axes(fmu_dir, tmp_path, heading, a_ned, want):
+    """f = C_n^b (a - g): the noise-free FogImu at rest, then with the IMU's acceleration (NED) connected."""
+    from fmu_slave import Slave
+
+    readings = []
+    for acc in ((0.0, 0.0, 0.0), a_ned):
+        s = Slave(fmu_dir, "FogImu", tmp_path, instance=f"a{len(readings)}").start(
+            noise_profile="ideal", heading_deg=heading, accel_n_m_s2=acc[0], accel_e_m_s2=acc[1],
+            accel_d_m_s2=acc[2])
+        s.fmu.doStep(0.0, 0.01)
+        readings.append(np.array(s.real("accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2")))
+        s.free()
+    assert readings[0][2] == pytest.approx(-9.78, abs=0.01)
+    np.testing.assert_allclose(readings[1] - readings[0], want, atol=1e-12)

@@ -25,7 +25,7 @@ from fogcompass.model import estimators, site, units
 from fogcompass.model.angles import wrap_deg
 from fogcompass.model.allan import overlapping_adev, read_noise_terms
 from fogcompass.model.alignment_stream import GyrocompassStream
-from fogcompass.model.earth import ideal_imu
+from fogcompass.model.earth import ideal_imu, ideal_imu_sequential
 from fogcompass.model.gyrocompass import GyrocompassConfig
 from fogcompass.model.kalman import FilterConfig, KalmanStream
 from fogcompass.model.noise import ImuModel, get_profile, profile_names
@@ -88,11 +88,20 @@ def test_native_binary_needs_only_libc_and_libm_and_exports_only_fmi(nat, tmp_pa
 
 
 # --- the same numbers: native = Python build = model ------------------------------------------------------
+#: the sway of the matrix: the IMO dynamic test's 5 deg / 6 s roll with the IMU 2.3 m above the roll axis (0.22 m/s^2
+#: of horizontal acceleration), heave and surge (the Platform's parameters)
+SWAY_MOTION = {"sway_roll_amplitude_deg": 5.0, "sway_roll_period_s": 6.0, "lever_arm_z_m": -2.3,
+               "lever_arm_x_m": 0.4, "heave_amplitude_m": 0.5, "heave_period_s": 8.0, "surge_amplitude_m": 0.3,
+               "surge_period_s": 12.0}
+
+
 def _matrix_spec(fmu_dir, mode, step, profile, stop=20.0):
     """Platform -> FogImu -> 2 Swakf and 8 Gyrocompass instances (every method x formula)."""
     platform = {"mode": mode}
     if mode == "turntable":
         platform.update(dwell_s=6.0, step_deg=40.0, slew_rate_deg_s=20.0, positions=4)
+    if mode == "sway":
+        platform.update(SWAY_MOTION)
     spec = chain_spec(fmu_dir, heading_deg=57.0, pitch_deg=1.0, roll_deg=-0.5, noise_profile=profile, seed=21,
                       step=step, stop=stop, platform=platform, imu={"height_m": 120.0},
                       compass={"settling_s": 5.0, "swakf_window_s": 1.0, "update_interval_s": 0.5})
@@ -154,16 +163,27 @@ def test_native_outputs_equal_the_model_at_every_communication_point(nat, mode, 
     res = run_system(spec)
     t = res.time
     # Platform
+    extra = {}
+    if mode == "turntable":
+        extra = {"dwell_s": 6.0, "step": math.radians(40.0), "slew_rate": math.radians(20.0), "positions": 4}
+    if mode == "sway":
+        extra = {"sway_amplitude": (math.radians(5.0), math.radians(1.0), math.radians(0.5)),
+                 "sway_period_s": (6.0, 6.0, 15.0), "lever_arm_m": (0.4, 0.0, -2.3), "heave_amplitude_m": 0.5,
+                 "heave_period_s": 8.0, "surge_amplitude_m": 0.3, "surge_period_s": 12.0}
     pcfg = PlatformConfig(mode=mode, heading=math.radians(57.0), pitch=math.radians(1.0), roll=math.radians(-0.5),
-                          **({"dwell_s": 6.0, "step": math.radians(40.0), "slew_rate": math.radians(20.0),
-                              "positions": 4} if mode == "turntable" else {}))
+                          **extra)
     m = platform_motion(pcfg, t)
     np.testing.assert_allclose(res["platform.heading_deg"], np.degrees(m.heading), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(res["platform.rate_z_deg_s"], np.degrees(m.body_rate[:, 2]), rtol=1e-12, atol=1e-15)
+    for j, a in enumerate("ned"):
+        np.testing.assert_allclose(res[f"platform.accel_{a}_m_s2"], m.accel[:, j], rtol=1e-12, atol=1e-13)
+    if mode == "sway":  # the IMO test's horizontal acceleration at the IMU
+        assert 0.2 < np.hypot(m.accel[:, 0], m.accel[:, 1]).max() < 0.4
     # FogImu: the samples of each step from the model, interpolated as the FMU does
     model = ImuModel(get_profile("imu500"), 100.0, 21)
     att_in = np.column_stack([res[f"platform.{n}"] for n in ("roll_deg", "pitch_deg", "heading_deg", "rate_x_deg_s",
-                                                             "rate_y_deg_s", "rate_z_deg_s")])
+                                                             "rate_y_deg_s", "rate_z_deg_s", "accel_n_m_s2",
+                                                             "accel_e_m_s2", "accel_d_m_s2")])
     generated = 0
     gyro_means, accel_means, counts = [], [], []
     for k in range(1, len(t)):
@@ -174,8 +194,7 @@ def test_native_outputs_equal_the_model_at_every_communication_point(nat, mode, 
         frac = np.clip(((idx + 0.5) / 100.0 - t[k - 1]) / (t[k] - t[k - 1]), 0.0, 1.0)
         att = prev[None, :] + frac[:, None] * (now - prev)[None, :]
         att[:, 2] = prev[2] + frac * wrap_deg(now[2] - prev[2])
-        rad = np.radians(att)
-        truth = ideal_imu(math.radians(LAT), rad[:, 0], rad[:, 1], rad[:, 2], rad[:, 3:6], 120.0)
+        truth = ideal_imu_sequential(math.radians(LAT), att, 120.0)
         rec = model.generate(truth.gyro, truth.accel)
         generated = total
         gyro_means.append(rec.gyro.sum(axis=0) / n)

@@ -138,7 +138,8 @@ def test_simulated_source_holds_without_a_sample_and_refuses_a_bad_input():
     assert src.step(0.016, 0.0, inputs).sensor_ok is False  # no sample due: the step holds sensor_ok = false
     with pytest.raises(ValueError, match=r"input heading_deg = inf at initialisation is not finite"):
         source_for_url("simulated", params=_params()).open([0, 0, math.inf, 0, 0, 0])
-    with pytest.raises(ValueError, match=r"SimulatedSource.open: inputs = None is not the 6 platform inputs \(roll_deg, "):
+    with pytest.raises(ValueError, match=r"SimulatedSource.open: inputs = None is not the 9 platform inputs \(roll_deg, .*accel_d_m_s2\) or the "
+                       r"first 6 of them"):
         source_for_url("simulated", params=_params()).open()
     with pytest.raises(ValueError, match=r"arw_deg_sqrt_h = -0.5 must be >= 0 \(or -1 for the profile value\)"):
         source_for_url("simulated", params=_params(arw_deg_sqrt_h=-0.5)).open(inputs)

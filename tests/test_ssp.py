@@ -17,6 +17,7 @@ import pytest
 from fogcompass.cli import main
 from fogcompass.fmu import ssp
 from fogcompass.fmu.chains import CHAINS, standard_chain
+from fogcompass.fmu.contract import CONTRACTS
 from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system, typed_value
 from fogcompass.hw.emulator import Emulator
 from fogcompass.hw.profiles import load_profile
@@ -164,7 +165,7 @@ def test_fmpy_reads_and_runs_the_file(chains):
     path = chains["static"]
     ssd = read_ssd(str(path))
     assert [c.name for c in ssd.system.elements] == ["platform", "imu", "compass"]
-    assert len(ssd.system.connections) == 15
+    assert len(ssd.system.connections) == 18
     params = []
     with zipfile.ZipFile(path) as zf, ssp.open_system(path) as spec:
         mds = {a: {v.name: v for v in ssp._md(Path(p), a).modelVariables} for a, p in spec.fmus.items()}
@@ -238,6 +239,13 @@ def _unpacked(chains, name, tmp_path):
     return d
 
 
+def _description(model, name):
+    """The contract's description of variable ``name`` of FMU ``model``, as the SSD writes it (XML-escaped)."""
+    from xml.sax.saxutils import escape
+
+    return escape(next(v.description for v in CONTRACTS[model] if v.name == name), {'"': "&quot;"})
+
+
 def _edit(path, old, new):
     text = path.read_text()
     assert old in text
@@ -249,10 +257,8 @@ def test_a_linear_transformation_in_another_unit(chains, nat, tmp_path):
     are those of a platform at heading 40 (unit conversion deg -> rad, the transformation, rad -> deg)."""
     d = _unpacked(chains, "static", tmp_path)
     ssd = d / "SystemStructure.ssd"
-    _edit(ssd, '<ssd:Connector name="heading_deg" kind="input" description="platform heading">\n'
-               '            <ssc:Real unit="deg" />',
-          '<ssd:Connector name="heading_deg" kind="input" description="platform heading">\n'
-          '            <ssc:Real unit="rad" />')
+    tag = f'<ssd:Connector name="heading_deg" kind="input" description="{_description("FogImu", "heading_deg")}">'
+    _edit(ssd, tag + '\n            <ssc:Real unit="deg" />', tag + '\n            <ssc:Real unit="rad" />')
     _edit(ssd, 'startElement="platform" startConnector="heading_deg" endElement="imu" endConnector="heading_deg" />',
           f'startElement="platform" startConnector="heading_deg" endElement="imu" endConnector="heading_deg">'
           f'<ssc:LinearTransformation offset="{math.radians(10.0)!r}" /></ssd:Connection>')
@@ -328,8 +334,8 @@ def test_a_parameter_in_another_unit_is_converted(chains, tmp_path):
     ("two outputs", ("SystemStructure.ssd", 'endElement="imu" endConnector="heading_deg"',
                      'endElement="compass" endConnector="heading_deg"'),
      r"joins an output and an output; a connection runs from an output to an input"),
-    ("connector twice", ("SystemStructure.ssd", '<ssd:Connector name="pitch_deg" kind="output" description="pitch, nose up',
-                         '<ssd:Connector name="roll_deg" kind="output" description="pitch, nose up'),
+    ("connector twice", ("SystemStructure.ssd", '<ssd:Connector name="pitch_deg" kind="output" description="pitch of',
+                         '<ssd:Connector name="roll_deg" kind="output" description="pitch of'),
      r"connector platform\.roll_deg: declared twice"),
     ("entity", ("SystemStructure.ssd", "<?xml version='1.0' encoding='UTF-8'?>",
                 "<?xml version='1.0'?><!DOCTYPE x [<!ENTITY a 'b'>]>"),
@@ -552,10 +558,8 @@ def test_a_connector_unit_stands_for_an_fmu_variable_without_one(chains, tmp_pat
         for i, data in entries:
             zf.writestr(i, md.encode() if i.filename == "modelDescription.xml" else data)
     ssd = d / "SystemStructure.ssd"
-    _edit(ssd, '<ssd:Connector name="heading_deg" kind="output" description="heading from true north, clockwise; '
-               'start = mean/first heading (heading0_deg)">\n            <ssc:Real unit="deg" />',
-          '<ssd:Connector name="heading_deg" kind="output" description="heading from true north, clockwise; '
-          'start = mean/first heading (heading0_deg)">\n            <ssc:Real unit="rad" />')
+    tag = f'<ssd:Connector name="heading_deg" kind="output" description="{_description("Platform", "heading_deg")}">'
+    _edit(ssd, tag + '\n            <ssc:Real unit="deg" />', tag + '\n            <ssc:Real unit="rad" />')
     _edit(ssd, '</ssd:Units>', '<ssc:Unit name="rad"><ssc:BaseUnit rad="1" /></ssc:Unit></ssd:Units>')
     spec = ssp.read_ssp(d, tmp_path / "w")
     assert spec.scaling[("imu", "heading_deg")] == pytest.approx((180.0 / math.pi, 0.0), rel=1e-15)

@@ -44,13 +44,13 @@ void fc_euler_from_dcm(const double c[3][3], double *roll, double *pitch, double
 }
 
 void fc_ideal_imu(const double w_ie[3], double g, double roll, double pitch, double heading, const double rate[3],
-                  double gyro[3], double accel[3])
+                  const double acc[3], double gyro[3], double accel[3])
 {
     double c[3][3];
     int i;
     fc_dcm_body_to_nav(roll, pitch, heading, c);
-    for (i = 0; i < 3; ++i) { /* C_n^b = (C_b^n)^T */
+    for (i = 0; i < 3; ++i) { /* C_n^b = (C_b^n)^T; f = C_n^b (a - g), g = [0, 0, g] */
         gyro[i] = (c[0][i] * w_ie[0] + c[1][i] * w_ie[1] + c[2][i] * w_ie[2]) + rate[i];
-        accel[i] = c[2][i] * -g;
+        accel[i] = (c[0][i] * acc[0] + c[1][i] * acc[1]) + c[2][i] * (acc[2] - g);
     }
 }

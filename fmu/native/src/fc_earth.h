@@ -10,6 +10,6 @@ void fc_euler_from_dcm(const double c[3][3], double *roll, double *pitch, double
 /* ideal gyro [rad/s] and accelerometer [m/s^2] readings, body FRD, of a unit with the given attitude
    [rad] and body rate relative to NED [rad/s]; w_ie = U [cos lat, 0, -sin lat], f^n = [0, 0, -g] */
 void fc_ideal_imu(const double w_ie[3], double g, double roll, double pitch, double heading, const double rate[3],
-                  double gyro[3], double accel[3]);
+                  const double acc[3], double gyro[3], double accel[3]);
 
 #endif

@@ -43,11 +43,43 @@ void fc_table_schedule(const fc_platform_config *c, double t, double *angle, dou
     }
 }
 
+/* accel of platform._linear_accel: heave, surge and lateral harmonic motion, NED */
+static void linear_accel(const fc_platform_config *c, double t, double accel[3])
+{
+    double along = 0.0, across = 0.0, down = 0.0, w, ch, sh;
+    if (c->surge_amplitude != 0.0) {
+        w = 2.0 * FC_PI / c->surge_period_s;
+        along += -c->surge_amplitude * w * w * sin(w * t);
+    }
+    if (c->lateral_amplitude != 0.0) {
+        w = 2.0 * FC_PI / c->lateral_period_s;
+        across += -c->lateral_amplitude * w * w * sin(w * t);
+    }
+    if (c->heave_amplitude != 0.0) {
+        w = 2.0 * FC_PI / c->heave_period_s;
+        down += -c->heave_amplitude * w * w * sin(w * t);
+    }
+    ch = cos(c->heading);
+    sh = sin(c->heading);
+    accel[0] = ch * along - sh * across;
+    accel[1] = sh * along + ch * across;
+    accel[2] = down;
+}
+
+static void cross(const double a[3], const double b[3], double out[3])
+{
+    out[0] = a[1] * b[2] - a[2] * b[1];
+    out[1] = a[2] * b[0] - a[0] * b[2];
+    out[2] = a[0] * b[1] - a[1] * b[0];
+}
+
 void fc_platform_motion(const fc_platform_config *c, double t, double *roll_out, double *pitch_out,
-                        double *heading_out, double rate[3], double *table_angle)
+                        double *heading_out, double rate[3], double *table_angle, double accel[3])
 {
     double roll = c->roll, pitch = c->pitch, heading = c->heading;
     double d_roll = 0.0, d_pitch = 0.0, d_heading = 0.0, cr, sr, cp, sp;
+    double dd_roll = 0.0, dd_pitch = 0.0, dd_heading = 0.0;
+    accel[0] = accel[1] = accel[2] = 0.0;
     if (c->mode == FC_PLATFORM_TURNTABLE) {
         double slew = FC_PI / 2.0 * fabs(c->step) / c->slew_rate;
         double period = c->dwell_s + slew;
@@ -59,6 +91,7 @@ void fc_platform_motion(const fc_platform_config *c, double t, double *roll_out,
         double shape = 0.5 * (1.0 - cos(FC_PI * frac));
         heading = c->heading + c->step * (k_clip + shape);
         d_heading = slewing ? c->step * 0.5 * FC_PI * sin(FC_PI * frac) / slew : 0.0;
+        dd_heading = slewing ? c->step * 0.5 * FC_PI * FC_PI * cos(FC_PI * frac) / (slew * slew) : 0.0;
     } else if (c->mode == FC_PLATFORM_SWAY) {
         double w[3], arg[3];
         int i;
@@ -72,6 +105,10 @@ void fc_platform_motion(const fc_platform_config *c, double t, double *roll_out,
         d_roll = c->sway_amplitude[0] * w[0] * cos(arg[0]);
         d_pitch = c->sway_amplitude[1] * w[1] * cos(arg[1]);
         d_heading = c->sway_amplitude[2] * w[2] * cos(arg[2]);
+        dd_roll = -c->sway_amplitude[0] * w[0] * w[0] * sin(arg[0]);
+        dd_pitch = -c->sway_amplitude[1] * w[1] * w[1] * sin(arg[1]);
+        dd_heading = -c->sway_amplitude[2] * w[2] * w[2] * sin(arg[2]);
+        linear_accel(c, t, accel);
     }
     cr = cos(roll);
     sr = sin(roll);
@@ -80,6 +117,24 @@ void fc_platform_motion(const fc_platform_config *c, double t, double *roll_out,
     rate[0] = d_roll - d_heading * sp;
     rate[1] = d_pitch * cr + d_heading * cp * sr;
     rate[2] = -d_pitch * sr + d_heading * cp * cr;
+    if (c->lever[0] != 0.0 || c->lever[1] != 0.0 || c->lever[2] != 0.0) {
+        /* platform._lever_arm_accel: C_v^n (w' x r + w x (w x r)) */
+        double wdot[3], a1[3], wr[3], a2[3], a_v[3], v[3][3];
+        int i;
+        wdot[0] = dd_roll - dd_heading * sp - d_heading * cp * d_pitch;
+        wdot[1] = dd_pitch * cr - d_pitch * sr * d_roll + dd_heading * cp * sr - d_heading * sp * d_pitch * sr +
+                  d_heading * cp * cr * d_roll;
+        wdot[2] = -dd_pitch * sr - d_pitch * cr * d_roll + dd_heading * cp * cr - d_heading * sp * d_pitch * cr -
+                  d_heading * cp * sr * d_roll;
+        cross(wdot, c->lever, a1);
+        cross(rate, c->lever, wr);
+        cross(rate, wr, a2);
+        for (i = 0; i < 3; ++i)
+            a_v[i] = a1[i] + a2[i];
+        fc_dcm_body_to_nav(roll, pitch, heading, v);
+        for (i = 0; i < 3; ++i)
+            accel[i] = accel[i] + (v[i][0] * a_v[0] + v[i][1] * a_v[1] + v[i][2] * a_v[2]);
+    }
     heading = py_mod(heading, 2.0 * FC_PI);
     *table_angle = 0.0;
     if (c->table_kind != FC_TABLE_STATIC) {

@@ -11,8 +11,11 @@
 
 #define FC_DEG_TO_RAD (3.14159265358979323846 / 180.0)
 
-static const int inputs[6] = {VR_roll_deg, VR_pitch_deg, VR_heading_deg, VR_rate_x_deg_s, VR_rate_y_deg_s,
-                              VR_rate_z_deg_s};
+/* the platform inputs (fogcompass.model.signals.PLATFORM_NAMES): attitude [deg], body rate [deg/s], the IMU's
+   acceleration relative to the Earth, NED [m/s^2] */
+#define NPLAT 9
+static const int inputs[NPLAT] = {VR_roll_deg,     VR_pitch_deg,    VR_heading_deg,  VR_rate_x_deg_s, VR_rate_y_deg_s,
+                                  VR_rate_z_deg_s, VR_accel_n_m_s2, VR_accel_e_m_s2, VR_accel_d_m_s2};
 
 typedef struct {
     fc_imu_params p;
@@ -20,10 +23,10 @@ typedef struct {
     fc_key key;
     double fs, w_ie[3], g;
     int64_t generated;
-    double prev[6];
+    double prev[NPLAT];
     /* the truth of the last attitude seen (a static platform reuses it) */
     int have_truth;
-    double truth_att[6], truth_gyro[3], truth_accel[3];
+    double truth_att[NPLAT], truth_gyro[3], truth_accel[3];
 } imu_model;
 
 /* table_angle_deg = table_encoder_deg (fog_imu_fmu's _pass_encoder: checked first, so a NaN stops the step
@@ -127,7 +130,7 @@ fmi2Status fc_model_exit_init(fc_inst *in)
         return fmi2Error;
     fc_imu_state_init(&m->st, &m->p, m->key);
     m->generated = 0;
-    for (i = 0; i < 6; ++i) {
+    for (i = 0; i < NPLAT; ++i) {
         m->prev[i] = in->r[inputs[i]];
         if (!isfinite(m->prev[i])) {
             fc_log(in, fmi2Error, "input %s = %s at initialisation is not finite", fc_vars[inputs[i]].name,
@@ -140,7 +143,7 @@ fmi2Status fc_model_exit_init(fc_inst *in)
     return fmi2OK;
 }
 
-static void truth_of(imu_model *m, const double att[6], double gyro[3], double accel[3])
+static void truth_of(imu_model *m, const double att[NPLAT], double gyro[3], double accel[3])
 {
     int i;
     if (m->have_truth && memcmp(att, m->truth_att, sizeof(m->truth_att)) == 0) {
@@ -152,7 +155,7 @@ static void truth_of(imu_model *m, const double att[6], double gyro[3], double a
         double rad[6];
         for (i = 0; i < 6; ++i)
             rad[i] = att[i] * FC_DEG_TO_RAD;
-        fc_ideal_imu(m->w_ie, m->g, rad[0], rad[1], rad[2], rad + 3, gyro, accel);
+        fc_ideal_imu(m->w_ie, m->g, rad[0], rad[1], rad[2], rad + 3, att + 6, gyro, accel);
     }
     memcpy(m->truth_att, att, sizeof(m->truth_att));
     memcpy(m->truth_gyro, gyro, sizeof(m->truth_gyro));
@@ -173,13 +176,13 @@ void fc_model_init_outputs(fc_inst *in) { (void)in; } /* nothing before the firs
 fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
 {
     imu_model *m = (imu_model *)in->model;
-    double now[6], gsum[3] = {0.0, 0.0, 0.0}, asum[3] = {0.0, 0.0, 0.0}, t_end, t_step0, d_heading;
+    double now[NPLAT], gsum[3] = {0.0, 0.0, 0.0}, asum[3] = {0.0, 0.0, 0.0}, t_end, t_step0, d_heading;
     int64_t total, n, k;
     char buf[64];
     int i;
     if (pass_encoder(in, NULL, t) != 0)
         return fmi2Error;
-    for (i = 0; i < 6; ++i) {
+    for (i = 0; i < NPLAT; ++i) {
         now[i] = in->r[inputs[i]];
         if (!isfinite(now[i])) {
             in->iv[VR_sensor_ok] = 0;
@@ -199,12 +202,12 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
     t_step0 = t - in->t0;
     d_heading = py_mod(now[2] - m->prev[2] + 180.0, 360.0) - 180.0;
     for (k = m->generated; k < total; ++k) {
-        double mid = ((double)k + 0.5) / m->fs, frac = 1.0, att[6], wg[3], fa[3], gy[3], ac[3];
+        double mid = ((double)k + 0.5) / m->fs, frac = 1.0, att[NPLAT], wg[3], fa[3], gy[3], ac[3];
         if (h > 0) {
             frac = (mid - t_step0) / h;
             frac = frac < 0.0 ? 0.0 : (frac > 1.0 ? 1.0 : frac);
         }
-        for (i = 0; i < 6; ++i)
+        for (i = 0; i < NPLAT; ++i)
             att[i] = m->prev[i] + frac * (now[i] - m->prev[i]);
         att[2] = m->prev[2] + frac * d_heading;
         truth_of(m, att, wg, fa);
@@ -246,7 +249,7 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
     fc_w_u64(w, (uint64_t)m->p.gm_total);
     fc_w_f64s(w, m->st.gm_state, (size_t)m->p.gm_total);
     fc_w_i64(w, m->generated);
-    fc_w_f64s(w, m->prev, 6);
+    fc_w_f64s(w, m->prev, NPLAT);
 }
 
 int fc_model_read_state(fc_inst *in, fc_reader *r)
@@ -272,7 +275,7 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
         return -1;
     fc_r_f64s(r, m->st.gm_state, (size_t)gm);
     m->generated = fc_r_i64_range(r, 0, INT64_MAX, "samples generated");
-    fc_r_f64s(r, m->prev, 6);
+    fc_r_f64s(r, m->prev, NPLAT);
     if (!r->failed && (uint64_t)m->generated != m->st.k)
         fc_r_fail(r, "the sample counters of the state disagree");
     return r->failed ? -1 : 0;

@@ -57,13 +57,25 @@ static void configure(fc_inst *in, platform_model *m, double roll, double pitch,
     c->table_dwell_s = in->r[VR_table_dwell_s];
     c->table_slew_rate = in->r[VR_table_slew_rate_deg_s] * FC_DEG_TO_RAD;
     c->table_rate = in->r[VR_table_rate_deg_s] * FC_DEG_TO_RAD;
+    c->heave_amplitude = in->r[VR_heave_amplitude_m];
+    c->heave_period_s = in->r[VR_heave_period_s];
+    c->surge_amplitude = in->r[VR_surge_amplitude_m];
+    c->surge_period_s = in->r[VR_surge_period_s];
+    c->lateral_amplitude = in->r[VR_lateral_amplitude_m];
+    c->lateral_period_s = in->r[VR_lateral_period_s];
+    c->lever[0] = in->r[VR_lever_arm_x_m];
+    c->lever[1] = in->r[VR_lever_arm_y_m];
+    c->lever[2] = in->r[VR_lever_arm_z_m];
 }
 
 static void publish(fc_inst *in, double t)
 {
     platform_model *m = (platform_model *)in->model;
-    double roll, pitch, heading, rate[3], theta;
-    fc_platform_motion(&m->cfg, t - in->t0, &roll, &pitch, &heading, rate, &theta);
+    double roll, pitch, heading, rate[3], theta, accel[3];
+    fc_platform_motion(&m->cfg, t - in->t0, &roll, &pitch, &heading, rate, &theta, accel);
+    in->r[VR_accel_n_m_s2] = accel[0];
+    in->r[VR_accel_e_m_s2] = accel[1];
+    in->r[VR_accel_d_m_s2] = accel[2];
     in->r[VR_roll_deg] = roll * FC_RAD_TO_DEG;
     in->r[VR_pitch_deg] = pitch * FC_RAD_TO_DEG;
     in->r[VR_heading_deg] = heading * FC_RAD_TO_DEG;
