@@ -50,19 +50,22 @@ class Platform(FogcompassSlave):
 
     def initial_outputs(self):
         """The outputs at the start time from the parameters set so far (initialisation mode): the body rates of a
-        sway or a turning table are not zero at t0, and a master that reads initial outputs must see them."""
+        sway or a turning table are not zero at t0, and a master that reads initial outputs must see them.
+        The attitude outputs are left as set: they are the start values (initial exact) the motion starts from,
+        and at t0 the motion's attitude is that start attitude."""
         try:
             self.check_declared()
             self._config = _config(self, (self.roll_deg, self.pitch_deg, self.heading_deg))
         except ValueError:
             return  # not a valid parameter set yet: fmi2ExitInitializationMode names the problem
-        self._publish(self._t0)
+        self._publish(self._t0, attitude=False)
 
-    def _publish(self, t):
+    def _publish(self, t, attitude: bool = True):
         m = platform_motion(self._config, np.array([t - self._t0]))
-        self.roll_deg = math.degrees(float(m.roll[0]))
-        self.pitch_deg = math.degrees(float(m.pitch[0]))
-        self.heading_deg = math.degrees(float(m.heading[0]))
+        if attitude:
+            self.roll_deg = math.degrees(float(m.roll[0]))
+            self.pitch_deg = math.degrees(float(m.pitch[0]))
+            self.heading_deg = math.degrees(float(m.heading[0]))
         self.rate_x_deg_s, self.rate_y_deg_s, self.rate_z_deg_s = (math.degrees(float(v)) for v in m.body_rate[0])
         for sig, value in zip(IMU_ACCEL, m.accel[0]):
             setattr(self, sig.name, float(value))

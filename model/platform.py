@@ -156,7 +156,7 @@ class Motion(NamedTuple):
     table_angle : (n,) unwrapped table angle [rad] (zeros without a table)
     vehicle_heading : (n,) heading of the vehicle, the table's zero mark [rad, 0..2 pi)
     accel : (n, 3) acceleration of the IMU relative to the Earth, NED [m/s^2] (heave, surge, lateral motion and
-        the lever arm's tangential and centripetal terms; zeros at rest)
+    the lever arm's tangential and centripetal terms; zeros at rest)
     """
 
     roll: np.ndarray

@@ -121,3 +121,24 @@ def test_docs_build_with_warnings_as_errors(tmp_path):
     images = {p.name for p in (tmp_path / "html" / "_images").glob("*.png")}
     assert set(figures) <= images
 
+
+
+def test_the_vehicle_page_system_file_runs_with_every_input_connected(nat, tmp_path):
+    """docs/vehicle.md's complete system file, with the session's FMUs beside it: no unconnected input, and on
+    its swaying base the static method never claims alignment."""
+    import re
+
+    from fogcompass.fmu.cosim import SystemSpec, run_system
+
+    text = (DOCS / "vehicle.md").read_text(encoding="utf-8")
+    block = re.search(r"## A complete system file.*?```text\n(.*?)```", text, re.S).group(1)
+    for name in ("Platform", "FogImu", "Gyrocompass"):
+        shutil.copy(nat / f"{name}.fmu", tmp_path / f"{name}.fmu")
+    path = tmp_path / "ship.txt"
+    path.write_text(block.replace("stop 120", "stop 60"), encoding="utf-8")
+    spec = SystemSpec.load(path)
+    warnings = []
+    res = run_system(spec, warn=warnings.append)
+    assert warnings == []
+    assert len(spec.connections) == 18
+    assert not (res["compass.aligned"] > 0).any() and not (res["compass.static"] > 0).any()

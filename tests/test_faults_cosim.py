@@ -123,6 +123,7 @@ def test_cosim_warns_on_stderr_for_every_unconnected_input_and_not_for_a_standar
     warned = [line for line in proc.stderr.splitlines() if "is an input that nothing connects or sets" in line]
     names = [line.split("warning: ")[1].split(" ")[0] for line in warned]
     assert names == ["imu.roll_deg", "imu.pitch_deg", "imu.rate_x_deg_s", "imu.rate_y_deg_s", "imu.rate_z_deg_s",
+                     "imu.accel_n_m_s2", "imu.accel_e_m_s2", "imu.accel_d_m_s2",
                      "imu.table_encoder_deg", "compass.accel_x_m_s2", "compass.accel_y_m_s2", "compass.accel_z_m_s2",
                      "compass.table_angle_deg"]
     assert "compass.accel_z_m_s2 is an input that nothing connects or sets: it keeps its start value -9.78 m/s2" \

@@ -68,7 +68,8 @@ static void configure(fc_inst *in, platform_model *m, double roll, double pitch,
     c->lever[2] = in->r[VR_lever_arm_z_m];
 }
 
-static void publish(fc_inst *in, double t)
+/* the outputs at time t; attitude 0: leave the attitude outputs as set (initialisation mode: their start values) */
+static void publish_at(fc_inst *in, double t, int attitude)
 {
     platform_model *m = (platform_model *)in->model;
     double roll, pitch, heading, rate[3], theta, accel[3];
@@ -76,14 +77,18 @@ static void publish(fc_inst *in, double t)
     in->r[VR_accel_n_m_s2] = accel[0];
     in->r[VR_accel_e_m_s2] = accel[1];
     in->r[VR_accel_d_m_s2] = accel[2];
-    in->r[VR_roll_deg] = roll * FC_RAD_TO_DEG;
-    in->r[VR_pitch_deg] = pitch * FC_RAD_TO_DEG;
-    in->r[VR_heading_deg] = heading * FC_RAD_TO_DEG;
+    if (attitude) {
+        in->r[VR_roll_deg] = roll * FC_RAD_TO_DEG;
+        in->r[VR_pitch_deg] = pitch * FC_RAD_TO_DEG;
+        in->r[VR_heading_deg] = heading * FC_RAD_TO_DEG;
+    }
     in->r[VR_rate_x_deg_s] = rate[0] * FC_RAD_TO_DEG;
     in->r[VR_rate_y_deg_s] = rate[1] * FC_RAD_TO_DEG;
     in->r[VR_rate_z_deg_s] = rate[2] * FC_RAD_TO_DEG;
     in->r[VR_table_angle_deg] = fc_table_encoder_deg(theta);
 }
+
+static void publish(fc_inst *in, double t) { publish_at(in, t, 1); }
 
 fmi2Status fc_model_exit_init(fc_inst *in)
 {
@@ -123,7 +128,7 @@ void fc_model_init_outputs(fc_inst *in)
         return; /* not valid yet: fc_model_exit_init names the problem */
     configure(in, &tmp, roll * FC_DEG_TO_RAD, pitch * FC_DEG_TO_RAD, heading * FC_DEG_TO_RAD);
     in->model = &tmp;
-    publish(in, in->t0);
+    publish_at(in, in->t0, 0);
     in->model = saved;
 }
 
