@@ -272,12 +272,13 @@ def _jit(func):
 
 
 @_jit
-def _table_kernel(P, x, z, cos_t, sin_t, rate, f, q, cross, r, width, snaps, out_x, out_p, ph, kg):  # pragma: no cover
+def _table_kernel(P, x, z, cos_t, sin_t, rate, f, q, cross, r, width, snaps, out_x, out_p, ph, kg,
+                  nis):  # pragma: no cover
     """Run n ticks of the filter: P (D, D) and x (R, D) updated in place.
 
     z (R, n, 2) measurements; cos_t, sin_t, rate (n,) of each tick's table angle and rate; snaps (S,) tick
     indices (increasing) after which x[:, :2] goes to out_x (R, S, 2) and P[:2, :2] to out_p (S, 2, 2);
-    ph, kg (D, 2) scratch.
+    ph, kg (D, 2) scratch; nis (R,) gains each tick's normalised innovation squared ``v^T Sigma^-1 v``.
     """
     d = P.shape[0]
     runs = x.shape[0]
@@ -332,6 +333,7 @@ def _table_kernel(P, x, z, cos_t, sin_t, rate, f, q, cross, r, width, snaps, out
                 hy += x[rr, b1 + j]
             vx = z[rr, k, 0] - hx
             vy = z[rr, k, 1] - hy
+            nis[rr] += vx * vx * ixx + 2.0 * vx * vy * ixy + vy * vy * iyy
             for i in range(d):
                 x[rr, i] = f[i] * x[rr, i] + kg[i, 0] * vx + kg[i, 1] * vy
         # P <- F P F + Q - K Sigma K^T
@@ -378,6 +380,9 @@ class TableFilter:
         d = design.size
         self.covariance = np.diag(design.p0).astype(float)
         self.state = np.zeros((int(runs), d))
+        #: per run, the sum over the ticks of the normalised innovation squared (2 per tick expected when the
+        #: measurements fit the model: a static vehicle, the table as given, the prior's noise)
+        self.nis = np.zeros(int(runs))
         self.ticks = 0
         self._ph = np.zeros((d, 2))
         self._kg = np.zeros((d, 2))
@@ -421,7 +426,7 @@ class TableFilter:
         if n:
             _table_kernel(self.covariance, self.state, np.ascontiguousarray(z), np.cos(angle), np.sin(angle),
                           np.ascontiguousarray(rate), d.f, d.q, d.cross, d.r, d.width, snaps, out_x, out_p,
-                          self._ph, self._kg)
+                          self._ph, self._kg, self.nis)
         self.ticks += n
         return out_x, out_p
 
@@ -519,7 +524,11 @@ class IndexedGyrocompass:
         if not math.isfinite(table_angle):
             raise ValueError(f"table_angle input is {table_angle} at sample {self.received}; it must be finite")
         angle, rate, end = block_ticks(self._angle, float(table_angle), m, self.sample_rate_hz)
+        before = float(self._filter.nis[0])
         self._ticks(np.tile(z, (m, 1)), np.tile(f, (m, 1)), angle, rate)
+        # a held mean of m samples has 1/m of a sample's white variance: its ticks' innovations count m times, so
+        # the model test keeps its sensitivity at any step (about 1 per component when the model holds)
+        self._filter.nis[0] = before + m * (float(self._filter.nis[0]) - before)
         self._angle = end
         self._received += m
 
@@ -574,7 +583,8 @@ class IndexedGyrocompass:
             return None
         if self._cached is not None and self._cached[0] == n:
             return self._cached[1]
-        res = indexed_alignment(self._h, self._p, self._sums, self.config, self.sample_rate_hz, self.cov)
+        res = indexed_alignment(self._h, self._p, self._sums, self.config, self.sample_rate_hz, self.cov,
+                                nis=float(self._filter.nis[0]))
         self._cached = (n, res)
         return res
 
@@ -582,6 +592,7 @@ class IndexedGyrocompass:
     def get_state(self) -> dict:
         """Everything needed to continue exactly: plain arrays (copies)."""
         return {"covariance": self._filter.covariance.copy(), "state": self._filter.state.copy(),
+                "nis": self._filter.nis.copy(),
                 "sums": self._sums.copy(), "scalars": np.array([self._angle, self._received, self._filter.ticks],
                                                                  dtype=float),
                 "h": self._h.copy(), "p": self._p.copy()}
@@ -592,7 +603,8 @@ class IndexedGyrocompass:
         if not isinstance(state, dict):
             raise ValueError("state must be a dict from get_state()")
         d = self.design.size
-        shapes = {"covariance": (d, d), "state": (1, d), "sums": (9,), "scalars": (3,), "h": (2,), "p": (2, 2)}
+        shapes = {"covariance": (d, d), "state": (1, d), "nis": (1,), "sums": (9,), "scalars": (3,), "h": (2,),
+                  "p": (2, 2)}
         from fogcompass.model.alignment_stream import checked_arrays
 
         arrays = checked_arrays(state, shapes)
@@ -602,6 +614,7 @@ class IndexedGyrocompass:
             raise ValueError(f"state counters (received {received:g}, ticks {ticks:g}, samples {n:g}) are impossible")
         self._filter.covariance[...] = arrays["covariance"]
         self._filter.state[...] = arrays["state"]
+        self._filter.nis[...] = arrays["nis"]
         self._filter.ticks = int(ticks)
         self._sums[...] = arrays["sums"]
         self._angle = float(angle)
@@ -632,7 +645,12 @@ def vertical_rate(h, f_mean, latitude: float) -> float:
     return float(w_z) if np.ndim(w_z) == 0 else w_z
 
 
-def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovariance):
+#: the indexed method's model holds while the mean normalised innovation squared per measurement component stays
+#: below this (1 expected; a swaying or moving vehicle gives thousands): its motion test
+INDEXED_NIS_LIMIT = 3.0
+
+
+def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovariance, nis: float = 0.0):
     """The :class:`~fogcompass.model.gyrocompass.Alignment` of the indexed estimate.
 
     h (2,) vehicle-frame horizontal Earth rate [rad/s] and p (2, 2) its covariance; sums (9,) the ticks'
@@ -644,7 +662,9 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
     2 deg roll, 1 deg pitch); ``sums[1:3]`` are kept for information and ``cov`` for the signature.  sigma
     propagates the 2 x 2 covariance of h and the variances of the mean specific force (white scatter of the
     de-rotated samples over n, plus ``config.accel_bias_sigma``) through the heading formula by central
-    differences.
+    differences.  ``nis``: the filter's summed normalised innovation squared; the model holds (``static``) while
+    its mean per measurement component, ``nis / (2 n)``, is at most :data:`INDEXED_NIS_LIMIT`, and 'aligned' needs
+    that and :data:`~fogcompass.model.gyrocompass.MIN_DECISION_BLOCKS` samples.
     """
     from fogcompass.model.gyrocompass import (
         LEVELLING_SPECIFIC_FORCE,
@@ -691,10 +711,18 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
         sigma = math.inf
     roll, pitch = level(f_mean)
     rate = np.array([h[0], h[1], vertical_rate(h, f_mean, lat)])
-    aligned = bool(math.isfinite(heading) and sigma <= config.requirement and n >= MIN_DECISION_BLOCKS)
+    decided = n >= MIN_DECISION_BLOCKS
+    nis_mean = nis / (2.0 * n)
+    model_ok = bool(decided and nis_mean <= INDEXED_NIS_LIMIT)
+    aligned = bool(math.isfinite(heading) and sigma <= config.requirement and model_ok)
     acos = heading_acos(rate, float(roll), float(pitch), lat) if config.formula is Formula.ACOS else None
     dz = np.array([math.sin(pitch), -math.sin(roll) * math.cos(pitch)]) / (math.cos(roll) * math.cos(pitch))
     rate_sigma = np.sqrt(np.array([max(p[0, 0], 0.0), max(p[1, 1], 0.0), max(float(dz @ p @ dz), 0.0)]))
+    note = (f"the measurements fit the turning-table model: mean normalised innovation squared {nis_mean:.3g} "
+            f"(limit {INDEXED_NIS_LIMIT:g})" if model_ok else
+            f"the measurements do not fit the turning-table model (a moving vehicle?): mean normalised innovation "
+            f"squared {nis_mean:.3g}, limit {INDEXED_NIS_LIMIT:g}; not aligned" if decided else
+            f"too few samples to test the model ({int(n)}, {MIN_DECISION_BLOCKS} needed): not aligned")
     return Alignment(float(heading), float(sigma), float(roll), float(pitch), aligned, "indexed",
-                     config.formula.value, n / sample_rate_hz, rate, rate_sigma, True, config.requirement, acos,
-                     ("the motion test is not applied by the indexed method (the table turns)",))
+                     config.formula.value, n / sample_rate_hz, rate, rate_sigma, model_ok, config.requirement, acos,
+                     (note,), decided)

@@ -183,3 +183,55 @@ def test_the_moored_ship_is_never_static_nor_aligned_once_the_test_decides(fmu_b
     assert not (res["compass.aligned"] > 0).any()
     assert not (res["compass.static"] > 0).any()
     assert (res["compass.heading_sigma_deg"] <= 180.0).all()
+
+
+# --- the indexed method: its own model test ------------------------------------------------------------------
+def _table_record(mode, seed, n=30000):
+    from fogcompass.model.earth import ideal_imu_sequential
+    from fogcompass.model.noise import ImuModel
+    from fogcompass.model.platform import PlatformConfig, platform_motion
+    from fogcompass.model.table import TableKind, TableSchedule
+
+    cfg = PlatformConfig(mode=mode, heading=math.radians(30.0),
+                         table=TableSchedule(TableKind.CONTINUOUS, rate=math.radians(6.0)))
+    m = platform_motion(cfg, (np.arange(n) + 0.5) / FS)
+    att = np.column_stack([np.degrees(m.roll), np.degrees(m.pitch), np.degrees(m.heading), np.degrees(m.body_rate),
+                           m.accel])
+    truth = ideal_imu_sequential(LAT, att)
+    rec = ImuModel(get_profile("imu500"), FS, seed).generate(truth.gyro, truth.accel)
+    end_angle = m.table_angle + 0.5 / FS * math.radians(6.0)  # the angle at each sample's end
+    return rec, end_angle
+
+
+@pytest.mark.parametrize("block", [1, 100])
+def test_the_indexed_method_aligns_on_a_static_vehicle_and_never_on_a_swaying_one(block):
+    """Its innovations are its motion test: on a static vehicle with a turning table their mean normalised square
+    is about 1 per component at any step; a 2/1/0.5 deg sway makes it thousands, so ``static`` and ``aligned`` are
+    false (before, it aligned with the heading 116 deg off)."""
+    from fogcompass.model.rotation import INDEXED_NIS_LIMIT, IndexedGyrocompass
+
+    cfg = GyrocompassConfig(latitude=LAT, method="indexed", noise=get_profile("imu500").gyro[0])
+    for mode, fits in (("static", True), ("sway", False)):
+        rec, angle = _table_record(mode, seed=4)
+        stream = IndexedGyrocompass(cfg, FS, initial_angle=0.0)
+        for b in range(0, rec.gyro.shape[0], block):
+            stream.push_block(rec.gyro[b:b + block].mean(0), rec.accel[b:b + block].mean(0), block,
+                              float(angle[b + block - 1]))
+        res = stream.result()
+        nis = float(res.warnings[0].split("squared ")[1].split(" ")[0].rstrip(","))
+        assert res.static is fits and res.aligned is fits, (mode, res.warnings)
+        assert (0.7 < nis < 1.5) if fits else nis > 100 * INDEXED_NIS_LIMIT, nis
+
+
+@pytest.mark.parametrize("build", BUILDS)
+def test_the_indexed_fmu_never_aligns_on_the_moored_ship_with_a_turning_table(fmu_builds, build):
+    spec = standard_chain("moored_ship", fmu_builds(build))
+    spec.parameters += [("platform", "table_mode", "continuous"), ("compass", "method", "indexed")]
+    spec.stop = 150.0
+    spec.records = [("compass", "aligned"), ("compass", "static"), ("compass", "heading_sigma_deg")]
+    res = run_system(spec)
+    assert not (res["compass.aligned"] > 0).any() and not (res["compass.static"] > 0).any()
+    ok = standard_chain("rotating", fmu_builds(build))
+    ok.stop, ok.records = 150.0, [("compass", "aligned"), ("compass", "static")]
+    res = run_system(ok)
+    assert res["compass.aligned"][-1] > 0 and (res["compass.static"][32:] > 0).all()

@@ -111,7 +111,7 @@ def _tables() -> tuple[str, str]:
         "FC_E2": earth._E2, "FC_M_RATIO": earth._M, "FC_MEMORY_BUDGET_BYTES": float(MEMORY_BUDGET_BYTES),
         "FC_TABLE_RATE_PRIOR_SCALE": rotation.RATE_PRIOR_SCALE,
         "FC_TABLE_COUPLING_SIGMA": rotation.DEFAULT_COUPLING_SIGMA, "FC_TABLE_MIN_VARIANCE": rotation._MIN_VARIANCE,
-        "FC_MOTION_NOISE_EXCESS": gyrocompass.MOTION_NOISE_EXCESS,
+        "FC_MOTION_NOISE_EXCESS": gyrocompass.MOTION_NOISE_EXCESS, "FC_INDEXED_NIS_LIMIT": rotation.INDEXED_NIS_LIMIT,
         "FC_LEVEL_F_MIN": gyrocompass.LEVELLING_SPECIFIC_FORCE[0], "FC_LEVEL_F_MAX": gyrocompass.LEVELLING_SPECIFIC_FORCE[1],
     }
     for k, v in consts.items():

@@ -118,6 +118,7 @@ static void kernel_tick(const fc_table_design *dz, fc_indexed *st, double zx, do
     }
     vx = zx - hx;
     vy = zy - hy;
+    st->nis += vx * vx * ixx + 2.0 * vx * vy * ixy + vy * vy * iyy;
     for (i = 0; i < d; ++i)
         x[i] = f[i] * x[i] + kg[i][0] * vx + kg[i][1] * vy;
     /* P <- F P F + Q - K Sigma K^T */
@@ -170,6 +171,7 @@ void fc_indexed_push_block(const fc_gc_config *c, const fc_table_design *d, fc_i
     /* block_ticks: linear at the ticks' mid-times, the shorter way round; the rate the change over the block */
     double prev = s->angle, delta = fc_gc_mod(angle - prev + FC_PI, 2.0 * FC_PI) - FC_PI;
     double rate = delta * c->fs / (double)m, fsum[3] = {0.0, 0.0, 0.0}, fsq[3] = {0.0, 0.0, 0.0};
+    double nis_before = s->nis;
     int64_t k;
     int j;
     for (k = 0; k < m; ++k) {
@@ -190,6 +192,8 @@ void fc_indexed_push_block(const fc_gc_config *c, const fc_table_design *d, fc_i
         s->sums[3 + j] += fsum[j];
         s->sums[6 + j] += fsq[j];
     }
+    /* a held mean of m samples: its ticks' innovations count m times (IndexedGyrocompass.push_block) */
+    s->nis = nis_before + (double)m * (s->nis - nis_before);
     s->ticks += m;
     s->angle = prev + delta;
     s->received += m;
@@ -273,9 +277,10 @@ int fc_indexed_result(const fc_gc_config *c, const fc_indexed *s, fc_gc_result *
             r->heading_sigma = INFINITY; /* the accelerometers do not see gravity */
     }
     fc_gc_level(f_mean, &r->roll, &r->pitch);
-    r->aligned = isfinite(r->heading) && r->heading_sigma <= c->requirement && n >= FC_MIN_DECISION_BLOCKS;
-    r->is_static = 1; /* the motion test is not applied by the indexed method (the table turns) */
-    r->motion_decided = 1;
+    /* the model test (indexed_alignment): the mean normalised innovation squared per component */
+    r->motion_decided = n >= FC_MIN_DECISION_BLOCKS;
+    r->is_static = r->motion_decided && s->nis / (2.0 * n) <= FC_INDEXED_NIS_LIMIT;
+    r->aligned = isfinite(r->heading) && r->heading_sigma <= c->requirement && r->is_static;
     r->duration_s = n / c->fs;
     r->rate[0] = h[0];
     r->rate[1] = h[1];

@@ -37,6 +37,7 @@ typedef struct {
     double sums[FC_TABLE_SUMS];
     double angle; /* unwrapped table angle at the end of the last block [rad] */
     int64_t received, ticks;
+    double nis; /* summed normalised innovation squared of the ticks (TableFilter.nis) */
 } fc_indexed;
 
 /* table_design of the gyro prior of c (c->prior at c->fs): bias_sigma [rad/s], coupling_sigma [rad] */

@@ -236,6 +236,7 @@ static void write_indexed(const gc_model *m, fc_writer *w)
     fc_w_i64(w, s->received);
     fc_w_i64(w, s->ticks);
     fc_w_f64(w, s->angle);
+    fc_w_f64(w, s->nis);
     fc_w_f64s(w, s->sums, FC_TABLE_SUMS);
     fc_w_f64s(w, s->x, (size_t)d);
     for (i = 0; i < d; ++i)
@@ -259,6 +260,7 @@ static int read_indexed(gc_model *m, fc_reader *r)
     s->received = fc_r_i64_range(r, 0, INT64_MAX, "indexed samples received");
     s->ticks = fc_r_i64_range(r, s->received, s->received, "indexed filter ticks");
     s->angle = fc_r_f64(r);
+    s->nis = fc_r_f64(r);
     fc_r_f64s(r, s->sums, FC_TABLE_SUMS);
     fc_r_f64s(r, s->x, (size_t)d);
     for (i = 0; i < d; ++i)
@@ -269,7 +271,8 @@ static int read_indexed(gc_model *m, fc_reader *r)
         fc_r_fail(r, "the indexed state's sample count does not match its counters");
         return -1;
     }
-    ok = all_finite(s->sums, FC_TABLE_SUMS) && all_finite(s->x, d) && all_finite(&s->angle, 1);
+    ok = all_finite(s->sums, FC_TABLE_SUMS) && all_finite(s->x, d) && all_finite(&s->angle, 1) && s->nis >= 0.0 &&
+         isfinite(s->nis);
     for (i = 0; i < d; ++i)
         ok = ok && all_finite(s->P[i], d);
     if (!ok) {
