@@ -524,6 +524,16 @@ def _cov_step(k, kg, phi, oms, posterior, won, ring_on, g, slot, inv_w, nq, al, 
 
 
 @_jit
+def _blocks_kernel(zs, fs, counts, best, low_a, gls_a, gls_q, gls_p0, gls_r,
+                   ic, gy, sh, acc, mo, seg, part, qf, P, M, N, y, kprev, x, tmp):  # pragma: no cover - compiled
+    """:func:`_block_kernel` for each row of zs (k, 3), fs (k, 3) with counts (k,): the same operations."""
+    for b in range(zs.shape[0]):
+        ic[1] += counts[b]
+        _block_kernel(zs[b], fs[b], counts[b], best, low_a, gls_a, gls_q, gls_p0, gls_r,
+                      ic, gy, sh, acc, mo, seg, part, qf, P, M, N, y, kprev, x, tmp)
+
+
+@_jit
 def _forward_kernel(n0, r_used, f, qd, p0, gains, pg, gtmp, gout, phi, oms, posterior, settle_n, n_start, n_window,
                     swakf, ring_from, nq, al, ga, be, v0, hv, V, C, E, T, y, te, ce, co, vec):  # pragma: no cover
     """Gains and forward covariances of m ticks: r_used (H, m) the measurement variance of each history.
@@ -719,6 +729,33 @@ class GyrocompassStream:
                       self._gls_q, self._gls_p0, self._gls_r, s["ic"], s["gy"], s["sh"], s["acc"], s["mo"], s["seg"],
                       s["part"], s["qf"], s["P"], s["M"], s["N"], s["y"], s["kprev"], s["x"], self._tmp)
 
+    def push_blocks(self, gyro_means, accel_means, counts) -> None:
+        """:meth:`push_block` for each row: means (k, 3) [rad/s], [m/s^2] of counts (k,) samples each -- the same
+        numbers, with the loop compiled (a Monte Carlo of many short steps).
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape, a count below 1 or a non-finite value (nothing of the call is added then).
+        """
+        z = np.ascontiguousarray(np.asarray(gyro_means, dtype=float))
+        f = np.ascontiguousarray(np.asarray(accel_means, dtype=float))
+        m = np.asarray(counts)
+        if z.ndim != 2 or z.shape[1] != 3 or f.shape != z.shape or m.shape != (z.shape[0],):
+            raise ValueError(f"gyro_means and accel_means must have shape (k, 3) and counts (k,), got {z.shape}, "
+                             f"{f.shape} and {m.shape}")
+        if m.size and (m.dtype.kind not in "iu" or int(m.min()) < 1):
+            raise ValueError("counts must be integers >= 1")
+        check_samples(z, f, self.received)
+        if self._filter is not None:  # the filters run per block in Python
+            for i in range(z.shape[0]):
+                self.push_block(z[i], f[i], int(m[i]))
+            return
+        s = self._s
+        _blocks_kernel(z, f, m.astype(np.int64), self._best, self._low_a, self._gls_a, self._gls_q, self._gls_p0,
+                       self._gls_r, s["ic"], s["gy"], s["sh"], s["acc"], s["mo"], s["seg"], s["part"], s["qf"],
+                       s["P"], s["M"], s["N"], s["y"], s["kprev"], s["x"], self._tmp)
+
     def push(self, gyro, accel) -> None:
         """Add samples one by one; shape (3,) or (m, 3) each [rad/s], [m/s^2].
 
@@ -875,6 +912,7 @@ class GyrocompassStream:
             notes = (f"too few samples and block means for the motion test ({n} and {blocks}, "
                      f"{MIN_DECISION_BLOCKS} each needed): undecided, not aligned",)
         elif not static:
+            sigma = math.inf  # the method's model does not hold: no estimate
             msg = (f"the IMU is not static: segment-mean scatter {g_ratio:.1f}x (gyro) and {a_ratio:.1f}x (accel) "
                    f"the noise prediction, threshold {MOTION_THRESHOLD:g}x; gyro noise from block differences "
                    f"{excess:.1f}x the prior's white level, threshold {MOTION_NOISE_EXCESS:g}x")

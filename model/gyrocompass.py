@@ -45,7 +45,8 @@ the motion test is undecided (``static`` False, ``motion_decided`` False), so
 'aligned' cannot be raised on a record too short to check.  Levelling needs
 gravity: a mean specific force outside 0.5 g .. 1.5 g
 (:data:`LEVELLING_SPECIFIC_FORCE`, an unconnected or failed accelerometer)
-gives an infinite sigma too.
+gives an infinite sigma too, and so does motion (the static model does not
+hold: the number would not be an uncertainty).
 
 Limits
 ------
@@ -708,6 +709,7 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
     if not motion.decided:
         notes.append(motion.message)
     elif not motion.static:
+        out_sigma[:] = math.inf  # the static model does not hold: no estimate
         if config.on_motion is MotionPolicy.ERROR:
             raise ValueError(motion.message)
         if config.on_motion is MotionPolicy.WARN:

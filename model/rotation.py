@@ -714,6 +714,8 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
     decided = n >= MIN_DECISION_BLOCKS
     nis_mean = nis / (2.0 * n)
     model_ok = bool(decided and nis_mean <= INDEXED_NIS_LIMIT)
+    if decided and not model_ok:
+        sigma = math.inf  # the turning-table model does not hold: no estimate
     aligned = bool(math.isfinite(heading) and sigma <= config.requirement and model_ok)
     acos = heading_acos(rate, float(roll), float(pitch), lat) if config.formula is Formula.ACOS else None
     dz = np.array([math.sin(pitch), -math.sin(roll) * math.cos(pitch)]) / (math.cos(roll) * math.cos(pitch))

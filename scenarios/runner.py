@@ -39,7 +39,7 @@ from fogcompass.datafile import write_columns_csv
 __all__ = ["SCENARIO_NAMES", "Context", "ScenarioResult", "run_scenario", "list_scenarios", "load_paper_results"]
 
 SCENARIO_NAMES = ("rapid_startup", "turntable_36", "noise_table", "moored_ship", "two_position", "hardware_replay",
-                  "rotation_startup")
+                  "rotation_startup", "imo_dynamic")
 _HERE = Path(__file__).resolve().parent
 
 

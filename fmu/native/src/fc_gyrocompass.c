@@ -925,6 +925,8 @@ int fc_gc_result_get(const fc_gc_config *c, fc_gc_stream *s, fc_gc_result *r)
         int st = is_static(c, s, &r->gyro_ratio, &r->accel_ratio);
         r->motion_decided = st >= 0;
         r->is_static = st == 1;
+        if (st == 0)
+            r->heading_sigma = INFINITY; /* the static model does not hold: no estimate */
     }
     settled = (c->method == FC_GC_OKF || c->method == FC_GC_SWAKF) ? s->n > 2 * c->settle_n : 1;
     r->aligned = r->heading_sigma <= c->requirement && settled && r->is_static && isfinite(r->heading);

@@ -280,6 +280,8 @@ int fc_indexed_result(const fc_gc_config *c, const fc_indexed *s, fc_gc_result *
     /* the model test (indexed_alignment): the mean normalised innovation squared per component */
     r->motion_decided = n >= FC_MIN_DECISION_BLOCKS;
     r->is_static = r->motion_decided && s->nis / (2.0 * n) <= FC_INDEXED_NIS_LIMIT;
+    if (r->motion_decided && !r->is_static)
+        r->heading_sigma = INFINITY; /* the turning-table model does not hold: no estimate */
     r->aligned = isfinite(r->heading) && r->heading_sigma <= c->requirement && r->is_static;
     r->duration_s = n / c->fs;
     r->rate[0] = h[0];
