@@ -235,3 +235,21 @@ def test_the_indexed_fmu_never_aligns_on_the_moored_ship_with_a_turning_table(fm
     ok.stop, ok.records = 150.0, [("compass", "aligned"), ("compass", "static")]
     res = run_system(ok)
     assert res["compass.aligned"][-1] > 0 and (res["compass.static"][32:] > 0).all()
+
+
+@pytest.mark.parametrize("build", BUILDS)
+@pytest.mark.parametrize("step", [0.01, 1.0])
+def test_noise_free_input_gives_the_exact_heading_from_the_first_complete_step(fmu_builds, build, step):
+    """The ideal IMU: the heading is exact (1e-6 deg) from the first step with 4 samples behind it; sigma is 180 (no
+    estimate) until 32 step means stand behind the white level, then 0 -- the one case where sigma 0 is right."""
+    spec = chain_spec(fmu_builds(build), heading_deg=134.0, noise_profile="ideal", step=step,
+                      stop=max(40.0 * step, 1.0), compass={"update_interval_s": 0.0},
+                      records=[("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("compass", "aligned")])
+    res = run_system(spec)
+    first = int(math.ceil(4 / (FS * step) - 1e-9))  # the first communication point with 4 samples
+    np.testing.assert_allclose(res["compass.heading_deg"][first:], 134.0, atol=1e-6)
+    blocks = np.arange(len(res.time))  # step k ends with k step means behind it
+    sigma = res["compass.heading_sigma_deg"]
+    assert (sigma[blocks < MIN_DECISION_BLOCKS] == 180.0).all()
+    assert (sigma[blocks >= MIN_DECISION_BLOCKS] == 0.0).all()
+    assert (res["compass.aligned"][blocks >= MIN_DECISION_BLOCKS] > 0).all()
