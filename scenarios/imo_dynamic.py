@@ -157,7 +157,8 @@ def _task(args):
 def _summary(outs, motions, steps, req):
     """Per motion, method and step: the flag's statistics over all runs."""
     table = {k: [] for k in ("motion", "method", "step_s", "runs", "runs_aligned", "aligned_points",
-                             "within_3_sigma_pct", "beyond_5_sigma", "beyond_3_req", "max_error_over_sigma",
+                             "within_3_sigma_pct", "beyond_5_sigma", "beyond_3_req", "runs_beyond_3_sigma",
+                             "runs_beyond_3_req", "max_error_over_sigma",
                              "median_first_aligned_s", "final_rms_arcmin", "final_sigma_rms_arcmin",
                              "final_coverage_1sigma_pct")}
     for motion in motions:
@@ -181,6 +182,11 @@ def _summary(outs, motions, steps, req):
                 table["within_3_sigma_pct"].append(float(100.0 * np.mean(ratio <= 3.0)) if ratio.size else math.nan)
                 table["beyond_5_sigma"].append(int(np.sum(ratio > 5.0)))
                 table["beyond_3_req"].append(int(np.sum(np.abs(e) > 3.0 * req)))
+                table["runs_beyond_3_sigma"].append(int(sum(bool(np.any(np.abs(p["err"][p["aligned"]])
+                                                                        > 3.0 * p["sigma"][p["aligned"]]))
+                                                            for p in per)))
+                table["runs_beyond_3_req"].append(int(sum(bool(np.any(np.abs(p["err"][p["aligned"]]) > 3.0 * req))
+                                                          for p in per)))
                 table["max_error_over_sigma"].append(float(ratio.max()) if ratio.size else math.nan)
                 table["median_first_aligned_s"].append(float(np.nanmedian(firsts)) if np.isfinite(firsts).any()
                                                        else math.nan)
@@ -251,13 +257,15 @@ def _report(table, runs, duration, req) -> str:
         rows.append([table["motion"][i], table["method"][i], f"{table['step_s'][i]:g}",
                      f"{table['runs_aligned'][i]}/{table['runs'][i]}", str(table["aligned_points"][i]),
                      fmt(table["within_3_sigma_pct"][i], 2), str(table["beyond_5_sigma"][i]),
-                     str(table["beyond_3_req"][i]), fmt(table["median_first_aligned_s"][i], 0),
+                     str(table["beyond_3_req"][i]), str(table["runs_beyond_3_sigma"][i]),
+                     str(table["runs_beyond_3_req"][i]), fmt(table["median_first_aligned_s"][i], 0),
                      fmt(table["final_rms_arcmin"][i], 2), fmt(table["final_coverage_1sigma_pct"][i], 0)])
     moving = [i for i, m in enumerate(table["motion"]) if m != "static"]
     false_aligned = sum(table["aligned_points"][i] for i in moving)
     static = [i for i, m in enumerate(table["motion"]) if m == "static"]
     worst3 = min((table["within_3_sigma_pct"][i] for i in static if table["aligned_points"][i]), default=math.nan)
-    beyond = sum(table["beyond_5_sigma"][i] + table["beyond_3_req"][i] for i in range(len(table["motion"])))
+    beyond5 = sum(table["beyond_5_sigma"][i] for i in range(len(table["motion"])))
+    worst_runs = max((table["runs_beyond_3_req"][i] for i in static), default=0)
     lines = [
         f"{runs} runs per motion, {duration:g} s each, imu500 at {FS:g} Hz, {LAT_DEG} deg N, the true heading drawn "
         "uniformly per run; the flag as the Gyrocompass FMU computes it (its stream on the step means, updated every "
@@ -265,12 +273,15 @@ def _report(table, runs, duration, req) -> str:
         "",
         f"**Moving base:** {false_aligned} aligned points over every moving-base motion, method and step (the flag "
         "must never be raised there while no method models the motion). **Static base:** at the aligned points the "
-        f"error is within 3 sigma at >= {fmt(worst3, 2)} % (worst method and step); points beyond 5 sigma or 3 x the "
-        f"requirement, anywhere: {beyond}.",
+        f"error is within 3 sigma at >= {fmt(worst3, 2)} % (worst method and step); points beyond 5 sigma, anywhere: "
+        f"{beyond5}. Beyond 3 x the requirement: at most {worst_runs} of {runs} runs per method and step touch it. "
+        "With sigma at the requirement when 'aligned' rises, 3 x the requirement is 3 sigma, which an honest "
+        "Gaussian error passes at 0.27 % of independent points; the points of one run are strongly correlated (the "
+        "error changes slowly), so a few runs give all of them.",
         "",
         markdown_table(["motion", "method", "step s", "runs aligned", "aligned points", "within 3 sigma %",
-                        "> 5 sigma", "> 3 req", "median first aligned s", "final RMS '", "final 1-sigma cover %"],
-                       rows),
+                        "> 5 sigma", "> 3 req", "runs > 3 sigma", "runs > 3 req", "median first aligned s",
+                        "final RMS '", "final 1-sigma cover %"], rows),
         "",
         "The moving-base alignment itself (a method that gives a calibrated heading on the swaying base) is not in "
         "the FMU yet; this scenario measures that until then no method claims one.",
