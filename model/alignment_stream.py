@@ -851,6 +851,10 @@ class GyrocompassStream:
         diffs = int(s["ic"][6])
         if n < 2 * MOTION_SEGMENTS or diffs + 1 < MIN_DECISION_BLOCKS:
             return False, False, 0.0, 0.0, 0.0  # too short to decide: no noise level from block differences yet
+        if self._white_ref <= 0.0 and diffs + 1 < n:
+            # blocks of several samples and no prior white level to hold their differences against: motion within
+            # the blocks (a sway slower than the step) would pass unseen, so the test cannot decide
+            return False, False, 0.0, 0.0, 0.0
         k = int(s["ic"][4])
         low = self._cov_low
         allowance = 0.0
@@ -909,8 +913,11 @@ class GyrocompassStream:
         static, decided, g_ratio, a_ratio, excess = self._static(n)
         notes = ()
         if not decided:
-            notes = (f"too few samples and block means for the motion test ({n} and {blocks}, "
-                     f"{MIN_DECISION_BLOCKS} each needed): undecided, not aligned",)
+            notes = ((f"too few samples and block means for the motion test ({n} and {blocks}, "
+                      f"{MIN_DECISION_BLOCKS} each needed): undecided, not aligned",)
+                     if n < MIN_DECISION_BLOCKS or blocks < MIN_DECISION_BLOCKS else
+                     ("no noise prior: motion within steps of more than one sample cannot be tested (set a noise "
+                      "prior, or step at the sample rate): undecided, not aligned",))
         elif not static:
             sigma = math.inf  # the method's model does not hold: no estimate
             msg = (f"the IMU is not static: segment-mean scatter {g_ratio:.1f}x (gyro) and {a_ratio:.1f}x (accel) "

@@ -241,7 +241,9 @@ def test_the_indexed_fmu_never_aligns_on_the_moored_ship_with_a_turning_table(fm
 @pytest.mark.parametrize("step", [0.01, 1.0])
 def test_noise_free_input_gives_the_exact_heading_from_the_first_complete_step(fmu_builds, build, step):
     """The ideal IMU: the heading is exact (1e-6 deg) from the first step with 4 samples behind it; sigma is 180 (no
-    estimate) until 32 step means stand behind the white level, then 0 -- the one case where sigma 0 is right."""
+    estimate) until 32 step means stand behind the white level, then 0 -- the one case where sigma 0 is right.
+    Without a noise prior (the chain sets none for the ideal IMU) motion inside steps of several samples cannot be
+    tested: at 1 s steps the flag stays down (undecided), at one sample per step it rises."""
     spec = chain_spec(fmu_builds(build), heading_deg=134.0, noise_profile="ideal", step=step,
                       stop=max(40.0 * step, 1.0), compass={"update_interval_s": 0.0},
                       records=[("compass", "heading_deg"), ("compass", "heading_sigma_deg"), ("compass", "aligned")])
@@ -252,4 +254,18 @@ def test_noise_free_input_gives_the_exact_heading_from_the_first_complete_step(f
     sigma = res["compass.heading_sigma_deg"]
     assert (sigma[blocks < MIN_DECISION_BLOCKS] == 180.0).all()
     assert (sigma[blocks >= MIN_DECISION_BLOCKS] == 0.0).all()
-    assert (res["compass.aligned"][blocks >= MIN_DECISION_BLOCKS] > 0).all()
+    if step * FS <= 1.0:
+        assert (res["compass.aligned"][blocks >= MIN_DECISION_BLOCKS] > 0).all()
+    else:
+        assert not (res["compass.aligned"] > 0).any()
+
+
+@pytest.mark.parametrize("build", BUILDS)
+def test_without_a_prior_a_sway_inside_long_steps_is_undecided_not_static(fmu_builds, build):
+    """The issue's blind case: no noise prior, 1 s steps, the 2/1/0.5 deg sway -- the segment test of held step
+    means called it static at 569 of 601 points; now the test is undecided."""
+    spec = standard_chain("moored_ship", fmu_builds(build))
+    spec.parameters += [("compass", "noise_profile", "none"), ("compass", "method", "raw")]
+    spec.stop, spec.records = 100.0, [("compass", "static"), ("compass", "aligned")]
+    res = run_system(spec)
+    assert not (res["compass.static"] > 0).any() and not (res["compass.aligned"] > 0).any()

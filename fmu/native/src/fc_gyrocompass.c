@@ -863,6 +863,8 @@ static int is_static(const fc_gc_config *c, const fc_gc_stream *s, double *g_rat
     *g_ratio = *a_ratio = 0.0;
     if (s->n < 2 * FC_GC_SEGMENTS || s->diffs + 1 < FC_MIN_DECISION_BLOCKS)
         return -1;
+    if (white_ref <= 0.0 && s->diffs + 1 < s->n)
+        return -1; /* blocks of several samples and no prior: motion within them cannot be tested */
     if (c->prior.nlow > 0 || c->prior.rrw_step != 0) {
         double ss = 0.0;
         for (j = 0; j < c->prior.nlow; ++j)
