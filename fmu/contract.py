@@ -280,8 +280,9 @@ GYROCOMPASS = (
     Var("alignment_time_s", "real", "output", -1.0,
         "start of the current stretch of aligned = true, from the start time (-1: not aligned now)", "s"),
     Var("static", "boolean", "output", False,
-        "the motion test decided and found no motion (false while it has too few samples to decide; "
-        "always true for method indexed, which does not apply it)"),
+        "the motion test decided and found no motion (false while it cannot decide: too few samples or step "
+        "means, or no noise prior with steps of several samples); method indexed: its innovation test found the "
+        "turning-table model holding"),
     Var("status_ok", "boolean", "output", False,
         "the inputs of the last step with samples were finite and the specific force looked like gravity "
         "(0.5 g .. 1.5 g); false before the first such step"),
