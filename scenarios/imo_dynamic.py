@@ -283,6 +283,10 @@ def _report(table, runs, duration, req) -> str:
                         "> 5 sigma", "> 3 req", "runs > 3 sigma", "runs > 3 req", "median first aligned s",
                         "final RMS '", "final 1-sigma cover %"], rows),
         "",
+        "'final RMS' is the error at the end of the run, against the true heading. On the moving base it is no "
+        "measure of a method: the motions' periods all divide 600 s, so the plain mean (raw) happens to average "
+        "the sway out exactly at the end; in between its error is degrees (the figure).",
+        "",
         "The moving-base alignment itself (a method that gives a calibrated heading on the swaying base) is not in "
         "the FMU yet; this scenario measures that until then no method claims one.",
     ]
