@@ -50,7 +50,7 @@ from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import SAMPLE_CLOCK_SLACK, FogcompassSlave, require, state_number
 from fogcompass.model import estimators, units
 from fogcompass.model.alignment_stream import GyrocompassStream
-from fogcompass.model.gyrocompass import LEVELLING_SPECIFIC_FORCE, GyrocompassConfig, check_latitude
+from fogcompass.model.gyrocompass import LEVELLING_SPECIFIC_FORCE, GyrocompassConfig, check_latitude, sees_gravity
 from fogcompass.model.noise import get_profile
 from fogcompass.model.rotation import IndexedGyrocompass
 from fogcompass.model.signals import IMU_NAMES, TABLE_ANGLE
@@ -127,7 +127,7 @@ class Gyrocompass(FogcompassSlave):
                                                       t - self._t0)
                 self.aligned = bool(res.aligned)
         self.samples = self._stream.samples
-        gravity = _gravity_like(x[3:6])
+        gravity = sees_gravity(x[3:6])
         if not gravity and (self.status_ok or self._stream.received == m):  # on the first step and on each change
             self.log(f"specific force ({x[3]:g}, {x[4]:g}, {x[5]:g}) m/s^2 at t = {current_time:g} s is not gravity "
                      f"({_F_LO:g} .. {_F_HI:g} m/s^2 in magnitude): are the accel inputs connected? status_ok = false",
@@ -149,11 +149,6 @@ class Gyrocompass(FogcompassSlave):
 
 _F_LO, _F_HI = LEVELLING_SPECIFIC_FORCE
 _NO_SIGMA = next(v.max for v in contract.GYROCOMPASS if v.name == "heading_sigma_deg")
-
-
-def _gravity_like(f) -> bool:
-    """The step's mean specific force (3,) [m/s^2] has the magnitude of gravity (:data:`LEVELLING_SPECIFIC_FORCE`)."""
-    return bool(_F_LO <= math.sqrt(sum(float(a) * float(a) for a in f)) <= _F_HI)
 
 
 def sigma_output_deg(sigma: float) -> float:

@@ -107,6 +107,7 @@ __all__ = [
     "MIN_DECISION_BLOCKS",
     "MOTION_NOISE_EXCESS",
     "LEVELLING_SPECIFIC_FORCE",
+    "sees_gravity",
     "THETA_LIMIT",
     "DEFAULT_MAX_LATITUDE_DEG",
     "DEFAULT_SETTLING_S",
@@ -335,11 +336,17 @@ def _heading(formula: Formula, gyro, accel, latitude) -> float:
     return heading_acos(gyro, float(roll), float(pitch), latitude).heading
 
 
+def sees_gravity(accel_mean) -> bool:
+    """The mean specific force (3,) [m/s^2] has the magnitude of gravity (:data:`LEVELLING_SPECIFIC_FORCE`): the
+    accelerometers can level (the native build's FC_LEVEL_F_MIN/MAX test, summed in the same order)."""
+    lo, hi = LEVELLING_SPECIFIC_FORCE
+    return bool(lo <= math.sqrt(sum(float(a) * float(a) for a in accel_mean)) <= hi)
+
+
 def _heading_sigma(formula, gyro, accel, latitude, gyro_var, accel_var) -> float:
     """Propagate the variances of the six means through the heading formula (inf: no estimate, a heading
     that is not finite or a mean specific force outside :data:`LEVELLING_SPECIFIC_FORCE`)."""
-    lo, hi = LEVELLING_SPECIFIC_FORCE
-    if not lo <= math.sqrt(sum(float(a) * float(a) for a in accel)) <= hi:
+    if not sees_gravity(accel):
         return math.inf
     base = _heading(formula, gyro, accel, latitude)
     total = 0.0

@@ -667,13 +667,13 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
     that and :data:`~fogcompass.model.gyrocompass.MIN_DECISION_BLOCKS` samples.
     """
     from fogcompass.model.gyrocompass import (
-        LEVELLING_SPECIFIC_FORCE,
         MIN_DECISION_BLOCKS,
         Alignment,
         Formula,
         _heading,
         heading_acos,
         level,
+        sees_gravity,
     )
 
     n = float(sums[0])
@@ -706,8 +706,7 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
             dn[i] -= f_step
             var += (diff(heading_of(h, up), heading_of(h, dn)) / (2.0 * f_step)) ** 2 * f_var[i]
     sigma = math.sqrt(var) if math.isfinite(heading) else math.inf
-    lo, hi = LEVELLING_SPECIFIC_FORCE
-    if not lo <= math.sqrt(sum(float(a) * float(a) for a in f_mean)) <= hi:  # the accelerometers do not see gravity
+    if not sees_gravity(f_mean):  # the accelerometers do not see gravity
         sigma = math.inf
     roll, pitch = level(f_mean)
     rate = np.array([h[0], h[1], vertical_rate(h, f_mean, lat)])
