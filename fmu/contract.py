@@ -197,6 +197,16 @@ FOG_IMU = (
     Var(signals.TABLE_ANGLE.name, "real", "output", 0.0,
         "the table_encoder_deg input of this step, paired with its samples (connect Gyrocompass.table_angle_deg: "
         "any master then delays angle and samples alike)", "deg"),
+    *_ports(signals.DELTA_ANGLE, "output",
+            (f"delta angle about body {a} ({d}): the body's rotation over the last step as a rotation vector "
+             "(C_b(end)^b(start)), composed from the step's samples with the coning correction; 0 for a step "
+             f"without samples (connect Gyrocompass.delta_angle_{a}_rad)"
+             for a, d in zip("xyz", ("forward", "right", "down")))),
+    *_ports(signals.DELTA_VELOCITY, "output",
+            (f"delta velocity along body {a} ({d}): the specific force integrated over the last step in the body "
+             "frame at the step's start (rotation and sculling corrections; about (0, 0, -g h) at rest for a step "
+             f"h); 0 for a step without samples (connect Gyrocompass.delta_velocity_{a}_m_s)"
+             for a, d in zip("xyz", ("forward", "right", "down")))),
 )
 
 _SAMPLE_RATE = Var("sample_rate_hz", "real", "parameter", site.SAMPLE_RATE_HZ,
@@ -235,8 +245,9 @@ GYROCOMPASS = (
         "geodetic latitude of the site, north positive (|lat| <= 80 deg; set it to FogImu.latitude_deg)", "deg",
         -90.0, 90.0),
     Var("method", "string", "parameter", "best",
-        "Earth-rate estimator: " + " | ".join(estimators.names(fmu=True, table=None)),
-        choices=estimators.names(fmu=True, table=None)),
+        "estimator: " + " | ".join(estimators.names(fmu=True, table=None, moving=None)) + " (swaying: a moving "
+        "base from the increments; auto: best while static, swaying once the base moves)",
+        choices=estimators.names(fmu=True, table=None, moving=None)),
     Var("formula", "string", "parameter", "atan2", "heading formula: atan2 | acos (paper eq. 9)",
         choices=("atan2", "acos")),
     Var("required_accuracy_deg", "real", "parameter", 0.0,
@@ -287,6 +298,16 @@ GYROCOMPASS = (
         "the inputs of the last step with samples were finite and the specific force looked like gravity "
         "(0.5 g .. 1.5 g); false before the first such step"),
     Var("samples", "integer", "output", 0, "samples used so far (sample ticks of the steps)"),
+    Var("sway_position_sigma_m", "real", "parameter", 0.5,
+        "methods swaying and auto: 1-sigma of the IMU's position about the mooring per axis (heave, surge, sway, "
+        "the lever arm's motion), the band-pass sway model of fogcompass.model.moving_base", "m", 1e-3, 100.0),
+    *_ports(signals.DELTA_ANGLE, "input",
+            (f"IMU delta angle of the step about body {a} (connect FogImu.delta_angle_{a}_rad); methods swaying and "
+             "auto integrate it (unconnected: 0, and those methods see no gravity and give no estimate)"
+             for a in "xyz")),
+    *_ports(signals.DELTA_VELOCITY, "input",
+            (f"IMU delta velocity of the step along body {a} (connect FogImu.delta_velocity_{a}_m_s); methods "
+             "swaying and auto" for a in "xyz")),
 )
 
 #: FMU name -> its table

@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES, SAMPLES_IN_STEP, TABLE_ANGLE
+from fogcompass.model.signals import IMU_NAMES, INCREMENT_NAMES, PLATFORM_NAMES, SAMPLES_IN_STEP, TABLE_ANGLE
 from fogcompass.model import site
 
 __all__ = ["SystemSpec", "CosimError", "CosimResult", "CoSimulation", "run_system", "chain_spec", "typed_value",
@@ -580,7 +580,7 @@ from fogcompass.fmu.contract import TABLE_ENCODER  # noqa: E402 - the FogImu's e
 
 CHAIN_CONNECTIONS = (
     [("platform", n, "imu", n) for n in PLATFORM_NAMES]
-    + [("imu", n, "compass", n) for n in IMU_NAMES + (SAMPLES_IN_STEP.name,)]
+    + [("imu", n, "compass", n) for n in IMU_NAMES + INCREMENT_NAMES + (SAMPLES_IN_STEP.name,)]
     + [("platform", TABLE_ANGLE.name, "imu", TABLE_ENCODER), ("imu", TABLE_ANGLE.name, "compass", TABLE_ANGLE.name)]
 )
 

@@ -32,6 +32,11 @@ the grammar and the registry are in :mod:`fogcompass.hw.source`):
     cannot be serialised and a restored state keeps reading the live stream (hardware cannot be
     rewound).
 
+The delta angle and delta velocity outputs (``delta_angle_*_rad``, ``delta_velocity_*_m_s``) are the step's
+samples as one coning- and sculling-compensated increment (:mod:`fogcompass.model.strapdown`; the corrections
+run across step boundaries, so any step gives the sample-by-sample integration to rounding); 0 for a step without
+samples.  The Gyrocompass's ``swaying`` and ``auto`` methods integrate them.
+
 ``samples_in_step`` says how many samples or frames were averaged: connect it to the Gyrocompass and
 Swakf, which run their estimators on the sensor's sample clock (their ``sample_rate_hz``).  The slave
 only marshals: the source does the work.
@@ -54,7 +59,7 @@ from pythonfmu.enums import Fmi2Status
 from fogcompass.fmu import contract
 from fogcompass.fmu.slavebase import FogcompassSlave, weak_method
 from fogcompass.hw.source import SourceInputError, restore_source, source_for_url
-from fogcompass.model.signals import IMU_NAMES, PLATFORM_NAMES, TABLE_ANGLE
+from fogcompass.model.signals import IMU_NAMES, INCREMENT_NAMES, PLATFORM_NAMES, TABLE_ANGLE
 
 _INPUTS = PLATFORM_NAMES
 _OUT = IMU_NAMES
@@ -101,6 +106,8 @@ class FogImu(FogcompassSlave):
         if res.gyro_deg_h is not None:
             for name, value in zip(_OUT, res.gyro_deg_h + res.accel_m_s2):
                 setattr(self, name, value)
+        for name, value in zip(INCREMENT_NAMES, res.increment if res.increment is not None else (0.0,) * 6):
+            setattr(self, name, value)
         self.samples_in_step = int(res.frames)
         self.time_since_power_on_s = float(res.time_s)
         self.sensor_ok = bool(res.sensor_ok)

@@ -53,9 +53,10 @@ from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.gyrocompass import LEVELLING_SPECIFIC_FORCE, GyrocompassConfig, check_latitude, sees_gravity
 from fogcompass.model.noise import get_profile
 from fogcompass.model.rotation import IndexedGyrocompass
-from fogcompass.model.signals import IMU_NAMES, TABLE_ANGLE
+from fogcompass.model.moving_base import AutoGyrocompass, SwayingGyrocompass
+from fogcompass.model.signals import IMU_NAMES, INCREMENT_NAMES, TABLE_ANGLE
 
-_IN = IMU_NAMES + (TABLE_ANGLE.name,)
+_IN = IMU_NAMES + (TABLE_ANGLE.name,) + INCREMENT_NAMES
 _IN_ALL = _IN
 
 
@@ -81,6 +82,8 @@ class Gyrocompass(FogcompassSlave):
         angle = float(getattr(self, TABLE_ANGLE.name))
         require(math.isfinite(angle), f"input {TABLE_ANGLE.name} = {angle:g} at initialisation is not finite")
         self._config, self._stream = _stream(self, math.radians(angle))
+        self._uses_increments = estimators.get(self.method).moving
+        self._increments_seen = False
         self._last_update = None
         self.alignment_time_s = -1.0
         self.aligned = False
@@ -108,15 +111,28 @@ class Gyrocompass(FogcompassSlave):
                              f"more than sample_rate_hz = {self.sample_rate_hz:g} allows ({due}): set sample_rate_hz "
                              "to the IMU's sample rate")
         mount = math.radians(x[6])
-        if isinstance(self._stream, IndexedGyrocompass):
-            self._stream.push_block(x[:3] * units.DEG_PER_H, x[3:6], m, mount)
-            mount = 0.0  # the indexed heading is the vehicle's already
+        stream = self._stream
+        if isinstance(stream, IndexedGyrocompass):
+            stream.push_block(x[:3] * units.DEG_PER_H, x[3:6], m, mount)
+        elif isinstance(stream, SwayingGyrocompass):
+            stream.push_block(x[7:10], x[10:13], m)
+        elif isinstance(stream, AutoGyrocompass):
+            stream.push_block(x[:3] * units.DEG_PER_H, x[3:6], m, x[7:10], x[10:13])
         else:
-            self._stream.push_block(x[:3] * units.DEG_PER_H, x[3:6], m)
+            stream.push_block(x[:3] * units.DEG_PER_H, x[3:6], m)
+        if not self._increments_seen and self._uses_increments and (np.any(x[7:13] != 0.0)):
+            self._increments_seen = True
+        if self._uses_increments and not self._increments_seen and stream.received == m:
+            self.log(f"method = {self.method!r} integrates the IMU's increments, but delta_angle_*_rad and "
+                     "delta_velocity_*_m_s are 0 at the first step with samples: connect them to FogImu's outputs of "
+                     "the same names (until then the moving-base estimate has no gravity: sigma 180)",
+                     Fmi2Status.warning)
         due = self._last_update is None or t - self._last_update >= self.update_interval_s - 1e-9 * max(1.0, t)
         if due:
-            res = self._stream.result()
+            res = stream.result(mount) if self._uses_increments else stream.result()
             if res is not None:
+                if isinstance(stream, IndexedGyrocompass) or getattr(res, "method", None) == "swaying":
+                    mount = 0.0  # the vehicle's heading already
                 self._last_update = t
                 self.heading_deg = math.degrees((res.heading - mount) % (2.0 * math.pi)) % 360.0
                 self.heading_sigma_deg = sigma_output_deg(res.heading_sigma)
@@ -136,7 +152,8 @@ class Gyrocompass(FogcompassSlave):
         return True
 
     def internal_state(self):
-        return {"stream": self._stream.get_state(), "last_update": self._last_update, "t0": self._t0}
+        return {"stream": self._stream.get_state(), "last_update": self._last_update, "t0": self._t0,
+                "increments_seen": bool(self._increments_seen)}
 
     def build_from_state(self, p, internal):
         config, stream = _stream(p, 0.0)
@@ -144,7 +161,9 @@ class Gyrocompass(FogcompassSlave):
         last = internal.get("last_update")
         if last is not None:
             last = state_number(internal, "last_update")
-        return {"_config": config, "_stream": stream, "_last_update": last, "_t0": state_number(internal, "t0")}
+        return {"_config": config, "_stream": stream, "_last_update": last, "_t0": state_number(internal, "t0"),
+                "_uses_increments": estimators.get(p.method).moving,
+                "_increments_seen": bool(internal.get("increments_seen", False))}
 
 
 _F_LO, _F_HI = LEVELLING_SPECIFIC_FORCE
@@ -168,6 +187,21 @@ def _stream(p, table_angle):
     """(GyrocompassConfig, stream) of parameters ``p``: a GyrocompassStream, or for method indexed an
     IndexedGyrocompass starting at ``table_angle`` [rad]."""
     check_latitude(math.radians(p.latitude_deg))
+    info = estimators.get(p.method)
+    if info.moving:
+        require(p.noise_profile != "none", f"method = {p.method!r} needs a noise prior to set up its filter: "
+                "noise_profile = 'none'")
+        profile = get_profile(p.noise_profile)
+        lat = math.radians(p.latitude_deg)
+        req = None if p.required_accuracy_deg == 0 else math.radians(p.required_accuracy_deg)
+        sway = SwayingGyrocompass(lat, profile, float(p.sample_rate_hz), required_accuracy=req,
+                                  position_sigma_m=float(p.sway_position_sigma_m))
+        config = GyrocompassConfig(latitude=lat, method="best", formula=p.formula, required_accuracy=req,
+                                   settling_s=p.settling_s, swakf_window_s=p.swakf_window_s, noise=profile.gyro[0],
+                                   on_motion="ignore")
+        if info.name == "swaying":
+            return config, sway
+        return config, AutoGyrocompass(GyrocompassStream(config, float(p.sample_rate_hz)), sway)
     prior = None if p.noise_profile == "none" else get_profile(p.noise_profile).gyro[0]
     require(not (prior is None and estimators.get(p.method).filtered),
             f"method = {p.method!r} needs a noise prior to set up its filter: noise_profile = 'none'")

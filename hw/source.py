@@ -96,6 +96,7 @@ from fogcompass.model.angles import wrap_deg
 from fogcompass.model.earth import ideal_imu_sequential
 from fogcompass.model.noise import ImuModel, get_profile
 from fogcompass.model.signals import PLATFORM_NAMES
+from fogcompass.model.strapdown import CARRY_SIZE, Increments
 
 __all__ = [
     "SourceKind",
@@ -484,6 +485,9 @@ class StepResult(NamedTuple):
     * ``frames_dropped``: frames due so far that have not arrived (lost by the counter or a silence, or still
       missing; simulated: 0)
     * ``time_s``: end of the last due sample or frame since the start [s]
+    * ``increment``: (6,) the step's delta angle [rad] and delta velocity [m/s] (body frame at the step's start,
+      coning/sculling-compensated, :mod:`fogcompass.model.strapdown`) of the samples or frames averaged; None:
+      none (the outputs are 0)
     """
 
     gyro_deg_h: tuple | None
@@ -495,6 +499,7 @@ class StepResult(NamedTuple):
     sensor_ok: bool
     frames_dropped: int
     time_s: float
+    increment: tuple | None = None
 
 
 class SourceInputError(ValueError):
@@ -774,6 +779,7 @@ class SimulatedSource(Source):
             raise ValueError(f"input {PLATFORM_NAMES[i]} = {prev[i]:g} at initialisation is not finite")
         self._site(self.params)
         self.model, self._generated, self._prev = model, 0, prev
+        self._inc = Increments(model.sample_rate_hz)
         return self
 
     def step(self, t: float, h: float, inputs=None) -> StepResult:
@@ -806,6 +812,8 @@ class SimulatedSource(Source):
         t_step0 = t - self.start_time
         d_heading = wrap_deg(now[2] - prev[2])
         acc = np.zeros(6)
+        inc = self._inc
+        inc.begin()
         for lo in range(self._generated, total, _CHUNK):
             k = np.arange(lo, min(lo + _CHUNK, total))
             mid = (k + 0.5) / fs
@@ -815,19 +823,20 @@ class SimulatedSource(Source):
             truth = ideal_imu_sequential(self._latitude_rad, att, self._height_m)
             rec = self.model.generate(truth.gyro, truth.accel)
             accumulate_rows(acc, rec.gyro, rec.accel)  # in sample order: the native FogImu adds the same way
+            delta = inc.add(rec.gyro, rec.accel)
             self._generated = int(k[-1]) + 1
         gyro = acc[:3] / n / units.DEG_PER_H
         accel = acc[3:] / n
         self._last_ok = True
         return StepResult(tuple(float(v) for v in gyro), tuple(float(v) for v in accel), int(n), int(n), 0, 0, True,
-                          0, float(total / fs))
+                          0, float(total / fs), tuple(float(v) for v in delta))
 
     def get_state(self) -> dict:
         """``{"source": "simulated", "t0", "prev", "generated", "model"}``: the sample clock, the last inputs and
         the noise model's state."""
         m = self.model.get_state()
         return {"source": "simulated", "t0": self.start_time, "prev": np.asarray(self._prev, dtype=float),
-                "generated": int(self._generated),
+                "generated": int(self._generated), "increment_carry": self._inc.state(),
                 "model": {k: (np.asarray(v) if isinstance(v, np.ndarray) else v) for k, v in m.items()}}
 
     @classmethod
@@ -866,6 +875,8 @@ class SimulatedSource(Source):
         src._prev = helpers.state_array(internal, "prev", (len(PLATFORM_NAMES),))
         src._site(params)
         src.model, src._generated, src._last_ok = model, generated, bool(params.sensor_ok)
+        src._inc = Increments(model.sample_rate_hz)
+        src._inc.restore(helpers.state_array(internal, "increment_carry", (CARRY_SIZE,)))
         return src
 
 
@@ -938,6 +949,7 @@ class LiveSource(Source):
         self._open_stream(text)
         modulo = self.profile.sequence.modulo if self.profile.sequence is not None else None
         self._indexer = FrameIndexer(self.rate_hz, modulo, self.timeout_s)
+        self._inc = Increments(self.rate_hz)
         return self
 
     @abc.abstractmethod
@@ -1037,6 +1049,7 @@ class LiveSource(Source):
         gs = [0.0, 0.0, 0.0]
         acc = [0.0, 0.0, 0.0]
         used = invalid = 0
+        good_g, good_a = [], []
         for _, _, frame in taken:
             if not status_ok(self.profile, frame.status):
                 invalid += 1
@@ -1045,7 +1058,13 @@ class LiveSource(Source):
             for i in range(3):
                 gs[i] += g[i]
                 acc[i] += a[i]
+            good_g.append(g)
+            good_a.append(a)
             used += 1
+        delta = None
+        if used:
+            self._inc.begin()
+            delta = tuple(float(v) for v in self._inc.add(np.array(good_g, dtype=float), np.array(good_a, dtype=float)))
         if used:
             self._last_gyro = tuple(v / used / units.DEG_PER_H for v in gs)
             self._last_accel = tuple(v / used for v in acc)
@@ -1062,7 +1081,7 @@ class LiveSource(Source):
         else:
             ok = missing == 0 and invalid == 0 and port_ok
         self._last_ok = ok
-        res = StepResult(gyro, accel, used, expected, missing, invalid, ok, due - self._taken, due / rate)
+        res = StepResult(gyro, accel, used, expected, missing, invalid, ok, due - self._taken, due / rate, delta)
         if self._log is not None:
             self._report(t, res)
         return res

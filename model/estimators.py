@@ -12,11 +12,18 @@ adding an estimator is one :class:`Estimator` subclass here plus its registry en
 ``best``     the GLS (best linear unbiased) estimate of a constant in the modelled noise
 ``indexed``  the GLS of the Earth rate and the gyro bias from an IMU on a turning table of
              known angle (:mod:`fogcompass.model.rotation`; needs the table angle)
+``swaying``  a Kalman filter on the IMU's increments (delta angles and velocities) that
+             aligns on a swaying (moored) base as on a static one, with or without a
+             turning table (:mod:`fogcompass.model.moving_base`)
+``auto``     ``best`` while the motion test finds the base static, ``swaying`` once it
+             finds motion (the Gyrocompass FMU; both run from power-on)
 ===========  ==========================================================================
 
 ``indexed`` is not a weighted mean of one record (its measurement model turns with the table):
 its registry entry has ``table=True`` and no :class:`Estimator` class, and :func:`names` leaves it
-out unless asked (``table=None`` or ``True``) -- the static comparisons list the others.
+out unless asked (``table=None`` or ``True``) -- the static comparisons list the others.  Nor are
+``swaying`` and ``auto`` (``moving=True``: they integrate increments, not rates; ``moving=None`` lists
+them).
 
 The interface
 -------------
@@ -90,6 +97,8 @@ class Method(str, enum.Enum):
     SWAKF = "swakf"
     BEST = "best"
     INDEXED = "indexed"
+    SWAYING = "swaying"
+    AUTO = "auto"
 
 
 class WeightTerms(NamedTuple):
@@ -355,6 +364,8 @@ class EstimatorInfo:
     * ``fmu``: offered by the Gyrocompass FMU (both builds)
     * ``estimator``: the :class:`Estimator` subclass that implements it (None for ``indexed``)
     * ``table``: needs the table angle (:mod:`fogcompass.model.rotation`)
+    * ``moving``: works on a moving (swaying) base from the IMU's increments (delta angles and velocities,
+      :mod:`fogcompass.model.moving_base`); not a weighted mean of one record
     """
 
     name: str
@@ -363,6 +374,7 @@ class EstimatorInfo:
     fmu: bool = True
     estimator: type | None = None
     table: bool = False
+    moving: bool = False
 
 
 #: estimator name -> its description, in the order tables and plots list them
@@ -377,15 +389,21 @@ REGISTRY = {
                                      estimator=GlsMean),
     Method.INDEXED.value: EstimatorInfo(Method.INDEXED.value, "GLS of Earth rate and bias on a turning table",
                                         filtered=False, table=True),
+    Method.SWAYING.value: EstimatorInfo(Method.SWAYING.value, "Kalman filter on the increments, any base at its "
+                                        "mooring", filtered=False, moving=True),
+    Method.AUTO.value: EstimatorInfo(Method.AUTO.value, "best while the base is static, swaying when it moves",
+                                     filtered=False, moving=True),
 }
 
 
-def names(*, filtered: bool | None = None, fmu: bool | None = None, table: bool | None = False) -> tuple:
+def names(*, filtered: bool | None = None, fmu: bool | None = None, table: bool | None = False,
+          moving: bool | None = False) -> tuple:
     """Estimator names in registry order, optionally only the (un)filtered or FMU ones; the table methods
-    (``indexed``) only with ``table=None`` (all) or ``True``."""
+    (``indexed``) only with ``table=None`` (all) or ``True``, the moving-base ones (``swaying``, ``auto``) only
+    with ``moving=None`` or ``True``."""
     return tuple(k for k, v in REGISTRY.items()
                  if (filtered is None or v.filtered == filtered) and (fmu is None or v.fmu == fmu)
-                 and (table is None or v.table == table))
+                 and (table is None or v.table == table) and (moving is None or v.moving == moving))
 
 
 def get(name) -> EstimatorInfo:

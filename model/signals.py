@@ -32,6 +32,10 @@ __all__ = [
     "PLATFORM_NAMES",
     "IMU_ACCEL",
     "SAMPLES_IN_STEP",
+    "DELTA_ANGLE",
+    "DELTA_VELOCITY",
+    "INCREMENT",
+    "INCREMENT_NAMES",
     "TABLE_ANGLE",
     "UNIT_SUFFIX",
     "by_name",
@@ -52,7 +56,8 @@ class Signal(NamedTuple):
 
 
 #: unit -> the suffix a signal name ends with
-UNIT_SUFFIX = {"s": "_s", "deg": "_deg", "deg/s": "_deg_s", "deg/h": "_deg_h", "rad/s": "_rad_s", "m/s2": "_m_s2"}
+UNIT_SUFFIX = {"s": "_s", "deg": "_deg", "deg/s": "_deg_s", "deg/h": "_deg_h", "rad/s": "_rad_s", "m/s2": "_m_s2",
+               "rad": "_rad", "m/s": "_m_s"}
 
 #: time since power-on, the first CSV column
 TIME = Signal("time_s", "s", "time since power-on")
@@ -84,13 +89,23 @@ PLATFORM = ATTITUDE + BODY_RATE + IMU_ACCEL
 #: their names
 PLATFORM_NAMES = tuple(s.name for s in PLATFORM)
 
+#: the IMU's increments of one communication step (coning- and sculling-compensated, :mod:`fogcompass.model.strapdown`):
+#: the body's rotation over the step as a rotation vector, and the specific force integrated over the step in the
+#: body frame at the step's start
+DELTA_ANGLE = tuple(Signal(f"delta_angle_{a}_rad", "rad", f"rotation of the body over the step, body {a}")
+                    for a in "xyz")
+DELTA_VELOCITY = tuple(Signal(f"delta_velocity_{a}_m_s", "m/s", f"specific force integrated over the step, body {a}")
+                       for a in "xyz")
+INCREMENT = DELTA_ANGLE + DELTA_VELOCITY
+INCREMENT_NAMES = tuple(s.name for s in INCREMENT)
+
 #: samples behind the IMU outputs of one communication step (0: none, outputs held)
 SAMPLES_IN_STEP = Signal("samples_in_step", None, "samples behind the outputs of the last step")
 
 #: the angle of the IMU on its table (an encoder): clockwise seen from above, 0 at the vehicle's forward mark
 TABLE_ANGLE = Signal("table_angle_deg", "deg", "IMU angle on its table, clockwise from the vehicle's forward mark")
 
-_ALL = {s.name: s for s in (TIME, *IMU, *PLATFORM, SAMPLES_IN_STEP, TABLE_ANGLE)}
+_ALL = {s.name: s for s in (TIME, *IMU, *PLATFORM, *INCREMENT, SAMPLES_IN_STEP, TABLE_ANGLE)}
 
 
 def by_name(name: str) -> Signal:

@@ -42,8 +42,10 @@ __all__ = ["NativeBuildError", "SRC", "build_native_fmu", "model_description", "
            "find_c_compiler", "MEMORY_BUDGET_BYTES", "CFLAGS", "COMMON_CFLAGS"]
 
 SRC = Path(__file__).resolve().parent / "src"
-CORE_SOURCES = {"Platform": ("fc_platform.c", "fc_earth.c"), "FogImu": ("fc_rng.c", "fc_earth.c", "fc_noise.c"),
-                "Swakf": ("fc_kalman.c",), "Gyrocompass": ("fc_kalman.c", "fc_gyrocompass.c", "fc_rotation.c")}
+CORE_SOURCES = {"Platform": ("fc_platform.c", "fc_earth.c"),
+                "FogImu": ("fc_rng.c", "fc_earth.c", "fc_noise.c", "fc_swaying.c"),
+                "Swakf": ("fc_kalman.c",),
+                "Gyrocompass": ("fc_kalman.c", "fc_gyrocompass.c", "fc_rotation.c", "fc_swaying.c", "fc_earth.c")}
 MODEL_SOURCES = {"Platform": "model_platform.c", "FogImu": "model_fog_imu.c", "Swakf": "model_swakf.c",
                  "Gyrocompass": "model_gyrocompass.c"}
 #: compiler flags of every platform (the platform adds -fPIC -fvisibility=hidden where it has them)
@@ -89,7 +91,7 @@ def _c_string(s: str) -> str:
 
 
 def _tables() -> tuple[str, str]:
-    from fogcompass.model import earth, gyrocompass, rng, rotation, units
+    from fogcompass.model import earth, gyrocompass, moving_base, rng, rotation, units
     from fogcompass.model.noise import PROFILES, flicker_components, profile_names
 
     names = profile_names()
@@ -113,6 +115,10 @@ def _tables() -> tuple[str, str]:
         "FC_TABLE_COUPLING_SIGMA": rotation.DEFAULT_COUPLING_SIGMA, "FC_TABLE_MIN_VARIANCE": rotation._MIN_VARIANCE,
         "FC_MOTION_NOISE_EXCESS": gyrocompass.MOTION_NOISE_EXCESS, "FC_INDEXED_NIS_LIMIT": rotation.INDEXED_NIS_LIMIT,
         "FC_LEVEL_F_MIN": gyrocompass.LEVELLING_SPECIFIC_FORCE[0], "FC_LEVEL_F_MAX": gyrocompass.LEVELLING_SPECIFIC_FORCE[1],
+        "FC_SW_EPOCH_S": moving_base.EPOCH_S, "FC_SW_NIS_LIMIT": moving_base.NIS_LIMIT,
+        "FC_SW_M_PRIOR_VAR": moving_base.M_PRIOR_VAR, "FC_SW_VELOCITY_SIGMA": moving_base.DEFAULT_VELOCITY_SIGMA_M_S,
+        "FC_SW_W0": moving_base.SWAY_W0, "FC_SW_DAMPING": moving_base.SWAY_DAMPING,
+        "FC_SW_MEASUREMENT_SIGMA": moving_base.MEASUREMENT_SIGMA_M,
     }
     for k, v in consts.items():
         h.append(f"#define {k} ({_hex(v)}) /* {v!r} */")

@@ -21,7 +21,7 @@
 
 #define FC_STATE_MAGIC "FCST"
 /* 2: the Gyrocompass carries its forward covariances (no gain history); 3: and the indexed filter's state */
-#define FC_STATE_VERSION 4u /* 4: the platform inputs gained the IMU acceleration */
+#define FC_STATE_VERSION 5u /* 4: the platform inputs gained the IMU acceleration; 5: the increments (FogImu) and the swaying/auto methods */
 #define FC_MAX_STRING 4096
 
 static const char *const phase_names[] = {"instantiated", "initialization mode", "step mode", "terminated", "error"};

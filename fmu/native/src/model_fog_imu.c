@@ -7,6 +7,7 @@
 #include "fc_earth.h"
 #include "fc_fmi.h"
 #include "fc_noise.h"
+#include "fc_swaying.h"
 #include "fc_vars.h"
 
 #define FC_DEG_TO_RAD (3.14159265358979323846 / 180.0)
@@ -24,6 +25,7 @@ typedef struct {
     double fs, w_ie[3], g;
     int64_t generated;
     double prev[NPLAT];
+    fc_inc inc; /* the step's delta angle and delta velocity */
     /* the truth of the last attitude seen (a static platform reuses it) */
     int have_truth;
     double truth_att[NPLAT], truth_gyro[3], truth_accel[3];
@@ -129,6 +131,7 @@ fmi2Status fc_model_exit_init(fc_inst *in)
     if (configure(in, m) != 0)
         return fmi2Error;
     fc_imu_state_init(&m->st, &m->p, m->key);
+    fc_inc_init(&m->inc);
     m->generated = 0;
     for (i = 0; i < NPLAT; ++i) {
         m->prev[i] = in->r[inputs[i]];
@@ -197,8 +200,11 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
     if (n <= 0) {
         memcpy(m->prev, now, sizeof(now));
         in->iv[VR_samples_in_step] = 0;
+        in->r[VR_delta_angle_x_rad] = in->r[VR_delta_angle_y_rad] = in->r[VR_delta_angle_z_rad] = 0.0;
+        in->r[VR_delta_velocity_x_m_s] = in->r[VR_delta_velocity_y_m_s] = in->r[VR_delta_velocity_z_m_s] = 0.0;
         return fmi2OK;
     }
+    fc_inc_begin(&m->inc);
     t_step0 = t - in->t0;
     d_heading = py_mod(now[2] - m->prev[2] + 180.0, 360.0) - 180.0;
     for (k = m->generated; k < total; ++k) {
@@ -212,6 +218,7 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
         att[2] = m->prev[2] + frac * d_heading;
         truth_of(m, att, wg, fa);
         fc_imu_sample(&m->p, &m->st, m->key, wg, fa, gy, ac);
+        fc_inc_sample(&m->inc, gy, ac, 1.0 / m->fs);
         for (i = 0; i < 3; ++i) {
             gsum[i] += gy[i];
             asum[i] += ac[i];
@@ -225,6 +232,16 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
     in->r[VR_accel_x_m_s2] = asum[0] / (double)n;
     in->r[VR_accel_y_m_s2] = asum[1] / (double)n;
     in->r[VR_accel_z_m_s2] = asum[2] / (double)n;
+    {
+        double d[6];
+        fc_inc_result(&m->inc, d);
+        in->r[VR_delta_angle_x_rad] = d[0];
+        in->r[VR_delta_angle_y_rad] = d[1];
+        in->r[VR_delta_angle_z_rad] = d[2];
+        in->r[VR_delta_velocity_x_m_s] = d[3];
+        in->r[VR_delta_velocity_y_m_s] = d[4];
+        in->r[VR_delta_velocity_z_m_s] = d[5];
+    }
     in->iv[VR_samples_in_step] = (int)(n > 2147483647 ? 2147483647 : n);
     in->r[VR_time_since_power_on_s] = (double)total / m->fs;
     in->iv[VR_sensor_ok] = 1;
@@ -250,6 +267,7 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
     fc_w_f64s(w, m->st.gm_state, (size_t)m->p.gm_total);
     fc_w_i64(w, m->generated);
     fc_w_f64s(w, m->prev, NPLAT);
+    fc_w_f64s(w, m->inc.carry, 7);
 }
 
 int fc_model_read_state(fc_inst *in, fc_reader *r)
@@ -276,6 +294,8 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
     fc_r_f64s(r, m->st.gm_state, (size_t)gm);
     m->generated = fc_r_i64_range(r, 0, INT64_MAX, "samples generated");
     fc_r_f64s(r, m->prev, NPLAT);
+    fc_inc_init(&m->inc);
+    fc_r_f64s(r, m->inc.carry, 7);
     if (!r->failed && (uint64_t)m->generated != m->st.k)
         fc_r_fail(r, "the sample counters of the state disagree");
     return r->failed ? -1 : 0;

@@ -9,6 +9,7 @@
 #include "fc_fmi.h"
 #include "fc_gyrocompass.h"
 #include "fc_rotation.h"
+#include "fc_swaying.h"
 #include "fc_tables.h"
 #include "fc_vars.h"
 
@@ -19,8 +20,15 @@
 #define SAMPLE_CLOCK_SLACK 1
 
 /* the Real inputs, in the order of the Python build's check (gyrocompass_fmu._IN) */
-static const int imu_in[7] = {VR_gyro_x_deg_h, VR_gyro_y_deg_h, VR_gyro_z_deg_h,
-                              VR_accel_x_m_s2, VR_accel_y_m_s2, VR_accel_z_m_s2, VR_table_angle_deg};
+#define NIN 13
+static const int imu_in[NIN] = {VR_gyro_x_deg_h,       VR_gyro_y_deg_h,       VR_gyro_z_deg_h,
+                                VR_accel_x_m_s2,       VR_accel_y_m_s2,       VR_accel_z_m_s2,
+                                VR_table_angle_deg,    VR_delta_angle_x_rad,  VR_delta_angle_y_rad,
+                                VR_delta_angle_z_rad,  VR_delta_velocity_x_m_s, VR_delta_velocity_y_m_s,
+                                VR_delta_velocity_z_m_s};
+
+/* methods swaying and auto (fogcompass.model.moving_base) */
+enum { SW_NONE = 0, SW_SWAYING = 1, SW_AUTO = 2 };
 
 typedef struct {
     fc_gc_config cfg;
@@ -31,6 +39,12 @@ typedef struct {
     fc_indexed ix;
     int have_update;
     double last_update;
+    /* methods swaying / auto */
+    int sway;
+    int moving;   /* auto: the motion test decided motion once (latched) */
+    int inc_seen; /* a non-zero increment input was seen */
+    fc_sw_config swc;
+    fc_sw_stream sws;
     /* the last result and the samples it used: no new sample since, the same result */
     int have_cached;
     int64_t cached_n;
@@ -43,13 +57,25 @@ static void host_free(void *env, void *p) { fc_free((fc_inst *)env, p); }
 static int method_of(const char *s)
 {
     return strcmp(s, "okf") == 0 ? FC_GC_OKF : strcmp(s, "swakf") == 0 ? FC_GC_SWAKF
-                                             : strcmp(s, "best") == 0 ? FC_GC_BEST
+                                             : strcmp(s, "best") == 0 || strcmp(s, "swaying") == 0 ||
+                                                       strcmp(s, "auto") == 0 ? FC_GC_BEST
                                              : strcmp(s, "indexed") == 0 ? FC_GC_INDEXED : FC_GC_RAW;
 }
 
+static int sway_of(const char *s)
+{
+    return strcmp(s, "swaying") == 0 ? SW_SWAYING : strcmp(s, "auto") == 0 ? SW_AUTO : SW_NONE;
+}
+
 /* samples received and used */
-static int64_t received_of(const gc_model *m) { return m->indexed ? m->ix.received : m->st.received; }
-static int64_t used_of(const gc_model *m) { return m->indexed ? (int64_t)m->ix.sums[0] : m->st.n; }
+static int64_t received_of(const gc_model *m)
+{
+    return m->sway == SW_SWAYING ? m->sws.ic[0] : m->indexed ? m->ix.received : m->st.received;
+}
+static int64_t used_of(const gc_model *m)
+{
+    return m->sway == SW_SWAYING ? m->sws.ic[0] : m->indexed ? (int64_t)m->ix.sums[0] : m->st.n;
+}
 
 static int configure(fc_inst *in, gc_model *m)
 {
@@ -68,11 +94,22 @@ static int configure(fc_inst *in, gc_model *m)
                lat_deg, MAX_LATITUDE_DEG, FC_EARTH_RATE * cos(lat) / FC_DEG_PER_H);
         return -1;
     }
+    m->sway = sway_of(in->s[VR_method]);
+    if (m->sway != SW_NONE && strcmp(prof, "none") == 0) {
+        fc_log(in, fmi2Error, "method = '%s' needs a noise prior to set up its filter: noise_profile = 'none'",
+               in->s[VR_method]);
+        return -1;
+    }
     memset(&prior, 0, sizeof(prior));
     if (strcmp(prof, "none") != 0) {
         for (i = 0; i < fc_profile_count; ++i)
-            if (strcmp(fc_profiles[i].name, prof) == 0)
+            if (strcmp(fc_profiles[i].name, prof) == 0) {
                 fc_prior_from_terms(&prior, &fc_profiles[i].gyro[0], fs);
+                if (m->sway != SW_NONE)
+                    fc_sw_config_init(&m->swc, fc_profiles[i].gyro, fc_profiles[i].accel, lat, fs,
+                                      req == 0 ? 0.3 * FC_DEG / cos(lat) : req * FC_DEG_TO_RAD,
+                                      in->r[VR_sway_position_sigma_m]);
+            }
     } else if (method == FC_GC_OKF || method == FC_GC_SWAKF) {
         fc_log(in, fmi2Error, "method = '%s' needs a noise prior to set up its filter: noise_profile = 'none'",
                in->s[VR_method]);
@@ -103,6 +140,10 @@ static int configure(fc_inst *in, gc_model *m)
         return -1;
     }
     fc_gc_stream_reset(&m->st, &m->cfg);
+    if (m->sway != SW_NONE)
+        fc_sw_reset(&m->swc, &m->sws);
+    m->moving = 0;
+    m->inc_seen = 0;
     return 0;
 }
 
@@ -133,11 +174,11 @@ void fc_model_init_outputs(fc_inst *in) { (void)in; } /* nothing before the firs
 fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
 {
     gc_model *m = (gc_model *)in->model;
-    double x[7], tt, due_t, mount;
+    double x[NIN], tt, due_t, mount;
     int64_t mm, due;
     char buf[64];
     int i;
-    for (i = 0; i < 7; ++i) {
+    for (i = 0; i < NIN; ++i) {
         x[i] = in->r[imu_in[i]];
         if (!isfinite(x[i])) {
             in->iv[VR_status_ok] = 0;
@@ -168,16 +209,61 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
             z[i] = x[i] * FC_DEG_PER_H;
         if (m->indexed) {
             fc_indexed_push_block(&m->cfg, &m->design, &m->ix, z, x + 3, mm, mount);
-            mount = 0.0; /* the indexed heading is the vehicle's already */
+        } else if (m->sway == SW_SWAYING) {
+            fc_sw_push_block(&m->swc, &m->sws, x + 7, x + 10, mm);
+        } else if (m->sway == SW_AUTO) {
+            fc_sw_push_block(&m->swc, &m->sws, x + 7, x + 10, mm);
+            fc_gc_push_block(&m->cfg, &m->st, z, x + 3, mm);
         } else {
             fc_gc_push_block(&m->cfg, &m->st, z, x + 3, mm);
         }
     }
+    if (m->sway != SW_NONE) {
+        if (!m->inc_seen && (x[7] != 0.0 || x[8] != 0.0 || x[9] != 0.0 || x[10] != 0.0 || x[11] != 0.0 || x[12] != 0.0))
+            m->inc_seen = 1;
+        if (!m->inc_seen && received_of(m) == mm)
+            fc_log(in, fmi2Warning,
+                   "method = '%s' integrates the IMU's increments, but delta_angle_*_rad and delta_velocity_*_m_s are "
+                   "0 at the first step with samples: connect them to FogImu's outputs of the same names (until then "
+                   "the moving-base estimate has no gravity: sigma 180)",
+                   in->s[VR_method]);
+    }
     due_t = in->r[VR_update_interval_s] - 1e-9 * (tt > 1.0 ? tt : 1.0);
     if (!m->have_update || tt - m->last_update >= due_t) {
         fc_gc_result r;
-        int ok = 0;
-        if (m->have_cached && m->cached_n == used_of(m)) {
+        int ok = 0, use_sway = m->sway == SW_SWAYING;
+        if (m->sway == SW_AUTO && !m->moving) {
+            /* auto: the best stream's motion test decides (latched) */
+            fc_gc_result rs;
+            int got = 0;
+            if (m->have_cached && m->cached_n == used_of(m)) {
+                rs = m->cached;
+                got = 1;
+            } else if (fc_gc_result_get(&m->cfg, &m->st, &rs) == 0) {
+                m->cached = rs;
+                m->cached_n = used_of(m);
+                m->have_cached = 1;
+                got = 1;
+            }
+            if (got && rs.motion_decided && !rs.is_static)
+                m->moving = 1;
+        }
+        if (m->sway == SW_AUTO && m->moving)
+            use_sway = 1;
+        if (use_sway) {
+            fc_sw_result sr;
+            if (fc_sw_result_get(&m->swc, &m->sws, mount, &sr) == 0) {
+                memset(&r, 0, sizeof(r));
+                r.heading = sr.heading;
+                r.heading_sigma = sr.heading_sigma;
+                r.pitch = sr.pitch;
+                r.roll = sr.roll;
+                r.is_static = sr.valid;
+                r.aligned = sr.aligned;
+                ok = 1;
+            }
+            mount = 0.0; /* the vehicle's heading already */
+        } else if (m->have_cached && m->cached_n == used_of(m)) {
             r = m->cached;
             ok = 1;
         } else if ((m->indexed ? fc_indexed_result(&m->cfg, &m->ix, &r) : fc_gc_result_get(&m->cfg, &m->st, &r)) ==
@@ -187,6 +273,8 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
             m->have_cached = 1;
             ok = 1;
         }
+        if (m->indexed)
+            mount = 0.0; /* the indexed heading is the vehicle's already */
         if (ok) {
             m->have_update = 1;
             m->last_update = tt;
@@ -295,6 +383,21 @@ void fc_model_write_state(fc_inst *in, fc_writer *w)
         write_indexed(m, w);
         return;
     }
+    if (m->sway != SW_NONE) {
+        int i, n = m->swc.n;
+        fc_w_i64(w, m->moving);
+        fc_w_i64(w, m->inc_seen);
+        fc_w_f64s(w, m->sws.nav, 23);
+        fc_w_i64(w, m->sws.ic[0]);
+        fc_w_i64(w, m->sws.ic[1]);
+        fc_w_i64(w, m->sws.ic[2]);
+        fc_w_f64s(w, m->sws.x, (size_t)n);
+        for (i = 0; i < n; ++i)
+            fc_w_f64s(w, m->sws.P[i], (size_t)n);
+        fc_w_f64s(w, m->sws.nis, 2);
+        if (m->sway == SW_SWAYING)
+            return;
+    }
     fc_w_i64(w, s->n);
     fc_w_i64(w, s->received);
     fc_w_i64(w, s->blocks);
@@ -354,6 +457,30 @@ int fc_model_read_state(fc_inst *in, fc_reader *r)
     m->last_update = fc_r_f64(r);
     if (m->indexed)
         return read_indexed(m, r);
+    if (m->sway != SW_NONE) {
+        int i, ok, n = m->swc.n;
+        m->moving = (int)fc_r_i64_range(r, 0, 1, "auto's motion latch");
+        m->inc_seen = (int)fc_r_i64_range(r, 0, 1, "increments-seen flag");
+        fc_r_f64s(r, m->sws.nav, 23);
+        m->sws.ic[0] = fc_r_i64_range(r, 0, INT64_MAX, "swaying samples");
+        m->sws.ic[1] = fc_r_i64_range(r, 0, m->sws.ic[0], "swaying epoch samples");
+        m->sws.ic[2] = fc_r_i64_range(r, 0, m->sws.ic[0], "swaying epochs");
+        fc_r_f64s(r, m->sws.x, (size_t)n);
+        for (i = 0; i < n; ++i)
+            fc_r_f64s(r, m->sws.P[i], (size_t)n);
+        fc_r_f64s(r, m->sws.nis, 2);
+        if (r->failed)
+            return -1;
+        ok = all_finite(m->sws.nav, 23) && all_finite(m->sws.x, n) && all_finite(m->sws.nis, 2);
+        for (i = 0; i < n; ++i)
+            ok = ok && all_finite(m->sws.P[i], n);
+        if (!ok) {
+            fc_r_fail(r, "the swaying state holds non-finite values");
+            return -1;
+        }
+        if (m->sway == SW_SWAYING)
+            return 0;
+    }
     s->n = fc_r_i64_range(r, 0, INT64_MAX, "samples used");
     s->received = fc_r_i64_range(r, s->n, INT64_MAX, "samples received");
     s->blocks = fc_r_i64_range(r, 0, s->n, "blocks");
