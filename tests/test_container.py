@@ -57,7 +57,7 @@ def test_container_validates_and_exposes_the_chain(built):
         assert "Container.zip" not in z.namelist()  # fmpy's self-included archive is dropped
         conf = json.loads(z.read("resources/container.json"))
     # 6 platform -> imu, 7 imu -> compass (incl. samples_in_step), the encoder platform -> imu -> compass
-    assert len(conf["connections"]) == 18
+    assert len(conf["connections"]) == 24
     assert {c["variableType"] for c in conf["connections"]} == {"Float64", "Int32"}  # fmpy writes "Real": repaired
     assert conf["parallelDoStep"] is False and conf["fixedStepSize"] == 1.0
     latitude = conf["variables"][list(v).index("latitude_deg") - 1]  # container VR 0 is time

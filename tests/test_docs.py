@@ -124,8 +124,9 @@ def test_docs_build_with_warnings_as_errors(tmp_path):
 
 
 def test_the_vehicle_page_system_file_runs_with_every_input_connected(nat, tmp_path):
-    """docs/vehicle.md's complete system file, with the session's FMUs beside it: no unconnected input, and on
-    its swaying base the static method never claims alignment."""
+    """docs/vehicle.md's complete system file, with the session's FMUs beside it: no unconnected input; on its
+    swaying base method auto takes the swaying method (its model holds, a finite sigma) and claims no alignment
+    in the first minute."""
     import re
 
     from fogcompass.fmu.cosim import SystemSpec, run_system
@@ -135,10 +136,11 @@ def test_the_vehicle_page_system_file_runs_with_every_input_connected(nat, tmp_p
     for name in ("Platform", "FogImu", "Gyrocompass"):
         shutil.copy(nat / f"{name}.fmu", tmp_path / f"{name}.fmu")
     path = tmp_path / "ship.txt"
-    path.write_text(block.replace("stop 120", "stop 60"), encoding="utf-8")
+    path.write_text(block.replace("stop 600", "stop 60"), encoding="utf-8")
     spec = SystemSpec.load(path)
     warnings = []
     res = run_system(spec, warn=warnings.append)
     assert warnings == []
-    assert len(spec.connections) == 18
-    assert not (res["compass.aligned"] > 0).any() and not (res["compass.static"] > 0).any()
+    assert len(spec.connections) == 24
+    assert not (res["compass.aligned"] > 0).any()
+    assert res["compass.static"][-1] == 1 and res["compass.heading_sigma_deg"][-1] < 10.0

@@ -45,11 +45,15 @@ def test_registry_names_and_order():
     assert estimators.names(table=None) == ("raw", "okf", "swakf", "best", "indexed")
     assert estimators.names(table=True) == ("indexed",)
     assert estimators.names(fmu=True, table=None) == estimators.names(table=None)
+    assert estimators.names(moving=True) == ("swaying", "auto")
+    assert estimators.names(table=None, moving=None) == ("raw", "okf", "swakf", "best", "indexed", "swaying", "auto")
     for name, info in estimators.REGISTRY.items():
         assert info.name == name
         assert estimators.get(Method(name)) is info
         if info.table:  # indexed: no weighted mean of one record, no Estimator class
             assert info.estimator is None and name == "indexed"
+        elif info.moving:  # swaying, auto: they integrate increments (fogcompass.model.moving_base)
+            assert info.estimator is None and name in ("swaying", "auto")
         else:
             assert info.estimator.method is Method(name)
 
@@ -60,7 +64,7 @@ def test_indexed_cannot_be_prepared_as_a_weighted_mean(record):
 
 
 def test_get_names_the_choices():
-    with pytest.raises(ValueError, match=r"method must be one of raw, okf, swakf, best, indexed, got 'kf'"):
+    with pytest.raises(ValueError, match=r"method must be one of raw, okf, swakf, best, indexed, swaying, auto, got 'kf'"):
         estimators.get("kf")
     with pytest.raises(ValueError, match=r"got None"):
         estimators.get(None)
@@ -131,7 +135,7 @@ def test_a_registered_estimator_shows_up_everywhere_the_registry_is_read(monkeyp
     assert estimators.names() == ("raw", "okf", "swakf", "best", "first")
     assert estimators.names(fmu=True) == ("raw", "okf", "swakf", "best")
     assert estimators.names(fmu=False) == ("first",)
-    with pytest.raises(ValueError, match="one of raw, okf, swakf, best, indexed, first, got 'x'"):
+    with pytest.raises(ValueError, match="one of raw, okf, swakf, best, indexed, swaying, auto, first, got 'x'"):
         estimators.get("x")
     design = estimator_design(_config("raw", True), FS)
     est = estimators.prepare("first", record.gyro, design)

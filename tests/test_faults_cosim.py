@@ -125,7 +125,9 @@ def test_cosim_warns_on_stderr_for_every_unconnected_input_and_not_for_a_standar
     assert names == ["imu.roll_deg", "imu.pitch_deg", "imu.rate_x_deg_s", "imu.rate_y_deg_s", "imu.rate_z_deg_s",
                      "imu.accel_n_m_s2", "imu.accel_e_m_s2", "imu.accel_d_m_s2",
                      "imu.table_encoder_deg", "compass.accel_x_m_s2", "compass.accel_y_m_s2", "compass.accel_z_m_s2",
-                     "compass.table_angle_deg"]
+                     "compass.table_angle_deg", "compass.delta_angle_x_rad", "compass.delta_angle_y_rad",
+                     "compass.delta_angle_z_rad", "compass.delta_velocity_x_m_s", "compass.delta_velocity_y_m_s",
+                     "compass.delta_velocity_z_m_s"]
     assert "compass.accel_z_m_s2 is an input that nothing connects or sets: it keeps its start value -9.78 m/s2" \
         in proc.stderr
     assert out.is_file()

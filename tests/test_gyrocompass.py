@@ -108,7 +108,7 @@ def test_nan_sample_and_bad_shapes_are_named():
         align(g, rec.accel, 10.0, GyrocompassConfig(latitude=LAT))
     with pytest.raises(ValueError, match="accel must have the shape of gyro"):
         align(rec.gyro, rec.accel[:, :2], 10.0, GyrocompassConfig(latitude=LAT))
-    with pytest.raises(ValueError, match="method must be one of raw, okf, swakf, best, indexed, got 'mean'"):
+    with pytest.raises(ValueError, match="method must be one of raw, okf, swakf, best, indexed, swaying, auto, got 'mean'"):
         GyrocompassConfig(latitude=LAT, method="mean")
     with pytest.raises(ValueError, match=r"times_s must lie in"):
         alignment_curve(rec.gyro, rec.accel, 10.0, GyrocompassConfig(latitude=LAT), [100.0])

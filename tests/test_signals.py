@@ -69,7 +69,8 @@ def test_the_chain_connects_the_signals():
         [("platform", n, "imu", n) for n in signals.PLATFORM_NAMES]
         + [("platform", signals.TABLE_ANGLE.name, "imu", contract.TABLE_ENCODER)])
     assert [c for c in conns if c[0] == "imu"] == (
-        [("imu", n, "compass", n) for n in signals.IMU_NAMES + (signals.SAMPLES_IN_STEP.name, signals.TABLE_ANGLE.name)])
+        [("imu", n, "compass", n) for n in signals.IMU_NAMES + signals.INCREMENT_NAMES
+         + (signals.SAMPLES_IN_STEP.name, signals.TABLE_ANGLE.name)])
     for src, out, dst, inp in conns:  # every connection joins an output to an input (of the same name, but the
         # FogImu's encoder input, which it passes on as table_angle_deg with its samples)
         fmu = {"platform": "Platform", "imu": "FogImu", "compass": "Gyrocompass"}

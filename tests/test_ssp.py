@@ -18,6 +18,7 @@ from fogcompass.cli import main
 from fogcompass.fmu import ssp
 from fogcompass.fmu.chains import CHAINS, standard_chain
 from fogcompass.fmu.contract import CONTRACTS
+from fogcompass.fmu.cosim import CHAIN_CONNECTIONS
 from fogcompass.fmu.cosim import CosimError, SystemSpec, chain_spec, run_system, typed_value
 from fogcompass.hw.emulator import Emulator
 from fogcompass.hw.profiles import load_profile
@@ -165,7 +166,7 @@ def test_fmpy_reads_and_runs_the_file(chains):
     path = chains["static"]
     ssd = read_ssd(str(path))
     assert [c.name for c in ssd.system.elements] == ["platform", "imu", "compass"]
-    assert len(ssd.system.connections) == 18
+    assert len(ssd.system.connections) == len(CHAIN_CONNECTIONS) == 24
     params = []
     with zipfile.ZipFile(path) as zf, ssp.open_system(path) as spec:
         mds = {a: {v.name: v for v in ssp._md(Path(p), a).modelVariables} for a, p in spec.fmus.items()}
