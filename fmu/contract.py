@@ -298,6 +298,9 @@ GYROCOMPASS = (
         "the inputs of the last step with samples were finite and the specific force looked like gravity "
         "(0.5 g .. 1.5 g); false before the first such step"),
     Var("samples", "integer", "output", 0, "samples used so far (sample ticks of the steps)"),
+    Var("turn_on_bias_sigma_deg_h", "real", "parameter", -1.0,
+        "methods swaying and auto: run-to-run gyro bias 1-sigma of the noise prior, per axis (-1: the noise "
+        "profile's); without a turning table it enters sigma as an east bias", "deg/h", -1.0, 1e5),
     Var("sway_position_sigma_m", "real", "parameter", 0.5,
         "methods swaying and auto: 1-sigma of the IMU's position about the mooring per axis (heave, surge, sway, "
         "the lever arm's motion), the band-pass sway model of fogcompass.model.moving_base", "m", 1e-3, 100.0),

@@ -192,13 +192,17 @@ def _stream(p, table_angle):
         require(p.noise_profile != "none", f"method = {p.method!r} needs a noise prior to set up its filter: "
                 "noise_profile = 'none'")
         profile = get_profile(p.noise_profile)
+        require(p.turn_on_bias_sigma_deg_h >= 0 or p.turn_on_bias_sigma_deg_h == -1.0,
+                f"turn_on_bias_sigma_deg_h = {p.turn_on_bias_sigma_deg_h:g} must be >= 0 (or -1 for the profile value)")
+        if p.turn_on_bias_sigma_deg_h >= 0:
+            profile = profile.with_gyro(turn_on_bias_sigma_deg_h=float(p.turn_on_bias_sigma_deg_h))
         lat = math.radians(p.latitude_deg)
         req = None if p.required_accuracy_deg == 0 else math.radians(p.required_accuracy_deg)
         sway = SwayingGyrocompass(lat, profile, float(p.sample_rate_hz), required_accuracy=req,
                                   position_sigma_m=float(p.sway_position_sigma_m))
         config = GyrocompassConfig(latitude=lat, method="best", formula=p.formula, required_accuracy=req,
-                                   settling_s=p.settling_s, swakf_window_s=p.swakf_window_s, noise=profile.gyro[0],
-                                   on_motion="ignore")
+                                   settling_s=p.settling_s, swakf_window_s=p.swakf_window_s,
+                                   noise=get_profile(p.noise_profile).gyro[0], on_motion="ignore")
         if info.name == "swaying":
             return config, sway
         return config, AutoGyrocompass(GyrocompassStream(config, float(p.sample_rate_hz)), sway)

@@ -84,7 +84,7 @@ except ImportError:  # pragma: no cover - only where numba is missing
 
 __all__ = ["EPOCH_S", "NIS_LIMIT", "M_PRIOR_VAR", "DEFAULT_POSITION_SIGMA_M", "DEFAULT_VELOCITY_SIGMA_M_S",
            "SwayingDesign", "SwayingResult", "SwayingGyrocompass", "AutoGyrocompass", "swaying_design",
-           "gravity_position", "nav_from_inertial", "heading_of"]
+           "gravity_position", "nav_from_inertial", "heading_of", "heading_bound"]
 
 #: filter epoch on the sample clock [s]: one position measurement per epoch
 EPOCH_S = 1.0
@@ -607,11 +607,16 @@ class SwayingGyrocompass:
         Heading requirement [rad] (default 0.3 deg sec(lat)).
     position_sigma_m : float
         1-sigma of the base's position about its mooring [m].
+    height : float
+        Ellipsoidal height [m] (for g; the filter's free M absorbs an error of g).
+    measurement_sigma_m : float
+        White noise of the position measurement on top of the sway model [m] (:data:`MEASUREMENT_SIGMA_M`; the
+        FMU uses the default; :func:`heading_bound` a small one).
     """
 
     def __init__(self, latitude: float, profile: ImuProfile, sample_rate_hz: float, *,
                  required_accuracy: float | None = None, position_sigma_m: float = DEFAULT_POSITION_SIGMA_M,
-                 height: float = 0.0):
+                 height: float = 0.0, measurement_sigma_m: float = MEASUREMENT_SIGMA_M):
         check_latitude(latitude)
         if not (isinstance(sample_rate_hz, (int, float)) and math.isfinite(sample_rate_hz) and sample_rate_hz > 0):
             raise ValueError(f"sample_rate_hz must be a finite number > 0, got {sample_rate_hz!r}")
@@ -619,6 +624,9 @@ class SwayingGyrocompass:
         self.sample_rate_hz = fs = float(sample_rate_hz)
         self.requirement = _default_requirement(latitude) if required_accuracy is None else float(required_accuracy)
         self.design = dz = swaying_design(profile, fs, position_sigma_m)
+        if not (math.isfinite(measurement_sigma_m) and measurement_sigma_m > 0):
+            raise ValueError(f"measurement_sigma_m must be a finite number > 0 [m], got {measurement_sigma_m!r}")
+        self._r = float(measurement_sigma_m) ** 2
         self.gravity = normal_gravity(latitude, height)
         self.epoch_n = max(1, int(round(EPOCH_S * fs)))
         n = dz.size
@@ -698,7 +706,7 @@ class SwayingGyrocompass:
         dz = self.design
         _blocks_kernel(a, v, c, self.sample_rate_hz, self.epoch_n, self.latitude, self.gravity, self._nav, self._ic,
                        self._x, self._P, self._F, self._T, dz.gm_decay, dz.gm_var, dz.rw_q, dz.gyro_white,
-                       dz.accel_white, MEASUREMENT_SIGMA_M ** 2, SWAY_W0, SWAY_DAMPING, dz.position_var, self._nis)
+                       dz.accel_white, self._r, SWAY_W0, SWAY_DAMPING, dz.position_var, self._nis)
 
     # --- output ------------------------------------------------------------------------
     def result(self, table_angle: float = 0.0) -> SwayingResult | None:
@@ -832,3 +840,33 @@ class AutoGyrocompass:
         self.static_stream.set_state(state.get("static"))
         self.swaying.set_state(state.get("swaying"))
         self.moving = bool(state["moving"])
+
+
+def heading_bound(delta_angles, delta_velocities, counts, latitude: float, profile: ImuProfile,
+                  sample_rate_hz: float, times_s, table_angles=None) -> np.ndarray:
+    """The sensor-noise bound of the heading for one trajectory: the sigma of the swaying filter along the
+    trajectory's attitude with the base's own position known (sway and measurement sigma 1 cm), i.e. the GLS /
+    Cramer-Rao bound of the linear-Gaussian model for the gyro and accelerometer noise of ``profile`` -- what no
+    estimator that does not know the base's position can beat.  Feed it the noise-free increments of the attitude
+    motion without the translation (heave, surge, lever arm): the filter's covariance depends on the data only
+    through the attitude and the specific force, and data that fit the 1 cm model keep its linearisation exact.
+
+    Returns
+    -------
+    numpy.ndarray, shape (len(times_s),)
+        [rad] at the end of the block that ends at or after each time.
+    """
+    s = SwayingGyrocompass(latitude, profile, sample_rate_hz, position_sigma_m=1e-2, measurement_sigma_m=1e-2)
+    counts = np.asarray(counts, dtype=np.int64)
+    ends = np.cumsum(counts) / float(sample_rate_hz)
+    out = []
+    done = 0
+    for t in np.atleast_1d(times_s):
+        k = int(np.searchsorted(ends, float(t) - 1e-9)) + 1
+        s.push_blocks(delta_angles[done:k], delta_velocities[done:k], counts[done:k])
+        done = k
+        angle = 0.0 if table_angles is None else float(table_angles[k - 1])
+        r = s.result(angle)
+        out.append(math.inf if r is None else heading_of(s._x, s._P, s._nav[:4], s.samples / sample_rate_hz,
+                                                         latitude, angle)[1])
+    return np.array(out)

@@ -32,7 +32,7 @@ try:  # numba is a declared dependency; plain Python gives the same numbers with
 except ImportError:  # pragma: no cover - only where numba is missing
     numba = None
 
-__all__ = ["CARRY_SIZE", "Increments", "increments", "compose", "quat_dcm", "quat_from_rotvec"]
+__all__ = ["CARRY_SIZE", "Increments", "increments", "block_increments", "compose", "quat_dcm", "quat_from_rotvec"]
 
 #: size of the carry between blocks: [has previous sample, its delta angle (3), its delta velocity (3)]
 CARRY_SIZE = 7
@@ -121,6 +121,32 @@ def _increments_kernel(gyro, accel, dt, carry, acc, out):  # pragma: no cover - 
         carry[0] = 1.0
         carry[1], carry[2], carry[3] = pax, pay, paz
         carry[4], carry[5], carry[6] = pvx, pvy, pvz
+
+
+@_jit
+def _blocks_kernel(gyro, accel, dt, m, out):  # pragma: no cover - compiled; tested via results
+    carry = np.zeros(7)
+    acc = np.zeros(7)
+    o = np.zeros(6)
+    for b in range(out.shape[0]):
+        acc[0] = 1.0
+        for i in range(1, 7):
+            acc[i] = 0.0
+        _increments_kernel(gyro[b * m:(b + 1) * m], accel[b * m:(b + 1) * m], dt, carry, acc, o)
+        for i in range(6):
+            out[b, i] = o[i]
+
+
+def block_increments(gyro, accel, sample_rate_hz: float, m: int) -> np.ndarray:
+    """The increments of consecutive blocks of ``m`` samples from power-on, shape (n // m, 6) (the FogImu's
+    outputs at a step of m samples; a last partial block is left out)."""
+    g = np.ascontiguousarray(gyro, dtype=float).reshape(-1, 3)
+    a = np.ascontiguousarray(accel, dtype=float).reshape(-1, 3)
+    if g.shape != a.shape or not (isinstance(m, (int, np.integer)) and m >= 1):
+        raise ValueError(f"gyro and accel must have the same shape (n, 3) and m >= 1, got {g.shape}, {a.shape}, {m!r}")
+    out = np.zeros((g.shape[0] // int(m), 6))
+    _blocks_kernel(g, a, 1.0 / float(sample_rate_hz), int(m), out)
+    return out
 
 
 def increments(gyro, accel, sample_rate_hz: float, carry=None) -> np.ndarray:

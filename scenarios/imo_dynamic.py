@@ -16,12 +16,17 @@ with the FMU's update every second.  At every update where ``aligned`` is true t
 reported sigma and the requirement: the flag may be trusted when ``|error| <= 3 sigma`` holds at >= 99 % of those
 points and none has ``|error| > 5 sigma`` or ``> 3 x requirement``.
 
-What this scenario does not have yet: a moving-base method (the swaying-base alignment in the FMU), so on the
-moving base every method here must simply never claim alignment.
+The moving-base methods: ``swaying`` (:mod:`fogcompass.model.moving_base`, fed the increments the FogImu outputs at
+each step, :func:`~fogcompass.model.strapdown.block_increments`), the same with the turning table
+(``swaying+table``), and ``auto`` (best until its motion test decides motion, then swaying: composed from the two
+runs exactly as the FMU's auto switches).  Their targets table gives the RMS over the runs against the sensor-noise
+bound of the same trajectory (:func:`~fogcompass.model.moving_base.heading_bound`), the efficiency, the coverage and
+the time from which the RMS stays within the requirement.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -32,7 +37,9 @@ from fogcompass.model.earth import ideal_imu_sequential
 from fogcompass.model.gyrocompass import GyrocompassConfig, required_accuracy
 from fogcompass.model.noise import ImuModel, get_profile
 from fogcompass.model.platform import PlatformConfig, platform_motion
+from fogcompass.model.moving_base import SwayingGyrocompass, heading_bound
 from fogcompass.model.rotation import IndexedGyrocompass
+from fogcompass.model.strapdown import block_increments
 from fogcompass.model.table import TableKind, TableSchedule
 from fogcompass.scenarios.runner import ScenarioResult
 
@@ -62,8 +69,16 @@ MOTIONS = {
 MOTIONS_QUICK = ("static", "imo_6s_5deg")
 YAW_DEG, YAW_PERIOD_S = 1.0, 20.0
 SURGE_M, SURGE_PERIOD_S = 0.3, 12.0
-#: method -> the table it needs
-METHODS = {"raw": False, "best": False, "indexed": True}
+#: method (as the tables name it) -> (the Gyrocompass method, runs with the turning table)
+METHODS = {"raw": ("raw", False), "best": ("best", False), "indexed": ("indexed", True),
+           "swaying": ("swaying", False), "swaying+table": ("swaying", True), "auto": ("auto", False)}
+#: the moving-base methods (runs of every seed); the static methods run on the first STATIC_RUNS seeds
+MOVING = ("swaying", "swaying+table", "auto")
+STATIC_RUNS = 200
+#: run-to-run gyro bias of the table runs (data and prior) [deg/h]: the rotating start-up's case
+TABLE_TURN_ON_DEG_H = 0.05
+#: evaluation times of the targets table [s]
+EVAL_S = (100.0, 150.0, 200.0, 300.0, 340.0, 400.0, 500.0, 600.0)
 
 
 def platform(motion: str, heading_deg: float, table: bool) -> PlatformConfig:
@@ -81,18 +96,30 @@ def platform(motion: str, heading_deg: float, table: bool) -> PlatformConfig:
                           lever_arm_m=LEVER_ARM_M)
 
 
-def record(motion: str, heading_deg: float, table: bool, duration_s: float, seed):
+def record(motion: str, heading_deg: float, table: bool, duration_s: float, seed, noise: bool = True,
+           translation: bool = True):
     """(gyro (n, 3) [rad/s], accel (n, 3) [m/s^2], table angle at each sample's end (n,) [rad], vehicle heading at
-    each sample's end (n,) [rad]) of one run."""
+    each sample's end (n,) [rad]) of one run (``noise=False``: the true readings; ``translation=False``: without the
+    heave, surge and lever arm)."""
     n = int(round(duration_s * FS))
     cfg = platform(motion, heading_deg, table)
+    if not translation and cfg.mode != "static":
+        cfg = dataclasses.replace(cfg, heave_amplitude_m=0.0, surge_amplitude_m=0.0, lever_arm_m=(0.0, 0.0, 0.0))
     m = platform_motion(cfg, (np.arange(n) + 0.5) / FS)
     att = np.column_stack([np.degrees(m.roll), np.degrees(m.pitch), np.degrees(m.heading), np.degrees(m.body_rate),
                            m.accel])
     truth = ideal_imu_sequential(math.radians(LAT_DEG), att)
-    rec = ImuModel(get_profile(PROFILE), FS, seed).generate(truth.gyro, truth.accel)
     end = platform_motion(cfg, (np.arange(n) + 1.0) / FS)
+    if not noise:
+        return truth.gyro, truth.accel, end.table_angle, end.vehicle_heading
+    rec = ImuModel(profile(table), FS, seed).generate(truth.gyro, truth.accel)
     return rec.gyro, rec.accel, end.table_angle, end.vehicle_heading
+
+
+def profile(table: bool):
+    """The noise of a run (and the moving-base method's prior): imu500, with the run-to-run bias on the table runs."""
+    p = get_profile(PROFILE)
+    return p.with_gyro(turn_on_bias_sigma_deg_h=TABLE_TURN_ON_DEG_H) if table else p
 
 
 def _config(method: str) -> GyrocompassConfig:
@@ -110,9 +137,9 @@ def stream_run(method: str, gyro, accel, table_end, heading_end, step_s: float):
     fs = accel[:n].reshape(blocks, m, 3).mean(axis=1)
     per_update = max(1, int(round(UPDATE_S / step_s)))
     cfg = _config(method)
-    indexed = METHODS[method]
+    indexed = method == "indexed"
     stream = IndexedGyrocompass(cfg, FS, initial_angle=0.0) if indexed else GyrocompassStream(cfg, FS)
-    times, err, sig, flag = [], [], [], []
+    times, err, sig, flag, moved = [], [], [], [], []
     for b0 in range(0, blocks, per_update):
         b1 = min(blocks, b0 + per_update)
         if not indexed:
@@ -131,7 +158,56 @@ def stream_run(method: str, gyro, accel, table_end, heading_end, step_s: float):
         err.append(float((res.heading - heading_end[k] + math.pi) % (2 * math.pi) - math.pi))
         sig.append(float(res.heading_sigma))
         flag.append(bool(res.aligned))
+        moved.append(bool(getattr(res, "motion_decided", True) and not res.static))
+    return np.array(times), np.array(err), np.array(sig), np.array(flag, dtype=bool), np.array(moved, dtype=bool)
+
+
+def sway_run(gyro, accel, table_end, heading_end, step_s: float, table: bool):
+    """The swaying method (:class:`~fogcompass.model.moving_base.SwayingGyrocompass`) on the increments the FogImu
+    outputs at ``step_s``: (update times, error, sigma, aligned) as :func:`stream_run`."""
+    m = int(round(step_s * FS))
+    inc = block_increments(gyro, accel, FS, m)
+    blocks = inc.shape[0]
+    per_update = max(1, int(round(UPDATE_S / step_s)))
+    stream = SwayingGyrocompass(math.radians(LAT_DEG), profile(table), FS)
+    times, err, sig, flag = [], [], [], []
+    for b0 in range(0, blocks, per_update):
+        b1 = min(blocks, b0 + per_update)
+        stream.push_blocks(inc[b0:b1, :3], inc[b0:b1, 3:], np.full(b1 - b0, m, dtype=np.int64))
+        k = b1 * m - 1
+        res = stream.result(float(table_end[k]))
+        if res is None:
+            continue
+        times.append((k + 1) / FS)
+        err.append(float((res.heading - heading_end[k] + math.pi) % (2 * math.pi) - math.pi))
+        sig.append(float(res.heading_sigma))
+        flag.append(bool(res.aligned))
     return np.array(times), np.array(err), np.array(sig), np.array(flag, dtype=bool)
+
+
+def auto_of(best, sway):
+    """Method auto from the best and swaying runs on the same blocks (both run from power-on, as in the FMU):
+    best's output until its motion test decides motion, the swaying method's from then on (latched)."""
+    t_b, e_b, s_b, a_b, moved = best
+    at = {t: i for i, t in enumerate(sway[0])}
+    out_t, out_e, out_s, out_a = [], [], [], []
+    moving = False
+    for i, t in enumerate(t_b):
+        moving = moving or bool(moved[i])
+        if moving:
+            j = at.get(t)
+            if j is None:
+                continue
+            out_t.append(t)
+            out_e.append(sway[1][j])
+            out_s.append(sway[2][j])
+            out_a.append(sway[3][j])
+        else:
+            out_t.append(t)
+            out_e.append(e_b[i])
+            out_s.append(s_b[i])
+            out_a.append(a_b[i])
+    return np.array(out_t), np.array(out_e), np.array(out_s), np.array(out_a, dtype=bool)
 
 
 def _task(args):
@@ -139,18 +215,36 @@ def _task(args):
     heading_seed, plain_seed, table_seed = (int(x) for x in seed.generate_state(3, dtype=np.uint64))
     heading = float(np.random.default_rng(heading_seed).uniform(0.0, 360.0))
     out = {"motion": motion, "run": run, "heading_deg": heading, "methods": {}}
+    static_too = run < STATIC_RUNS
+
+    def entry(t, e, s, a):
+        first = np.flatnonzero(a)
+        return {"t": t, "err": e, "sigma": s, "aligned": a,
+                "first_aligned_s": float(t[first[0]]) if first.size else math.nan}
+
     for table in (False, True):
-        methods = [m for m, t in METHODS.items() if t is table]
         gyro, accel, table_end, heading_end = record(motion, heading, table, duration,
                                                      table_seed if table else plain_seed)
-        for method in methods:
+        for name, (method, needs_table) in METHODS.items():
+            if needs_table is not table or name == "auto" or (name not in MOVING and not static_too):
+                continue
             per = {}
             for step in steps:
-                t, e, s, a = stream_run(method, gyro, accel, table_end, heading_end, step)
-                first = np.flatnonzero(a)
-                per[step] = {"t": t, "err": e, "sigma": s, "aligned": a,
-                             "first_aligned_s": float(t[first[0]]) if first.size else math.nan}
-            out["methods"][method] = per
+                if method == "swaying":
+                    per[step] = entry(*sway_run(gyro, accel, table_end, heading_end, step, table))
+                else:
+                    res = stream_run(method, gyro, accel, table_end, heading_end, step)
+                    per[step] = entry(*res[:4])
+                    if name == "best":
+                        per[step]["moved"] = res[4]
+            out["methods"][name] = per
+        if not table and static_too:
+            out["methods"]["auto"] = {
+                step: entry(*auto_of((*(out["methods"]["best"][step][k] for k in ("t", "err", "sigma", "aligned")),
+                                      out["methods"]["best"][step]["moved"]),
+                                     tuple(out["methods"]["swaying"][step][k] for k in ("t", "err", "sigma",
+                                                                                         "aligned"))))
+                for step in steps}
     return out
 
 
@@ -165,7 +259,7 @@ def _summary(outs, motions, steps, req):
         runs = [o for o in outs if o["motion"] == motion]
         for method in METHODS:
             for step in steps:
-                per = [o["methods"][method][step] for o in runs]
+                per = [o["methods"][method][step] for o in runs if method in o["methods"]]
                 a = np.concatenate([p["aligned"] for p in per])
                 e = np.concatenate([p["err"] for p in per])[a]
                 s = np.concatenate([p["sigma"] for p in per])[a]
@@ -202,12 +296,15 @@ def _summary(outs, motions, steps, req):
 def _plot(outs, motions, step, req, path):
     from fogcompass.scenarios._plotting import method_color, new_figure, requirement_line, save
 
-    colors = {"raw": method_color("raw"), "best": method_color("best"), "indexed": "C4"}
+    colors = {"raw": method_color("raw"), "best": method_color("best"), "indexed": "C4", "swaying": "C3",
+              "swaying+table": "C5", "auto": "C6"}
 
     fig, axes = new_figure(len(motions), 1, figsize=(9.0, 2.6 * len(motions)), sharex=True, squeeze=False)
     for ax, motion in zip(axes[:, 0], motions):
         run0 = next(o for o in outs if o["motion"] == motion)
         for method in METHODS:
+            if method == "auto":
+                continue  # best on the static base, swaying on the moving one (bit for bit): drawn there
             p = run0["methods"][method][step]
             err = np.degrees(np.abs(p["err"])) * 60.0
             ax.semilogy(p["t"], np.maximum(err, 1e-3), color=colors[method], lw=1.0,
@@ -224,6 +321,101 @@ def _plot(outs, motions, step, req, path):
     return save(fig, path)
 
 
+def rms_curve(outs, motion, method, step):
+    """(update times, RMS error over the runs, RMS sigma over the runs with a finite one, runs) [s, rad, rad]."""
+    per = [o["methods"][method][step] for o in outs if o["motion"] == motion and method in o["methods"]]
+    n = min(p["t"].size for p in per)
+    e = np.array([p["err"][-n:] for p in per])
+    sg = np.array([p["sigma"][-n:] for p in per])
+    fin = np.where(np.isfinite(sg), sg, np.nan)
+    return per[0]["t"][-n:], np.sqrt(np.mean(e**2, axis=0)), np.sqrt(np.nanmean(fin**2, axis=0)), e, sg
+
+
+def first_below(t, rms, limit) -> float:
+    """The first time from which the RMS curve stays at or below ``limit`` (nan: never)."""
+    above = np.flatnonzero(~(rms <= limit))
+    if above.size == 0:
+        return float(t[0])
+    return float(t[above[-1] + 1]) if above[-1] + 1 < t.size else math.nan
+
+
+def bounds(motions, duration):
+    """The sensor-noise heading bound (:func:`~fogcompass.model.moving_base.heading_bound`) per motion and table
+    flag at :data:`EVAL_S` and on the 1 s grid, from one run's per-sample increments."""
+    out = {}
+    grid = np.arange(UPDATE_S, duration + 1e-9, UPDATE_S)
+    for motion in motions:
+        for table in (False, True):
+            gyro, accel, table_end, _ = record(motion, 0.0, table, duration, None, noise=False, translation=False)
+            inc = block_increments(gyro, accel, FS, 1)
+            b = heading_bound(inc[:, :3], inc[:, 3:], np.ones(inc.shape[0], dtype=np.int64), math.radians(LAT_DEG),
+                              profile(table), FS, grid, table_end)
+            out[(motion, table)] = (grid, b)
+    return out
+
+
+def _targets(outs, motions, steps, req, bnd):
+    """Per motion, moving-base method and step: RMS, sigma, coverage and efficiency at EVAL_S; the time the RMS
+    stays within the requirement; the static best's time on the static base for comparison."""
+    rows = []
+    t_best = {}
+    for step in steps:
+        t, rms, _, _, _ = rms_curve(outs, "static", "best", step) if "static" in motions else (None,) * 5
+        t_best[step] = first_below(t, rms, req) if t is not None else math.nan
+    for motion in motions:
+        for method in ("best", "swaying", "swaying+table", "auto"):
+            if method == "best" and motion != "static":
+                continue
+            table = METHODS[method][1]
+            grid, b = bnd[(motion, table)]
+            for step in steps:
+                t, rms, srms, e, sg = rms_curve(outs, motion, method, step)
+                row = {"motion": motion, "method": method, "step_s": step, "runs": int(e.shape[0]),
+                       "t_req_s": first_below(t, rms, req), "t_best_static_s": t_best[step]}
+                for te in EVAL_S:
+                    if te > t[-1] + 1e-9:
+                        continue
+                    i = int(np.argmin(np.abs(t - te)))
+                    j = int(np.argmin(np.abs(grid - t[i])))
+                    key = f"{te:g}"
+                    row[f"rms_{key}"] = float(rms[i]) / units.ARCMIN
+                    row[f"sigma_{key}"] = float(srms[i]) / units.ARCMIN
+                    fin = np.isfinite(sg[:, i])
+                    row[f"cover_{key}"] = float(100.0 * np.mean(np.abs(e[fin, i]) <= sg[fin, i])) if fin.any() else math.nan
+                    row[f"bound_{key}"] = float(b[j]) / units.ARCMIN
+                    row[f"eff_{key}"] = float(b[j] ** 2 / rms[i] ** 2)
+                rows.append(row)
+    return rows
+
+
+def _plot_rms(outs, motions, step, req, bnd, path):
+    from fogcompass.scenarios._plotting import method_color, new_figure, requirement_line, save
+
+    fig, axes = new_figure(len(motions), 1, figsize=(9.0, 2.6 * len(motions)), sharex=True, squeeze=False)
+    for ax, motion in zip(axes[:, 0], motions):
+        for method, color in (("swaying", "C3"), ("swaying+table", "C5"), ("best", method_color("best"))):
+            if method == "best" and motion != "static":
+                continue
+            t, rms, srms, e, _ = rms_curve(outs, motion, method, step)
+            arc = 60.0 * np.degrees(1.0)
+            ax.semilogy(t, rms * arc, color=color, lw=1.2, label=f"{method} RMS error ({e.shape[0]} runs)")
+            ax.semilogy(t, srms * arc, color=color, lw=0.8, ls=":", label=f"{method} RMS sigma")
+            grid, b = bnd[(motion, METHODS[method][1])]
+            if method != "best":
+                ax.semilogy(grid, b * arc, color=color, lw=0.8, ls="-.", label=f"{method} bound")
+            tr = first_below(t, rms, req)
+            if math.isfinite(tr):
+                ax.axvline(tr, color=color, lw=0.8, ls="--")
+        requirement_line(ax, math.degrees(req) * 60.0, "requirement 0.3 deg sec(lat)")
+        ax.set_ylim(3.0, 3000.0)
+        ax.set_ylabel("arcmin")
+        ax.set_title(f"{motion}: RMS over the runs, step {step:g} s (dashed: RMS within the requirement from then on)",
+                     fontsize=9)
+    axes[0, 0].legend(fontsize=7, ncol=3, loc="upper right")
+    axes[-1, 0].set_xlabel("time after power-on [s]")
+    return save(fig, path)
+
+
 def run(ctx) -> ScenarioResult:
     motions = MOTIONS_QUICK if ctx.quick else tuple(MOTIONS)
     steps = STEPS_QUICK_S if ctx.quick else STEPS_S
@@ -234,7 +426,10 @@ def run(ctx) -> ScenarioResult:
     outs = ctx.map(_task, tasks, label="imo_dynamic runs")
     req = required_accuracy(math.radians(LAT_DEG))
     table = _summary(outs, motions, steps, req)
-    figs = [_plot(outs, motions, steps[-1], req, ctx.out_dir / "imo_dynamic_error_vs_time.png")]
+    bnd = bounds(motions, duration)
+    targets = _targets(outs, motions, steps, req, bnd)
+    figs = [_plot(outs, motions, steps[-1], req, ctx.out_dir / "imo_dynamic_error_vs_time.png"),
+            _plot_rms(outs, motions, steps[-1], req, bnd, ctx.out_dir / "imo_dynamic_rms_vs_time.png")]
     # the CSV holds numbers: the motion and method as their positions in MOTIONS and METHODS
     csv = {"motion_code": [list(MOTIONS).index(m) for m in table["motion"]],
            "method_code": [list(METHODS).index(m) for m in table["method"]]}
@@ -244,12 +439,19 @@ def run(ctx) -> ScenarioResult:
                          "motions": {m: MOTIONS[m] for m in motions}, "yaw_deg": YAW_DEG,
                          "yaw_period_s": YAW_PERIOD_S, "surge_m": SURGE_M, "surge_period_s": SURGE_PERIOD_S,
                          "lever_arm_m": list(LEVER_ARM_M), "table_rate_deg_s": TABLE_RATE_DEG_S,
-                         "requirement_arcmin": req / units.ARCMIN, "methods": list(METHODS)},
-               "flag": [{k: table[k][i] for k in table} for i in range(len(table["motion"]))]}
-    return ScenarioResult(results, {"aligned_flag": csv}, figs, _report(table, runs, duration, req))
+                         "requirement_arcmin": req / units.ARCMIN, "methods": list(METHODS),
+                         "static_runs": min(runs, STATIC_RUNS), "table_turn_on_deg_h": TABLE_TURN_ON_DEG_H},
+               "flag": [{k: table[k][i] for k in table} for i in range(len(table["motion"]))],
+               "targets": targets}
+    tcsv = {"motion_code": [list(MOTIONS).index(r["motion"]) for r in targets],
+            "method_code": [list(METHODS).index(r["method"]) for r in targets]}
+    for k in sorted({k for r in targets for k in r} - {"motion", "method"}):
+        tcsv[k] = [r.get(k, math.nan) for r in targets]
+    return ScenarioResult(results, {"aligned_flag": csv, "moving_base_targets": tcsv}, figs,
+                          _report(table, runs, duration, req, targets))
 
 
-def _report(table, runs, duration, req) -> str:
+def _report(table, runs, duration, req, targets=()) -> str:
     from fogcompass.scenarios._plotting import fmt, markdown_table
 
     rows = []
@@ -260,22 +462,26 @@ def _report(table, runs, duration, req) -> str:
                      str(table["beyond_3_req"][i]), str(table["runs_beyond_3_sigma"][i]),
                      str(table["runs_beyond_3_req"][i]), fmt(table["median_first_aligned_s"][i], 0),
                      fmt(table["final_rms_arcmin"][i], 2), fmt(table["final_coverage_1sigma_pct"][i], 0)])
-    moving = [i for i, m in enumerate(table["motion"]) if m != "static"]
+    static_methods = [m for m in METHODS if m not in MOVING]
+    moving = [i for i, m in enumerate(table["motion"]) if m != "static" and table["method"][i] in static_methods]
     false_aligned = sum(table["aligned_points"][i] for i in moving)
     static = [i for i, m in enumerate(table["motion"]) if m == "static"]
-    worst3 = min((table["within_3_sigma_pct"][i] for i in static if table["aligned_points"][i]), default=math.nan)
+    flagged = [i for i in range(len(table["motion"])) if table["aligned_points"][i]]
+    worst3 = min((table["within_3_sigma_pct"][i] for i in flagged), default=math.nan)
     beyond5 = sum(table["beyond_5_sigma"][i] for i in range(len(table["motion"])))
-    worst_runs = max((table["runs_beyond_3_req"][i] for i in static), default=0)
+    worst_runs = max((table["runs_beyond_3_req"][i] for i in flagged), default=0)
     lines = [
-        f"{runs} runs per motion, {duration:g} s each, imu500 at {FS:g} Hz, {LAT_DEG} deg N, the true heading drawn "
-        "uniformly per run; the flag as the Gyrocompass FMU computes it (its stream on the step means, updated every "
+        f"{runs} runs per motion ({min(runs, STATIC_RUNS)} for the static methods raw, best, indexed and for auto, "
+        f"whose best half they need), {duration:g} s each, imu500 at {FS:g} Hz ({TABLE_TURN_ON_DEG_H:g} deg/h "
+        f"run-to-run gyro bias on the table runs), {LAT_DEG} deg N, the true heading drawn uniformly per run; the "
+        f"flag as the Gyrocompass FMU computes it (its streams on the step means or increments, updated every "
         f"{UPDATE_S:g} s). Requirement {req / units.ARCMIN:.2f}'.",
         "",
-        f"**Moving base:** {false_aligned} aligned points over every moving-base motion, method and step (the flag "
-        "must never be raised there while no method models the motion). **Static base:** at the aligned points the "
-        f"error is within 3 sigma at >= {fmt(worst3, 2)} % (worst method and step); points beyond 5 sigma, anywhere: "
-        f"{beyond5}. Beyond 3 x the requirement: at most {worst_runs} of {runs} runs per method and step touch it. "
-        "With sigma at the requirement when 'aligned' rises, 3 x the requirement is 3 sigma, which an honest "
+        f"**Static methods on the moving base:** {false_aligned} aligned points over every moving-base motion and "
+        "step (they must never claim alignment there). **Every method, every motion:** at the aligned points the "
+        f"error is within 3 sigma at >= {fmt(worst3, 2)} % (worst method, motion and step); points beyond 5 "
+        f"sigma: {beyond5}. Beyond 3 x the requirement: at most {worst_runs} runs per method, motion and step touch "
+        "it. With sigma at the requirement when 'aligned' rises, 3 x the requirement is 3 sigma, which an honest "
         "Gaussian error passes at 0.27 % of independent points; the points of one run are strongly correlated (the "
         "error changes slowly), so a few runs give all of them.",
         "",
@@ -283,11 +489,28 @@ def _report(table, runs, duration, req) -> str:
                         "> 5 sigma", "> 3 req", "runs > 3 sigma", "runs > 3 req", "median first aligned s",
                         "final RMS '", "final 1-sigma cover %"], rows),
         "",
-        "'final RMS' is the error at the end of the run, against the true heading. On the moving base it is no "
-        "measure of a method: the motions' periods all divide 600 s, so the plain mean (raw) happens to average "
-        "the sway out exactly at the end; in between its error is degrees (the figure).",
-        "",
-        "The moving-base alignment itself (a method that gives a calibrated heading on the swaying base) is not in "
-        "the FMU yet; this scenario measures that until then no method claims one.",
+        "'final RMS' is the error at the end of the run, against the true heading. For the static methods on the "
+        "moving base it is no measure: the motions' periods all divide 600 s, so the plain mean (raw) happens to "
+        "average the sway out exactly at the end; in between its error is degrees (the figure).",
     ]
+    if targets:
+        trows = []
+        for r in targets:
+            def at(k, t, d=1):
+                return fmt(r.get(f"{k}_{t:g}", math.nan), d)
+            trows.append([r["motion"], r["method"], f"{r['step_s']:g}", str(r["runs"]), fmt(r["t_req_s"], 0),
+                          fmt(r["t_best_static_s"], 0),
+                          *(f"{at('rms', t)} / {at('bound', t)} / {at('eff', t, 2)} / {at('cover', t, 0)}"
+                            for t in (150.0, 300.0, 400.0, 600.0))])
+        lines += [
+            "",
+            "**The moving-base method.** RMS error over the runs, the sensor-noise bound (the heading sigma of the "
+            "same filter on the same trajectory with the base's own motion known: "
+            "`fogcompass.model.moving_base.heading_bound`), the efficiency bound^2 / MSE and the 1-sigma coverage "
+            "(%), at 150 / 300 / 400 / 600 s; 't req' is the time from which the RMS stays within the requirement, "
+            "'best static' the same for method best on the static base at that step.",
+            "",
+            markdown_table(["motion", "method", "step s", "runs", "t req s", "best static s",
+                            "150 s: RMS' / bound' / eff / cover", "300 s", "400 s", "600 s"], trows),
+        ]
     return "\n".join(lines)

@@ -106,7 +106,7 @@ void fc_inc_result(const fc_inc *s, double out[6])
 
 /* --- the swaying gyrocompass ---------------------------------------------------------------- */
 void fc_sw_config_init(fc_sw_config *c, const fc_gyro_terms gyro[3], const fc_accel_terms accel[3], double latitude,
-                       double fs, double requirement, double position_sigma_m)
+                       double fs, double requirement, double position_sigma_m, double turn_on_deg_h)
 {
     int ax, i, gmax = 0;
     memset(c, 0, sizeof(*c));
@@ -138,7 +138,10 @@ void fc_sw_config_init(fc_sw_config *c, const fc_gyro_terms gyro[3], const fc_ac
         }
         c->dec[ax][c->gs - 1] = 1.0;
         c->rwq[ax][c->gs - 1] = rrw * rrw;
-        c->bias_p0[ax][c->gs - 1] = (g->turn_on_bias_sigma_deg_h * FC_DEG_PER_H) * (g->turn_on_bias_sigma_deg_h * FC_DEG_PER_H);
+        {
+            double to = (turn_on_deg_h >= 0 ? turn_on_deg_h : g->turn_on_bias_sigma_deg_h) * FC_DEG_PER_H;
+            c->bias_p0[ax][c->gs - 1] = to * to;
+        }
         wd = white * (1.0 + theta) / sqrt(fs);
         c->gw[ax] = wd * wd;
         c->aw[ax] = (accel[ax].vrw_m_s_sqrt_h / 60.0) * (accel[ax].vrw_m_s_sqrt_h / 60.0);

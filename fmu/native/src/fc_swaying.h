@@ -57,9 +57,9 @@ typedef struct {
 } fc_sw_result;
 
 /* gyro and accel terms of the noise prior (per axis), latitude [rad], fs [Hz], requirement [rad], the sway
-   position sigma [m] */
+   position sigma [m], the run-to-run bias 1-sigma [deg/h] (< 0: the terms') */
 void fc_sw_config_init(fc_sw_config *c, const fc_gyro_terms gyro[3], const fc_accel_terms accel[3], double latitude,
-                       double fs, double requirement, double position_sigma_m);
+                       double fs, double requirement, double position_sigma_m, double turn_on_deg_h);
 void fc_sw_reset(const fc_sw_config *c, fc_sw_stream *s);
 /* one increment of m >= 1 samples */
 void fc_sw_push_block(const fc_sw_config *c, fc_sw_stream *s, const double dtheta[3], const double dv[3], int64_t m);

@@ -95,6 +95,11 @@ static int configure(fc_inst *in, gc_model *m)
         return -1;
     }
     m->sway = sway_of(in->s[VR_method]);
+    if (m->sway != SW_NONE && !(in->r[VR_turn_on_bias_sigma_deg_h] >= 0 || in->r[VR_turn_on_bias_sigma_deg_h] == -1.0)) {
+        fc_log(in, fmi2Error, "turn_on_bias_sigma_deg_h = %g must be >= 0 (or -1 for the profile value)",
+               in->r[VR_turn_on_bias_sigma_deg_h]);
+        return -1;
+    }
     if (m->sway != SW_NONE && strcmp(prof, "none") == 0) {
         fc_log(in, fmi2Error, "method = '%s' needs a noise prior to set up its filter: noise_profile = 'none'",
                in->s[VR_method]);
@@ -108,7 +113,7 @@ static int configure(fc_inst *in, gc_model *m)
                 if (m->sway != SW_NONE)
                     fc_sw_config_init(&m->swc, fc_profiles[i].gyro, fc_profiles[i].accel, lat, fs,
                                       req == 0 ? 0.3 * FC_DEG / cos(lat) : req * FC_DEG_TO_RAD,
-                                      in->r[VR_sway_position_sigma_m]);
+                                      in->r[VR_sway_position_sigma_m], in->r[VR_turn_on_bias_sigma_deg_h]);
             }
     } else if (method == FC_GC_OKF || method == FC_GC_SWAKF) {
         fc_log(in, fmi2Error, "method = '%s' needs a noise prior to set up its filter: noise_profile = 'none'",
