@@ -9,12 +9,17 @@ One sample per communication step (step = 1 / sample rate), static imu500 alignm
    master's own share of the wall time (everything outside the FMUs' doStep calls);
 3. the Python build (pythonfmu slaves behind the fogcompass shim) in the same fmpy master at 0.01 s.
 
+4. the moving-base methods (swaying, auto) against best on the moored-ship chain in the C master, 100 Hz, one
+   sample per step: wall time per step and the Gyrocompass's doStep.
+
 Targets (issue "Native FMUs"): C master >= 10,000x real time at 100 Hz and >= 1,000x at 1 kHz;
-FogImu and Gyrocompass (best) doStep <= 1 us for one sample; fmpy master >= 200x at 0.01 s.
+FogImu and Gyrocompass (best) doStep <= 1 us for one sample; fmpy master >= 200x at 0.01 s.  Issue 22: the
+chain with the swaying method within 2x best per step.
 
 Prints, last line: ``bench_cosim: native_rtf_100hz_c=... native_rtf_1khz_c=... native_rtf_100hz_fmpy=...
 pythonfmu_rtf_100hz_fmpy=... ratio_fmpy=... fogimu_us=... gyrocompass_us=... platform_us=...
-fmpy_master_share=... simulated_s=...`` (rtf = simulated time / wall time of the step loop).
+fmpy_master_share=... swaying_step_us=... best_sway_step_us=... swaying_over_best=... auto_over_best=...
+gyrocompass_swaying_us=... simulated_s=...`` (rtf = simulated time / wall time of the step loop).
 """
 
 from __future__ import annotations
@@ -31,14 +36,16 @@ import numpy as np
 REPEATS = 3
 
 
-def _c_master(host, fmu_dir, rate, stop, tmp, timing):
+def _c_master(host, fmu_dir, rate, stop, tmp, timing, method="best", platform=None):
     from fogcompass.fmu.cosim import chain_spec
     from fogcompass.fmu.native.host import host_script
 
-    spec = chain_spec(fmu_dir, sample_rate_hz=rate, step=1.0 / rate, stop=stop, seed=1, method="best")
+    spec = chain_spec(fmu_dir, sample_rate_hz=rate, step=1.0 / rate, stop=stop, seed=1, method=method,
+                      platform=platform)
     spec.records = [("compass", "heading_deg"), ("compass", "heading_sigma_deg")]
-    script = Path(tmp) / f"chain_{int(rate)}_{timing}.txt"
-    script.write_text(host_script(spec, Path(tmp) / f"x{int(rate)}{timing}", timing=timing), encoding="utf-8")
+    script = Path(tmp) / f"chain_{int(rate)}_{timing}_{method}.txt"
+    script.write_text(host_script(spec, Path(tmp) / f"x{int(rate)}{timing}{method}", timing=timing),
+                      encoding="utf-8")
     proc = subprocess.run([str(host), str(script)], capture_output=True, text=True, env={}, timeout=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"C master failed ({proc.returncode}): {proc.stderr[-2000:]}")
@@ -93,6 +100,17 @@ def main(argv=None):
                   f"RTF {c_stop / loop:,.0f}; doStep per sample: "
                   + ", ".join(f"{k} {v:.3f} us" for k, v in out[rate][1].items())
                   + f"; final heading {heading:.3f} deg")
+        # the moving-base methods on the moored ship, against best on the same chain, 100 Hz, one sample a step
+        sway = {"mode": "sway"}
+        moving = {}
+        for method in ("best", "swaying", "auto"):
+            loops = [_c_master(host, nat, 100.0, c_stop, tmp, "loop", method, sway)[0] for _ in range(REPEATS)]
+            timed = [_c_master(host, nat, 100.0, c_stop, tmp, "fmu", method, sway) for _ in range(REPEATS)]
+            compass = float(np.median([r[2]["compass"] / r[1] for r in timed])) * 1e6
+            moving[method] = (float(np.median(loops)), compass)
+            print(f"C master, native, moored ship, 100 Hz, method {method}: loop {moving[method][0]:.3f} s "
+                  f"({moving[method][0] / (c_stop * 100.0) * 1e6:.3f} us per step), Gyrocompass doStep "
+                  f"{compass:.3f} us")
         _fmpy_master(nat, 100.0, 0.01, 2.0)  # warm-up (imports)
         wall, spent, heading = _fmpy_master(nat, 100.0, 0.01, fmpy_stop)
         share = 1.0 - sum(spent.values()) / wall
@@ -109,7 +127,12 @@ def main(argv=None):
     print(f"bench_cosim: native_rtf_100hz_c={out[100.0][0]:.0f} native_rtf_1khz_c={out[1000.0][0]:.0f} "
           f"native_rtf_100hz_fmpy={rtf_fmpy:.1f} pythonfmu_rtf_100hz_fmpy={rtf_py:.2f} "
           f"ratio_fmpy={rtf_fmpy / rtf_py:.1f} fogimu_us={per['imu']:.3f} gyrocompass_us={per['compass']:.3f} "
-          f"platform_us={per['platform']:.3f} fmpy_master_share={share:.2f} simulated_s={c_stop:g}")
+          f"platform_us={per['platform']:.3f} fmpy_master_share={share:.2f} "
+          f"swaying_step_us={moving['swaying'][0] / (c_stop * 100.0) * 1e6:.3f} "
+          f"best_sway_step_us={moving['best'][0] / (c_stop * 100.0) * 1e6:.3f} "
+          f"swaying_over_best={moving['swaying'][0] / moving['best'][0]:.2f} "
+          f"auto_over_best={moving['auto'][0] / moving['best'][0]:.2f} "
+          f"gyrocompass_swaying_us={moving['swaying'][1]:.3f} simulated_s={c_stop:g}")
 
 
 if __name__ == "__main__":

@@ -14,9 +14,10 @@ turntable      the IMU on an indexing table: 4 positions (0, 90, 180, 270 deg), 
 rotating       the IMU on a table turning continuously at 6 deg/s; method          native
                ``indexed``, 5 min (the demo's rotating start-up)
 moored_ship    the Platform's default sway (roll 2 deg / 8 s, pitch 1 deg / 6 s,   native
-               yaw 0.5 deg / 15 s), method ``best``, 10 min: the static methods
-               fail on a swaying base, and this chain shows it (the swaying-base
-               alignment is model-level, :mod:`fogcompass.model.swaying`)
+               yaw 0.5 deg / 15 s), method ``auto``, 10 min: ``best`` while the
+               motion test cannot tell, then the swaying method
+               (:mod:`fogcompass.model.moving_base`); with ``--set
+               compass.method=best`` it shows how the static methods fail
 live           a live IMU on a serial port (``imu.source = serial:...``, default   Python
                ``/dev/ttyUSB0``, kvh1750-a frames at 1000 Hz: the compass's        (shim)
                ``sample_rate_hz`` = 1000), method ``best``, 10 min
@@ -56,8 +57,8 @@ CHAINS = {c.name: c for c in (
     Chain("rotating", "IMU on a table turning at 6 deg/s; method indexed, 300 s",
           {"method": "indexed", "step": 1.0, "stop": 300.0,
            "platform": {"table_mode": "continuous", "table_rate_deg_s": 6.0}}),
-    Chain("moored_ship", "swaying base (the Platform's default sway), method best, 600 s",
-          {"method": "best", "step": 1.0, "stop": 600.0, "platform": {"mode": "sway"}}),
+    Chain("moored_ship", "swaying base (the Platform's default sway), method auto, 600 s",
+          {"method": "auto", "step": 1.0, "stop": 600.0, "platform": {"mode": "sway"}}),
     Chain("live", "live IMU on a serial port (imu.source), method best, 600 s",
           {"method": "best", "step": 1.0, "stop": 600.0,
            "imu": {"source": "serial:/dev/ttyUSB0?frame_profile=kvh1750-a&baud=921600"},

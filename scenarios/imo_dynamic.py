@@ -327,8 +327,11 @@ def rms_curve(outs, motion, method, step):
     n = min(p["t"].size for p in per)
     e = np.array([p["err"][-n:] for p in per])
     sg = np.array([p["sigma"][-n:] for p in per])
-    fin = np.where(np.isfinite(sg), sg, np.nan)
-    return per[0]["t"][-n:], np.sqrt(np.mean(e**2, axis=0)), np.sqrt(np.nanmean(fin**2, axis=0)), e, sg
+    fin = np.isfinite(sg)
+    count = fin.sum(axis=0)
+    s2 = np.where(fin, sg, 0.0) ** 2
+    srms = np.where(count > 0, np.sqrt(s2.sum(axis=0) / np.maximum(count, 1)), np.nan)  # nan: no run has a sigma
+    return per[0]["t"][-n:], np.sqrt(np.mean(e**2, axis=0)), srms, e, sg
 
 
 def first_below(t, rms, limit) -> float:

@@ -177,12 +177,23 @@ def test_the_moored_ship_is_never_static_nor_aligned_once_the_test_decides(fmu_b
     """The issue's case: at a 1 s step the motion test called the 2/1/0.5 deg sway static at 599 of 600 points and
     ``aligned`` came up at t = 1 s with the heading 60 deg off."""
     spec = standard_chain("moored_ship", fmu_builds("native"))
+    spec.parameters += [("compass", "method", "best")]
     spec.step, spec.stop = step, 120.0
     spec.records = [("compass", "aligned"), ("compass", "static"), ("compass", "heading_sigma_deg")]
     res = run_system(spec)
     assert not (res["compass.aligned"] > 0).any()
     assert not (res["compass.static"] > 0).any()
     assert (res["compass.heading_sigma_deg"] <= 180.0).all()
+    # the chain's own method, auto, takes the swaying method there: its model holds, sigma is finite
+    spec = standard_chain("moored_ship", fmu_builds("native"))
+    spec.step, spec.stop = step, 120.0
+    spec.records = [("compass", "aligned"), ("compass", "static"), ("compass", "heading_sigma_deg"),
+                    ("compass", "heading_deg"), ("platform", "heading_deg")]
+    res = run_system(spec)
+    assert not (res["compass.aligned"][res.time < MIN_DECISION_BLOCKS] > 0).any()
+    assert res["compass.static"][-1] == 1 and res["compass.heading_sigma_deg"][-1] < 2.0
+    err = (res["compass.heading_deg"][-1] - res["platform.heading_deg"][-1] + 180.0) % 360.0 - 180.0
+    assert abs(err) < 3.0 * res["compass.heading_sigma_deg"][-1]
 
 
 # --- the indexed method: its own model test ------------------------------------------------------------------

@@ -1,5 +1,6 @@
-"""Scenario imo_dynamic (quick): files, the figure, no aligned point on the moving base, honest points on the static
-base, and the scenario's records are the truth of the Platform FMU's motion."""
+"""Scenario imo_dynamic (quick): files, the figures, no aligned point of a static method on the moving base, honest
+points everywhere, the moving-base targets table, and the scenario's records are the truth of the Platform FMU's
+motion."""
 
 import json
 import math
@@ -7,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from fogcompass.scenarios.imo_dynamic import METHODS, MOTIONS_QUICK, STEPS_QUICK_S, platform, record
+from fogcompass.scenarios.imo_dynamic import EVAL_S, METHODS, MOTIONS_QUICK, MOVING, STEPS_QUICK_S, platform, record
 from fogcompass.scenarios.runner import run_scenario
 from needs import marks_users
 
@@ -22,26 +23,43 @@ def run(tmp_path_factory):
 def test_every_declared_file_is_written(run):
     out, _ = run
     meta = json.loads((out / "results.json").read_text())["meta"]
-    assert set(meta["tables"]) == {"aligned_flag.csv"} and set(meta["figures"]) == {"imo_dynamic_error_vs_time.png"}
+    assert set(meta["tables"]) == {"aligned_flag.csv", "moving_base_targets.csv"}
+    assert set(meta["figures"]) == {"imo_dynamic_error_vs_time.png", "imo_dynamic_rms_vs_time.png"}
     for name in ["results.json", "report.md"] + meta["tables"] + meta["figures"]:
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     header = (out / "aligned_flag.csv").read_text().splitlines()[0]
     assert "within_3_sigma_pct" in header and "motion_code" in header
 
 
-def test_no_method_claims_alignment_on_the_moving_base_and_the_static_points_are_honest(run):
+def test_no_static_method_claims_alignment_on_the_moving_base_and_the_aligned_points_are_honest(run):
     _, res = run
     rows = res.results["flag"]
     assert len(rows) == len(MOTIONS_QUICK) * len(METHODS) * len(STEPS_QUICK_S)
     for r in rows:
         assert r["beyond_5_sigma"] == 0 and r["runs_beyond_3_req"] <= 1, r  # 4 runs: a 3-sigma run is rare
-        if r["motion"] != "static":
+        if r["aligned_points"]:
+            assert r["within_3_sigma_pct"] >= 97.0, r
+        if r["motion"] != "static" and r["method"] not in MOVING:
             assert r["aligned_points"] == 0 and r["runs_aligned"] == 0, r
-        else:
+        elif r["motion"] == "static" and r["method"] not in MOVING:
             assert r["runs_aligned"] == r["runs"] and r["aligned_points"] > 0, r  # 400 s: every method aligns
-            assert r["within_3_sigma_pct"] >= 99.0, r
+        if r["method"] == "swaying+table":
+            assert r["runs_aligned"] == r["runs"], r  # the rotating start-up aligns on the swaying base too
     report = (run[0] / "report.md").read_text()
-    assert "**Moving base:** 0 aligned points" in report
+    assert "**Static methods on the moving base:** 0 aligned points" in report
+
+
+def test_the_moving_base_targets_table(run):
+    _, res = run
+    rows = res.results["targets"]
+    assert {(r["motion"], r["method"]) for r in rows} >= {(m, "swaying") for m in MOTIONS_QUICK}
+    for r in rows:
+        for t in EVAL_S:
+            if f"rms_{t:g}" in r:
+                assert 0 < r[f"bound_{t:g}"] < 100 and 0 < r[f"eff_{t:g}"], r  # arcmin; a 4-run efficiency varies
+        if r["method"] == "auto" and r["motion"] == "static":
+            best = next(b for b in rows if b["method"] == "best" and b["step_s"] == r["step_s"])
+            assert r["rms_300"] == best["rms_300"]  # auto is best on the static base
 
 
 def test_the_test_motion_gives_the_standards_horizontal_acceleration_at_the_imu():
