@@ -196,3 +196,50 @@ def test_the_table_angle_gives_the_vehicle_heading_exactly_on_a_tilted_base():
     naive = _wrap(s.result(0.0).heading - table[-1] - heading[-1])
     assert abs(_wrap(r.heading - heading[-1])) < 3 * r.heading_sigma
     assert abs(_wrap(r.heading - heading[-1])) < abs(naive) + 3 * r.heading_sigma
+
+
+def _static_then_sway(seed, static_s, sway_s):
+    """A static base that starts to roll and pitch (the IMO 6 s / 5 deg attitude motion) at ``static_s``: the IMU at
+    the roll centre, so the onset is physical (a step in the rates, not in the velocity: a heave or lever arm
+    started at full amplitude would be a velocity step -- a base that moves off, which the model test flags)."""
+    import dataclasses
+
+    from fogcompass.model.earth import ideal_imu_sequential
+    from fogcompass.model.noise import ImuModel
+    from fogcompass.model.platform import platform_motion
+    from scenarios.imo_dynamic import platform
+
+    rng = np.random.default_rng(seed)
+    heading = float(rng.uniform(0, 360))
+    sway = dataclasses.replace(platform("imo_6s_5deg", heading, False), heave_amplitude_m=0.0, surge_amplitude_m=0.0,
+                               lever_arm_m=(0.0, 0.0, 0.0))
+    parts = [(platform("static", heading, False), int(static_s * FS)), (sway, int(sway_s * FS))]
+    att, end = [], []
+    for cfg, n in parts:
+        m = platform_motion(cfg, (np.arange(n) + 0.5) / FS)
+        att.append(np.column_stack([np.degrees(m.roll), np.degrees(m.pitch), np.degrees(m.heading),
+                                    np.degrees(m.body_rate), m.accel]))
+        end.append(platform_motion(cfg, (np.arange(n) + 1.0) / FS).vehicle_heading)
+    truth = ideal_imu_sequential(LAT, np.vstack(att))
+    rec = ImuModel(PROFILE, FS, rng).generate(truth.gyro, truth.accel)
+    return rec.gyro, rec.accel, np.concatenate(end)
+
+
+@pytest.mark.slow
+def test_auto_switches_from_best_to_swaying_without_a_jump_larger_than_sigma():
+    """A base static for 240 s that then starts to sway (the IMO 6 s / 5 deg motion): auto (best until the motion
+    test decides, then swaying, as the FMU switches) jumps by less than the swaying method's sigma at the switch, and
+    the swaying method goes on within 3 sigma."""
+    from scenarios.imo_dynamic import auto_of, stream_run, sway_run
+
+    for seed in range(6):
+        gyro, accel, heading = _static_then_sway(seed, 240.0, 60.0)
+        table = np.zeros(heading.size)
+        best = stream_run("best", gyro, accel, table, heading, 0.1)
+        sway = sway_run(gyro, accel, table, heading, 0.1, False)
+        t, e, s, _ = auto_of(best, sway)
+        first_moved = int(np.flatnonzero(best[4])[0])
+        i = int(np.flatnonzero(t == best[0][first_moved])[0])
+        assert 240.0 < t[i] <= 243.0  # the motion test decides within 3 s of the sway's start
+        assert abs(e[i] - e[i - 1]) < s[i], (seed, e[i - 1], e[i], s[i])
+        assert np.all(np.abs(e[i:]) < 3.0 * s[i:])
