@@ -423,6 +423,8 @@ def test_nan_input_and_call_order_misuse_are_errors_never_crashes(nat, tmp_path)
     ("FogImu", {"noise_profile": "imu500", "seed": 3}, {"heading_deg": 40.0}),
     ("Gyrocompass", {"method": "best"}, None),
     ("Gyrocompass", {"method": "swakf", "settling_s": 2.0, "swakf_window_s": 0.5}, None),
+    ("Gyrocompass", {"method": "swaying"}, None),
+    ("Gyrocompass", {"method": "auto"}, None),
     ("Swakf", {"method": "swakf", "start_s": 2.0, "window_s": 0.5}, None),
     ("Platform", {"mode": "sway", "heading_deg": 30.0}, None),
 ])
@@ -437,7 +439,8 @@ def test_fmu_state_continues_bit_for_bit(nat, tmp_path, name, values, inputs, se
         out = []
         for k in range(k0, k1):
             if name in ("Gyrocompass", "Swakf"):
-                base = {"gyro_x_deg_h": 12.15, "gyro_y_deg_h": -7.0, "gyro_z_deg_h": -5.4, "accel_z_m_s2": -9.787}
+                base = {"gyro_x_deg_h": 12.15, "gyro_y_deg_h": -7.0, "gyro_z_deg_h": -5.4, "accel_z_m_s2": -9.787,
+                        "delta_velocity_z_m_s": -0.09787}
                 s.set(**{n: base.get(n, 0.0) + rng_vals[k, i] for i, n in enumerate(in_real)})
             elif inputs:
                 s.set(**inputs)

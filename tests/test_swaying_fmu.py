@@ -107,3 +107,35 @@ def test_swaying_needs_a_noise_prior(nat, py):
     for d in (nat, py):
         with pytest.raises(CosimError, match="noise prior"):
             _run(d, "swaying", 1.0, 5.0, IMO, compass={"noise_profile": "none"})
+
+
+@pytest.mark.parametrize("method", ["swaying", "auto"])
+def test_the_state_of_both_builds_continues_bit_for_bit(nat, py, tmp_path, method):
+    from fmu_slave import Slave
+
+    for d in (nat, py):
+        s = Slave(d, "Gyrocompass", tmp_path, instance=f"{method}{d.name}").start(method=method,
+                                                                                   update_interval_s=0.0)
+        rng = np.random.default_rng(12)
+        noise = rng.standard_normal((120, 6)) * np.array([1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3])
+
+        def run(k0, k1):
+            out = []
+            for k in range(k0, k1):
+                w = 0.05 * math.sin(k / 6.0)  # a roll sway [rad/s], one 1 s step at a time
+                s.set(samples_in_step=100, accel_z_m_s2=-9.787, gyro_x_deg_h=math.degrees(w) * 3600.0,
+                      delta_angle_x_rad=w + noise[k, 0], delta_angle_y_rad=noise[k, 1], delta_angle_z_rad=noise[k, 2],
+                      delta_velocity_x_m_s=noise[k, 3], delta_velocity_y_m_s=noise[k, 4],
+                      delta_velocity_z_m_s=-9.787 + noise[k, 5])
+                s.fmu.doStep(float(k), 1.0)
+                out.append(s.real("heading_deg", "heading_sigma_deg", "pitch_deg", "roll_deg"))
+            return np.array(out)
+
+        run(0, 60)
+        state = s.fmu.getFMUstate()
+        blob = s.fmu.serializeFMUstate(state)
+        first = run(60, 120)
+        s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(blob))
+        assert np.array_equal(first, run(60, 120))
+        s.fmu.freeFMUstate(state)
+        s.free()
