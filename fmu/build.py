@@ -43,6 +43,7 @@ import zipfile
 from pathlib import Path
 
 from fogcompass.fmu.model_description import complete
+from fogcompass.atomic import make_like_a_plain_write
 
 __all__ = ["FMU_NAMES", "BINARIES", "build_fmus", "build_fmu", "bundled_sources", "sources_digest", "BuildError"]
 
@@ -160,6 +161,7 @@ def _stage_package(dest: Path) -> Path:
 def _rewrite_zip(fmu: Path, replace: dict) -> None:
     fd, name = tempfile.mkstemp(prefix=f".{fmu.name}.", suffix=".part", dir=fmu.parent)
     os.close(fd)
+    make_like_a_plain_write(name)
     tmp = Path(name)
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         names = set()

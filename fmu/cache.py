@@ -15,6 +15,7 @@ from pathlib import Path
 
 from fogcompass.atomic import write_text
 from fogcompass.fmu import build
+from fogcompass.atomic import make_like_a_plain_write
 
 __all__ = ["STAMP_SUFFIX", "adopt_fmus", "ensure_fmus", "is_fresh", "stamp_path"]
 
@@ -126,6 +127,7 @@ def adopt_fmus(build_dir, fmu_dir, names, binary: str = "native") -> Path:
     for n in names:
         fd, tmp = tempfile.mkstemp(prefix=f".{n}-", suffix=".fmu.part", dir=dst)
         os.close(fd)
+        make_like_a_plain_write(tmp)
         try:
             shutil.copyfile(src / f"{n}.fmu", tmp)
             os.replace(tmp, dst / f"{n}.fmu")

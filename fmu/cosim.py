@@ -32,6 +32,7 @@ References
 from __future__ import annotations
 
 import math
+import re
 import shutil
 import tempfile
 import time
@@ -151,6 +152,11 @@ class SystemSpec:
         """Check references and times (FMU existence is checked when loading)."""
         if not self.fmus:
             raise CosimError("the system has no 'fmu' statement")
+        if len(self.fmus) > MAX_COMPONENTS:
+            raise CosimError(f"the system has {len(self.fmus)} components, more than the {MAX_COMPONENTS} a system may "
+                             "have")
+        for alias in self.fmus:
+            check_alias(alias)
         for alias, var, *_ in [(a, v) for a, v, _ in self.parameters] + self.records:
             if alias not in self.fmus:
                 raise CosimError(f"unknown FMU alias {alias!r} (in {alias}.{var})")
@@ -210,6 +216,26 @@ class SystemSpec:
 RECORD_BUDGET_BYTES = 2 * 1024**3
 #: largest system file read [bytes]
 _MAX_SYSTEM_FILE_BYTES = 16 * 1024**2
+
+
+#: most components a system may have (each is an FMU loaded, unpacked and instantiated in this process)
+MAX_COMPONENTS = 64
+_ALIAS = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}\Z")
+
+
+def check_alias(alias) -> None:
+    """A component name must be a plain name: a letter or '_' first, then letters, digits and '_', at most 64
+    characters (it names the folder its FMU is unpacked into: never a path).
+
+    Raises
+    ------
+    CosimError
+        Naming the component.
+    """
+    if not isinstance(alias, str) or not _ALIAS.match(alias):
+        shown = repr(alias) if len(repr(alias)) <= 80 else repr(alias)[:77] + "..."
+        raise CosimError(f"component name {shown} is not a plain name (a letter or '_', then letters, digits or '_', "
+                         "at most 64 characters): a component name names the folder its FMU is unpacked into")
 
 
 @dataclass

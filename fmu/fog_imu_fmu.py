@@ -57,7 +57,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from fogcompass.fmu import contract
-from fogcompass.fmu.slavebase import FogcompassSlave, weak_method
+from fogcompass.fmu.slavebase import FogcompassSlave, check_step_clock, weak_method
 from fogcompass.hw.source import SourceInputError, restore_source, source_for_url
 from fogcompass.model.signals import IMU_NAMES, INCREMENT_NAMES, PLATFORM_NAMES, TABLE_ANGLE
 
@@ -98,6 +98,8 @@ class FogImu(FogcompassSlave):
 
     def do_step(self, current_time, step_size):
         self._pass_encoder(f"at t = {current_time:g} s")
+        check_step_clock(self, current_time, step_size, self._t0, self._clock_rate(), "outputs held, sensor_ok = false",
+                         "sensor_ok")
         try:
             res = self._source.step(current_time, step_size, self._inputs())
         except SourceInputError:
@@ -113,6 +115,12 @@ class FogImu(FogcompassSlave):
         self.sensor_ok = bool(res.sensor_ok)
         self.frames_dropped = int(res.frames_dropped)
         return True
+
+    def _clock_rate(self) -> float:
+        """The rate of the sample clock: the source's (a live source's frame rate) or sample_rate_hz."""
+        src = self._source
+        rate = getattr(src, "rate_hz", None) or getattr(getattr(src, "model", None), "sample_rate_hz", None)
+        return float(rate) if rate else float(self.sample_rate_hz)
 
     def _pass_encoder(self, when: str):
         """table_angle_deg = the table_encoder_deg input (checked first: a NaN stops the step before any sample)."""

@@ -103,6 +103,12 @@ class Gyrocompass(FogcompassSlave):
             # the first step): nothing to add; outputs hold
             return True
         t = current_time + step_size
+        if not (t - self._t0) * self.sample_rate_hz <= contract.MAX_SAMPLE_CLOCK:
+            self.status_ok = False
+            self.aligned = False
+            raise ValueError(f"fmi2DoStep: the step to t = {t:g} s is {(t - self._t0) * self.sample_rate_hz:.3g} "
+                             f"samples from the start at sample_rate_hz = {self.sample_rate_hz:g} Hz, beyond the sample "
+                             f"clock's range ({contract.MAX_SAMPLE_CLOCK:.3g}); aligned = false")
         due = int(math.floor((t - self._t0) * self.sample_rate_hz + 1e-7))
         if self._stream.received + m > due + SAMPLE_CLOCK_SLACK:
             self.status_ok = False

@@ -42,7 +42,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial
 
 __all__ = ["Var", "FogcompassSlave", "UNITS", "require", "CallOrderError", "state_array", "state_number", "PHASES",
-           "accumulate_rows"]
+           "accumulate_rows", "check_step_clock"]
 
 _KIND = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
 
@@ -427,6 +427,29 @@ def accumulate_rows(acc: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
     """``acc[:3] += a[i]`` and ``acc[3:] += b[i]`` for i = 0, 1, ... in order (each sum sequential, the
     native build's summation order), for (n, 3) arrays ``a`` and ``b``."""
     _accumulate_kernel(acc, np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float))
+
+
+def check_step_clock(slave, t: float, h: float, t0: float, fs: float, held: str, flag: str) -> None:
+    """The FogImu's checks of a communication step against its sample clock (the native build's messages): not
+    before the start time, within the clock's range, at most MAX_STEP_SAMPLES new samples.  On failure the
+    boolean output ``flag`` is set false and a ValueError names the step (``held``: what happens to the outputs)."""
+    from fogcompass.fmu.contract import MAX_SAMPLE_CLOCK, MAX_STEP_SAMPLES
+
+    problem = None
+    due = (t + h - t0) * fs
+    if not t - t0 >= -1e-9 * max(1.0, abs(t0)):
+        problem = f"fmi2DoStep: t = {t:g} s is before the start time {t0:g} s; {held}"
+    elif not due <= MAX_SAMPLE_CLOCK:
+        problem = (f"fmi2DoStep: the step to t = {t + h:g} s is {due:.3g} samples from the start at sample_rate_hz = "
+                   f"{fs:g} Hz, beyond the sample clock's range ({MAX_SAMPLE_CLOCK:.3g}); {held}")
+    else:
+        new = int(math.floor(due + 1e-7)) - int(math.floor((t - t0) * fs + 1e-7))
+        if new > MAX_STEP_SAMPLES + 1:
+            problem = (f"fmi2DoStep: the step from t = {t:g} s to {t + h:g} s is about {new} samples at sample_rate_hz "
+                       f"= {fs:g} Hz, more than the {MAX_STEP_SAMPLES} one step may produce: take shorter steps; {held}")
+    if problem is not None:
+        setattr(slave, flag, False)
+        raise ValueError(problem)
 
 
 def require(condition: bool, message: str) -> None:

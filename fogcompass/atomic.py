@@ -39,6 +39,12 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
+def make_like_a_plain_write(path) -> None:
+    """Give a file made by ``tempfile.mkstemp`` (mode 0600) the mode a plain ``open(path, "w")`` would (0666 less
+    the umask), so that a published file is readable by whoever could read a normally written one."""
+    os.chmod(path, _FILE_MODE)
+
+
 def _check_target(path: Path) -> None:
     """Refuse a target that cannot be a file before anything is written: no name, a directory, or a folder part
     that is a file."""

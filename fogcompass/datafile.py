@@ -10,6 +10,7 @@ metadata of a simulated record (profile, seed, true attitude).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import csv
 import json
@@ -112,6 +113,15 @@ def column_scale_to_si(name: str) -> float:
     )
 
 
+def quote_names(names, limit: int = 12, width: int = 40) -> str:
+    """``a, b, c`` for a message: at most ``limit`` names of at most ``width`` characters each, then
+    ``... (N more)`` -- a message never quotes a whole 10-million-column header."""
+    names = list(names)
+    shown = [n if len(n) <= width else n[:width - 3] + "..." for n in names[:limit]]
+    more = len(names) - len(shown)
+    return ", ".join(shown) + (f", ... ({more} more)" if more > 0 else "")
+
+
 def _ends_with_newline(path: Path) -> bool:
     with open(path, "rb") as fh:
         fh.seek(0, os.SEEK_END)
@@ -175,6 +185,8 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
                     continue
                 if header is None:
                     header = [c.strip() for c in row]
+                    if header and header[0].startswith("\ufeff"):  # a UTF-8 byte-order mark (Excel's CSV export)
+                        header[0] = header[0][1:].strip()
                     ncol = len(header)
                     continue
                 line = reader.line_num
@@ -206,11 +218,13 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
         raise DataFileError(f"{path}: row {line_numbers[-1]} has no line end, so the file may be cut short (an "
                             f"interrupted copy or write); if it is complete, end it with a newline")
     if len(set(header)) != len(header):
-        dup = sorted({c for c in header if header.count(c) > 1})
-        raise DataFileError(f"{path}: duplicate column name(s) {', '.join(dup)}")
+        counts = collections.Counter(header)
+        dup = sorted(c for c, k in counts.items() if k > 1)
+        raise DataFileError(f"{path}: duplicate column name(s) {quote_names(dup)}")
+    present = set(header)
     for name in ("time_s", *required):
-        if name not in header:
-            raise DataFileError(f"{path}: missing column {name!r}; columns are {', '.join(header)}")
+        if name not in present:
+            raise DataFileError(f"{path}: missing column {name!r}; columns are {quote_names(header)}")
     if cell_error is not None:
         raise DataFileError(cell_error)
     data = np.frombuffer(values, dtype=np.float64).reshape(len(line_numbers), ncol) if len(values) else \

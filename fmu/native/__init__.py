@@ -36,6 +36,7 @@ from pathlib import Path
 
 from fogcompass.fmu.contract import CONTRACTS
 from fogcompass.fmu.model_description import DESCRIPTIONS, model_description
+from fogcompass.atomic import make_like_a_plain_write
 
 __all__ = ["NativeBuildError", "SRC", "build_native_fmu", "model_description", "generate_sources",
            "stage_sources", "source_files", "plan_platforms", "PlatformResult", "compile_library",
@@ -91,6 +92,7 @@ def _c_string(s: str) -> str:
 
 
 def _tables() -> tuple[str, str]:
+    from fogcompass.fmu import contract
     from fogcompass.model import earth, gyrocompass, moving_base, rng, rotation, units
     from fogcompass.model.noise import PROFILES, flicker_components, profile_names
 
@@ -119,6 +121,7 @@ def _tables() -> tuple[str, str]:
         "FC_SW_M_PRIOR_VAR": moving_base.M_PRIOR_VAR, "FC_SW_VELOCITY_SIGMA": moving_base.DEFAULT_VELOCITY_SIGMA_M_S,
         "FC_SW_W0": moving_base.SWAY_W0, "FC_SW_DAMPING": moving_base.SWAY_DAMPING,
         "FC_SW_MEASUREMENT_SIGMA": moving_base.MEASUREMENT_SIGMA_M,
+        "FC_MAX_STEP_SAMPLES": float(contract.MAX_STEP_SAMPLES), "FC_MAX_SAMPLE_CLOCK": contract.MAX_SAMPLE_CLOCK,
     }
     for k, v in consts.items():
         h.append(f"#define {k} ({_hex(v)}) /* {v!r} */")
@@ -394,6 +397,7 @@ def build_native_fmu(name: str, output_dir, platforms=None, report: list | None 
             results.append(PlatformResult(p, True, f"{tc.describe()}; {summary}"))
         fd, partial = tempfile.mkstemp(prefix=f".{name}.", suffix=".fmu.part", dir=output_dir)
         os.close(fd)
+        make_like_a_plain_write(partial)
         try:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
                 z.writestr("modelDescription.xml", model_description(name, guid, source_files=source_files(name)))

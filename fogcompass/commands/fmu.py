@@ -127,6 +127,8 @@ def run_cosim(args) -> int:
         _refuse_writing_into_the_system(args.output, args.system)
     try:
         with ssp.open_system(args.system) as spec:
+            if args.output:
+                _refuse_writing_over_an_fmu(args.output, spec)
             if args.stop is not None:
                 spec.stop, spec.stop_given = args.stop, True
             if args.step is not None:
@@ -150,6 +152,24 @@ def run_cosim(args) -> int:
         for k, v in res.values.items():
             print(f"{k:<32} {v[-1]:.6g}   (at t = {res.time[-1]:g} s)")
     return 0
+
+
+def _refuse_writing_over_an_fmu(output, spec) -> None:
+    """A CliError if ``output`` is (a link to) one of the FMUs the system uses."""
+    from pathlib import Path
+
+    try:
+        out = Path(output).resolve()
+    except OSError:
+        return
+    for alias, path in spec.fmus.items():
+        try:
+            same = Path(path).resolve() == out
+        except OSError:
+            continue
+        if same:
+            raise CliError(f"-o {output}: is the FMU of component {alias!r} that the system runs; writing the CSV "
+                           "there would destroy it -- name another output file")
 
 
 def _refuse_writing_into_the_system(output, system) -> None:

@@ -195,7 +195,29 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
         }
     }
     t_end = t + h - in->t0;
+    if (!(t - in->t0 >= -1e-9 * (fabs(in->t0) > 1.0 ? fabs(in->t0) : 1.0))) {
+        in->iv[VR_sensor_ok] = 0;
+        fc_log(in, fmi2Error, "fmi2DoStep: t = %g s is before the start time %g s; outputs held, sensor_ok = false", t,
+               in->t0);
+        return fmi2Error;
+    }
+    if (!(t_end * m->fs <= FC_MAX_SAMPLE_CLOCK)) {
+        in->iv[VR_sensor_ok] = 0;
+        fc_log(in, fmi2Error,
+               "fmi2DoStep: the step to t = %g s is %.3g samples from the start at sample_rate_hz = %g Hz, beyond the "
+               "sample clock's range (%.3g); outputs held, sensor_ok = false",
+               t + h, t_end * m->fs, m->fs, FC_MAX_SAMPLE_CLOCK);
+        return fmi2Error;
+    }
     total = (int64_t)floor(t_end * m->fs + 1e-7);
+    if (total - m->generated > (int64_t)FC_MAX_STEP_SAMPLES) {
+        in->iv[VR_sensor_ok] = 0;
+        fc_log(in, fmi2Error,
+               "fmi2DoStep: the step from t = %g s to %g s is %lld samples at sample_rate_hz = %g Hz, more than the %.0f "
+               "one step may produce: take shorter steps; outputs held, sensor_ok = false",
+               t, t + h, (long long)(total - m->generated), m->fs, FC_MAX_STEP_SAMPLES);
+        return fmi2Error;
+    }
     n = total - m->generated;
     if (n <= 0) {
         memcpy(m->prev, now, sizeof(now));

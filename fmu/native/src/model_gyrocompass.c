@@ -197,6 +197,15 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
     if (mm <= 0)
         return fmi2OK;
     tt = t + h;
+    if (!((tt - in->t0) * m->cfg.fs <= FC_MAX_SAMPLE_CLOCK)) {
+        in->iv[VR_status_ok] = 0;
+        in->iv[VR_aligned] = 0;
+        fc_log(in, fmi2Error,
+               "fmi2DoStep: the step to t = %g s is %.3g samples from the start at sample_rate_hz = %g Hz, beyond the "
+               "sample clock's range (%.3g); aligned = false",
+               tt, (tt - in->t0) * m->cfg.fs, m->cfg.fs, FC_MAX_SAMPLE_CLOCK);
+        return fmi2Error;
+    }
     due = (int64_t)floor((tt - in->t0) * m->cfg.fs + 1e-7);
     if (received_of(m) + mm > due + SAMPLE_CLOCK_SLACK) {
         in->iv[VR_status_ok] = 0;

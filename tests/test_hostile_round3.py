@@ -1,0 +1,122 @@
+"""Hostile input, round 3 (issue 23): component names are names, the CLI never writes over an FMU it runs, the
+FogImu's sample clock refuses what it cannot count, published FMUs have a plain file's mode, a system has a
+component cap, and CSV headers are checked in linear time with messages that quote a bounded part."""
+
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from fogcompass.datafile import DataFileError, quote_names, read_csv
+from fogcompass.fmu.cosim import MAX_COMPONENTS, CosimError, SystemSpec, check_alias
+from fmu_slave import Slave
+
+BUILDS = ("native", "shim")
+
+
+@pytest.mark.parametrize("alias", ["../../x", "/tmp/evil", "a/b", "", "1st", "a b", "x" * 65, "é", "a.b"])
+def test_a_component_name_that_is_not_a_plain_name_is_refused(alias):
+    with pytest.raises(CosimError, match="is not a plain name"):
+        check_alias(alias)
+
+
+def test_a_system_file_with_a_path_for_a_name_runs_nothing_and_writes_nothing(nat, tmp_path):
+    victim = tmp_path / "outside"
+    victim.mkdir()
+    (victim / "notes.txt").write_text("mine", encoding="utf-8")
+    shutil.copy(nat / "FogImu.fmu", tmp_path / "FogImu.fmu")
+    system = tmp_path / "sys.txt"
+    system.write_text(f"fmu ../outside FogImu.fmu\nstep 1\nstop 2\n", encoding="utf-8")
+    proc = subprocess.run([sys.executable, "-m", "fogcompass", "cosim", str(system)], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert "component name '../outside' is not a plain name" in proc.stderr
+    assert sorted(p.name for p in victim.iterdir()) == ["notes.txt"]
+    assert (victim / "notes.txt").read_text(encoding="utf-8") == "mine"
+    for ok in ("imu", "_imu2", "Imu_3"):
+        check_alias(ok)
+
+
+def test_a_system_has_at_most_the_component_cap(tmp_path):
+    lines = [f"fmu c{i} X.fmu" for i in range(MAX_COMPONENTS + 1)] + ["step 1", "stop 2"]
+    (tmp_path / "many.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with pytest.raises(CosimError, match=f"{MAX_COMPONENTS + 1} components, more than the {MAX_COMPONENTS}"):
+        SystemSpec.load(tmp_path / "many.txt")
+
+
+def test_cosim_refuses_to_write_its_csv_over_an_fmu_the_system_runs(nat, tmp_path):
+    for name in ("Platform", "FogImu", "Gyrocompass"):
+        shutil.copy(nat / f"{name}.fmu", tmp_path / f"{name}.fmu")
+    system = tmp_path / "sys.txt"
+    system.write_text(textwrap.dedent("""\
+        fmu platform Platform.fmu
+        fmu imu FogImu.fmu
+        connect platform.heading_deg -> imu.heading_deg
+        record imu.gyro_x_deg_h
+        step 1
+        stop 2
+        """), encoding="utf-8")
+    before = (tmp_path / "FogImu.fmu").read_bytes()
+    os.symlink(tmp_path / "FogImu.fmu", tmp_path / "link.csv")
+    for out in ("FogImu.fmu", "link.csv"):
+        proc = subprocess.run([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o", out],
+                              capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert proc.returncode == 2, proc.stderr
+        assert "is the FMU of component 'imu' that the system runs" in proc.stderr
+    assert (tmp_path / "FogImu.fmu").read_bytes() == before
+
+
+@pytest.mark.parametrize("build", BUILDS)
+def test_the_fogimu_refuses_a_step_its_sample_clock_cannot_count(fmu_builds, tmp_path, build):
+    d = fmu_builds(build)
+    s = Slave(d, "FogImu", tmp_path, instance="a").start()
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(-1e300, 1.0)
+    assert "is before the start time 0 s" in s.messages[-1][1]
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(0.0, 1e300)
+    assert "beyond the sample clock's range" in s.messages[-1][1]
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(0.0, 1e9)  # 1e11 samples at 100 Hz: hours inside one call before
+    assert "more than the 100000000 one step may produce" in s.messages[-1][1]
+    assert s.fmu.getBoolean([s.vr["sensor_ok"]]) == [False]
+    s.fmu.doStep(0.0, 0.5)  # the IMU goes on from where it was
+    assert s.integer("samples_in_step") == [50]
+    s.free()
+    g = Slave(d, "Gyrocompass", tmp_path, instance="b").start()
+    g.set(samples_in_step=1)
+    with pytest.raises(FMICallException):
+        g.fmu.doStep(0.0, 1e300)
+    assert "beyond the sample clock's range" in g.messages[-1][1]
+    assert "-9223372036854775808" not in " ".join(m[1] for m in g.messages)
+    g.free()
+
+
+def test_published_fmus_have_the_mode_of_a_plain_write(nat):
+    mask = os.umask(0)
+    os.umask(mask)
+    for name in ("Platform", "FogImu", "Gyrocompass", "Swakf"):
+        assert os.stat(nat / f"{name}.fmu").st_mode & 0o777 == 0o666 & ~mask, name
+
+
+def test_a_huge_header_is_checked_in_linear_time_and_quoted_in_part(tmp_path):
+    names = ["time_s"] + [f"c{i}" for i in range(80_000)] + ["c7", "c9"]
+    path = tmp_path / "wide.csv"
+    path.write_text(",".join(names) + "\n" + ",".join("0" for _ in names) + "\n" + ",".join("1" for _ in names)
+                    + "\n", encoding="utf-8")
+    with pytest.raises(DataFileError) as err:
+        read_csv(path)
+    assert "duplicate column name(s) c7, c9" in str(err.value) and len(str(err.value)) < 400
+    assert quote_names([f"x{i}" for i in range(100)]).endswith("... (88 more)")
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "bom.csv"
+    path.write_bytes("\ufefftime_s,a\n0,1\n1,2\n".encode("utf-8"))
+    data = read_csv(path, required=("a",))
+    assert np.array_equal(data.columns["a"], [1.0, 2.0])
