@@ -6,7 +6,10 @@ and fsynced, and renamed over the target only when the writer finished without a
 failed, interrupted (Ctrl-C) or killed run leaves the previous file as it was (a killed one may
 leave a ``.part`` file beside it, never a cut target).  ``os.replace`` is atomic within one
 filesystem, so two runs writing the same target at once both succeed and one of the two complete
-files remains.
+files remains.  A symbolic link is followed (its target is replaced, the link stays); a character
+device or a FIFO (``/dev/null``, ``/dev/stdout``, a pipe) is written through -- the node is never
+replaced by a regular file, and ``/dev/full`` gives its ENOSPC error; a block device or a socket is
+refused.
 
 Examples
 --------
@@ -21,10 +24,12 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_output", "atomic_path", "write_text", "write_bytes", "PART_SUFFIX"]
+__all__ = ["atomic_output", "atomic_path", "write_text", "write_bytes", "is_stream", "make_like_a_plain_write",
+           "PART_SUFFIX"]
 
 PART_SUFFIX = ".part"
 
@@ -77,14 +82,65 @@ def _publish(tmp: Path, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _kind(path: Path) -> str:
+    """'missing', 'file', 'stream' (a character device or a FIFO: written through) or 'other' (refused)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "missing"
+    if stat.S_ISREG(st.st_mode):
+        return "file"
+    if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode):
+        return "stream"
+    if stat.S_ISDIR(st.st_mode):
+        return "file"  # _check_target names it
+    return "other"
+
+
+def is_stream(path) -> bool:
+    """Whether ``path`` (followed if a link) is a character device or a FIFO, which outputs are written through
+    (and beside which no sidecar file is made)."""
+    return _kind(Path(os.path.realpath(path))) == "stream"
+
+
+@contextlib.contextmanager
+def _through(path: Path, suffix: str | None):
+    """A character device or FIFO (``/dev/null``, ``/dev/stdout``, a pipe): the content goes to a temporary file
+    first, then is written into the node, which stays what it is (ENOSPC from ``/dev/full`` is an error)."""
+    fd, name = tempfile.mkstemp(prefix=".fogcompass-", suffix=PART_SUFFIX + (suffix or ""))
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        with open(tmp, "rb") as src, open(path, "wb") as dst:
+            while True:
+                chunk = src.read(1 << 20)
+                if not chunk:
+                    break
+                dst.write(chunk)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 @contextlib.contextmanager
 def atomic_path(path, suffix: str | None = None):
     """A temporary path in ``path``'s folder, renamed to ``path`` if the block completes.
 
     ``suffix`` (e.g. ``".png"``) is appended to the temporary name for writers that pick the
-    format from the extension.
+    format from the extension.  A symbolic link is followed: its target is replaced (the link stays); a
+    character device or a FIFO is written through, never replaced by a file; a block device or a socket is
+    refused.
     """
     path = Path(path)
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
+    kind = _kind(path)
+    if kind == "other":
+        raise IsADirectoryError(errno.EINVAL, "is a block device or a socket, not a file to write", str(path))
+    if kind == "stream":
+        with _through(path, suffix) as tmp:
+            yield tmp
+        return
     tmp = _temp_in(path)
     if suffix:
         named = tmp.with_name(tmp.name + suffix)

@@ -320,8 +320,13 @@ def _imu_block(time_s, gyro, accel, *extra) -> np.ndarray:
                             np.asarray(accel, dtype=float), *(np.asarray(c, dtype=float) for c in extra)])
 
 
-def check_sidecar(csv_path) -> Path:
-    """The sidecar of ``csv_path``; an error if it would be the CSV itself (``-o x.json``)."""
+def check_sidecar(csv_path) -> Path | None:
+    """The sidecar of ``csv_path``; an error if it would be the CSV itself (``-o x.json``); None when ``csv_path`` is
+    a character device or a FIFO (``/dev/null``, ``/dev/stdout``, a pipe): no sidecar is written beside one."""
+    from fogcompass.atomic import is_stream
+
+    if is_stream(csv_path):
+        return None
     side = sidecar_path(csv_path)
     if Path(csv_path).resolve() == side.resolve():
         raise DataFileError(f"{csv_path}: the output would be overwritten by its own JSON sidecar; name the data "

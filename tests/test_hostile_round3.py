@@ -120,3 +120,42 @@ def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
     path.write_bytes("\ufefftime_s,a\n0,1\n1,2\n".encode("utf-8"))
     data = read_csv(path, required=("a",))
     assert np.array_equal(data.columns["a"], [1.0, 2.0])
+
+
+def test_outputs_write_through_devices_and_fifos_and_follow_links(tmp_path):
+    import stat
+    import threading
+
+    from fogcompass.atomic import write_text
+
+    write_text("/dev/null", "x\n")
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    with pytest.raises(OSError) as err:
+        write_text("/dev/full", "x" * 100000 + "\n")
+    assert err.value.errno == 28  # ENOSPC, not a silent success
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    target = tmp_path / "real.csv"
+    target.write_text("old\n", encoding="utf-8")
+    link = tmp_path / "link.csv"
+    os.symlink(target, link)
+    write_text(link, "new\n")
+    assert link.is_symlink() and target.read_text(encoding="utf-8") == "new\n"
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(open(fifo, encoding="utf-8").read()))
+    reader.start()
+    write_text(fifo, "through the pipe\n")
+    reader.join(10)
+    assert got == ["through the pipe\n"] and stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
+def test_simulate_to_dev_null_leaves_the_device_a_device(tmp_path):
+    import stat
+
+    proc = subprocess.run([sys.executable, "-m", "fogcompass", "simulate", "--duration", "2", "--noise-profile", "imu500", "--rate", "100",
+                           "--latitude", "21", "--heading", "30", "-o", "/dev/null"],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    assert not os.path.exists("/dev/null.json")  # no sidecar beside a device
