@@ -263,6 +263,11 @@ def _local_path(base: Path, uri: str, what: str) -> Path:
     target = os.path.normpath(os.path.join(root, *rel.parts))
     if os.path.commonpath([root, target]) != root or target == root:
         raise SspError(f"{what}: source {uri!r} points outside the system's folder")
+    # and by the real paths: a symbolic link inside the folder (a linked resources/ or .fmu) must not lead out
+    real_root = os.path.realpath(root)
+    real = os.path.realpath(target)
+    if os.path.commonpath([real_root, real]) != real_root or real == real_root:
+        raise SspError(f"{what}: source {uri!r} is a link that leads outside the system's folder (to {real})")
     return Path(target)
 
 

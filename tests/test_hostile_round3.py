@@ -159,3 +159,32 @@ def test_simulate_to_dev_null_leaves_the_device_a_device(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
     assert not os.path.exists("/dev/null.json")  # no sidecar beside a device
+
+
+@pytest.mark.parametrize("what", ["resources", "fmu"])
+def test_a_link_in_an_ssp_folder_cannot_lead_outside_it(nat, tmp_path, what):
+    """A system folder whose resources/ (or one .fmu) is a symbolic link to elsewhere: refused by the real path (the
+    normalised path is inside the folder; the shared library it would load is not)."""
+    import zipfile
+
+    from fogcompass.fmu import ssp
+    from fogcompass.fmu.cosim import chain_spec
+
+    archive = ssp.write_ssp(chain_spec(nat, stop=2.0), tmp_path / "c.ssp")
+    folder = tmp_path / "sys"
+    with zipfile.ZipFile(archive) as zf:
+        zf.extractall(folder)
+    elsewhere = tmp_path / "elsewhere"
+    if what == "resources":
+        shutil.move(folder / "resources", elsewhere)
+        os.symlink(elsewhere, folder / "resources")
+    else:
+        elsewhere.mkdir()
+        fmu = next((folder / "resources").glob("*FogImu*.fmu"))
+        shutil.move(fmu, elsewhere / fmu.name)
+        os.symlink(elsewhere / fmu.name, fmu)
+    with pytest.raises(ssp.SspError, match="a link that leads outside the system's folder"):
+        with ssp.open_system(folder):
+            pass
+    with ssp.open_system(archive) as spec:  # the archive itself still opens
+        assert set(spec.fmus) == {"platform", "imu", "compass"}
