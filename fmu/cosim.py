@@ -223,6 +223,29 @@ MAX_COMPONENTS = 64
 _ALIAS = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}\Z")
 
 
+#: most bytes an FMU may unpack to, and most entries it may have (a zip bomb inside a system is refused before any
+#: byte is written)
+MAX_FMU_UNPACKED_BYTES = 1024**3
+MAX_FMU_ENTRIES = 20000
+
+
+def check_unpacked_size(path, alias) -> None:
+    """Refuse an FMU whose entries declare more than :data:`MAX_FMU_UNPACKED_BYTES` in all (zipfile never writes more
+    than an entry declares) or that has more than :data:`MAX_FMU_ENTRIES` entries."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise CosimError(f"FMU {alias!r}: {path} is not a readable FMU ({exc})") from None
+    total = sum(i.file_size for i in infos)
+    if len(infos) > MAX_FMU_ENTRIES or total > MAX_FMU_UNPACKED_BYTES:
+        raise CosimError(f"FMU {alias!r}: {path} unpacks to {total / 2**20:.0f} MiB in {len(infos)} entries, more than "
+                         f"the {MAX_FMU_UNPACKED_BYTES / 2**20:.0f} MiB / {MAX_FMU_ENTRIES} entries an FMU may have "
+                         "(a compressed bomb?): refused before unpacking")
+
+
 def check_alias(alias) -> None:
     """A component name must be a plain name: a letter or '_' first, then letters, digits and '_', at most 64
     characters (it names the folder its FMU is unpacked into: never a path).
@@ -281,6 +304,7 @@ class _Unit:
             raise CosimError(f"FMU {alias!r}: {path} is not a readable FMU ({type(exc).__name__}: {exc})") from None
         if self.md.coSimulation is None:
             raise CosimError(f"FMU {alias!r}: {path} has no co-simulation interface")
+        check_unpacked_size(path, alias)
         try:
             self.dir = extract(str(path), unzipdir=str(Path(tmp_root) / alias))
         except Exception as exc:  # noqa: BLE001

@@ -6,7 +6,9 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,3 +190,25 @@ def test_a_link_in_an_ssp_folder_cannot_lead_outside_it(nat, tmp_path, what):
             pass
     with ssp.open_system(archive) as spec:  # the archive itself still opens
         assert set(spec.fmus) == {"platform", "imu", "compass"}
+
+
+def test_a_compressed_bomb_inside_a_system_is_refused_before_unpacking(nat, tmp_path):
+    import zipfile
+
+    from fogcompass.fmu.cosim import MAX_FMU_UNPACKED_BYTES, CosimError, SystemSpec, run_system
+
+    bomb = tmp_path / "Bomb.fmu"
+    with zipfile.ZipFile(nat / "FogImu.fmu") as src, zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            dst.writestr(item, src.read(item))
+        with dst.open("resources/zeros.bin", "w", force_zip64=True) as fh:
+            block = bytes(1 << 20)
+            for _ in range(MAX_FMU_UNPACKED_BYTES // len(block) + 1):
+                fh.write(block)
+    assert bomb.stat().st_size < 8 * 2**20
+    system = tmp_path / "s.txt"
+    system.write_text(f"fmu imu {bomb}\nstep 1\nstop 2\n", encoding="utf-8")
+    before = sum(1 for _ in Path(tempfile.gettempdir()).glob("fogcompass_cosim_*"))
+    with pytest.raises(CosimError, match="refused before unpacking"):
+        run_system(SystemSpec.load(system))
+    assert sum(1 for _ in Path(tempfile.gettempdir()).glob("fogcompass_cosim_*")) == before
