@@ -212,3 +212,29 @@ def test_a_compressed_bomb_inside_a_system_is_refused_before_unpacking(nat, tmp_
     with pytest.raises(CosimError, match="refused before unpacking"):
         run_system(SystemSpec.load(system))
     assert sum(1 for _ in Path(tempfile.gettempdir()).glob("fogcompass_cosim_*")) == before
+
+
+def test_a_live_chain_with_no_port_says_so_and_exits_non_zero(py, nat, tmp_path):
+    """The FogImu's log (the port cannot be opened) reaches stderr, once with its count; a run whose IMU delivered
+    nothing exits 1 saying so; the Gyrocompass's status_ok is never 1 without a sample."""
+    import csv
+
+    system = tmp_path / "live.txt"
+    system.write_text(textwrap.dedent(f"""\
+        fmu imu {py / 'FogImu.fmu'}
+        fmu compass {nat / 'Gyrocompass.fmu'}
+        set imu.source = serial:/dev/ttyNOSUCHPORT?frame_profile=kvh1750-a&baud=921600
+        set compass.sample_rate_hz = 1000
+        connect imu.gyro_x_deg_h -> compass.gyro_x_deg_h
+        connect imu.samples_in_step -> compass.samples_in_step
+        step 1
+        stop 3
+        """), encoding="utf-8")
+    out = tmp_path / "live.csv"
+    proc = subprocess.run([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    assert "fogcompass cosim: imu: warning:" in proc.stderr and "ttyNOSUCHPORT" in proc.stderr
+    assert "imu delivered no IMU sample in the whole run" in proc.stderr
+    rows = list(csv.DictReader(out.open(encoding="utf-8")))
+    assert rows and all(float(r["compass.status_ok"]) == 0 for r in rows)

@@ -142,6 +142,7 @@ def run_cosim(args) -> int:
             res = run_system(spec, warn=lambda msg: print(f"fogcompass cosim: warning: {msg}", file=sys.stderr))
     except CosimError as exc:
         raise CliError(str(exc)) from None
+    _report_fmu_messages(res.logs)
     cols = {"time": res.time}
     cols.update(res.values)
     if args.output:
@@ -151,6 +152,39 @@ def run_cosim(args) -> int:
     else:
         for k, v in res.values.items():
             print(f"{k:<32} {v[-1]:.6g}   (at t = {res.time[-1]:g} s)")
+    return _no_imu_data_status(spec, res)
+
+
+#: FMI status names of the log messages cosim reports (fmi2Warning .. fmi2Fatal)
+_STATUS = {1: "warning", 2: "discard", 3: "error", 4: "fatal"}
+
+
+def _report_fmu_messages(logs, limit: int = 20) -> None:
+    """Every FMU warning or error of the run on stderr, once per distinct message with its count."""
+    import collections
+
+    for alias, entries in logs.items():
+        counts = collections.Counter((status, msg) for status, _, msg in entries if status >= 1)
+        for (status, msg), n in list(counts.items())[:limit]:
+            text = msg if len(msg) <= 500 else msg[:497] + "..."
+            print(f"fogcompass cosim: {alias}: {_STATUS.get(status, status)}: {text}"
+                  + (f" ({n} times)" if n > 1 else ""), file=sys.stderr)
+        if len(counts) > limit:
+            print(f"fogcompass cosim: {alias}: ... {len(counts) - limit} more distinct messages", file=sys.stderr)
+
+
+def _no_imu_data_status(spec, res) -> int:
+    """Exit status of a run: 1 when a FogImu of the system delivered no sample in the whole run (a live source
+    whose port never opened, a recording with no frame), else 0 -- said on stderr.  The rule needs the FogImu's
+    ``samples_in_step`` among the records; when it is not recorded, nothing is claimed."""
+    for alias, var in spec.records:
+        if var != "samples_in_step":
+            continue
+        values = res.values.get(f"{alias}.{var}")
+        if values is not None and len(values) > 1 and not (values[1:] > 0).any():
+            print(f"fogcompass cosim: error: {alias} delivered no IMU sample in the whole run ({alias}.samples_in_step "
+                  "was 0 at every step): the results hold no IMU data", file=sys.stderr)
+            return 1
     return 0
 
 
