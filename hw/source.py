@@ -450,8 +450,13 @@ class FrameIndexer:
         return out
 
     def flush(self) -> list:
-        """Index the held frames now (end of stream, or a silence after them)."""
-        return self._resolve() if self._held else []
+        """Index every held frame now (end of stream, or a silence after them).  Resolving the held chunks re-pushes
+        the later ones, which may be held again (a stream read at a nominal rate above its real one looks like a
+        wrap at every chunk): resolve until nothing is held."""
+        out = []
+        while self._held:
+            out += self._resolve()
+        return out
 
     def idle(self, now: float) -> list:
         """Index held frames if nothing arrived for ``lookahead_s`` after them (``now`` on the receive clock)."""

@@ -238,3 +238,21 @@ def test_a_live_chain_with_no_port_says_so_and_exits_non_zero(py, nat, tmp_path)
     assert "imu delivered no IMU sample in the whole run" in proc.stderr
     rows = list(csv.DictReader(out.open(encoding="utf-8")))
     assert rows and all(float(r["compass.status_ok"]) == 0 for r in rows)
+
+
+@pytest.mark.parametrize("rate", [1000.0, 5000.0, 1e5])
+def test_the_frame_indexer_loses_no_frame_at_the_end_at_any_nominal_rate(rate):
+    """3000 counted frames at 1 kHz read at a nominal rate of 5 kHz (or 100 kHz) looked like a counter wrap at every
+    chunk; the end-of-stream flush resolved the held chunks once and dropped the last 80-100 frames silently."""
+    from collections import namedtuple
+
+    from fogcompass.hw.source import FrameIndexer
+
+    F = namedtuple("F", "sequence")
+    ix = FrameIndexer(rate, modulo=256)
+    got = []
+    for k in range(3000):
+        got += ix.push(k / 1000.0, [F(k % 256)])
+    got += ix.flush()
+    assert len(got) == 3000 and ix.holding == 0
+    assert [i for i, _, _ in got] == sorted(i for i, _, _ in got)
