@@ -446,6 +446,14 @@ class FrameProfile:
 
 # --------------------------------------------------------------------------- parsing
 
+#: the nominal frame rates a profile (and --rate) may give [Hz]
+FRAME_RATE_RANGE_HZ = (1e-3, 1e6)
+#: the largest frame (binary length, checksum padding, ASCII line) a profile may describe [bytes]: the decoder holds
+#: at most one frame, so this bounds its memory and work
+MAX_FRAME_BYTES = 65536
+#: the highest baud rate a profile (and --baud) may give
+MAX_BAUD = 100_000_000
+
 _TOP_COMMON = ("name", "description", "kind", "baud", "data_rate_hz", "timeout_s", "template", "field", "status", "sequence", "checksum")
 _TOP_BINARY = ("header", "length", "byte_order")
 _TOP_ASCII = ("delimiter", "columns", "comment", "max_line_bytes")
@@ -669,7 +677,7 @@ def _parse_checksum(chk: _Checker, data: Mapping, kind: FrameKind, default_order
     start = chk.integer(table, "start", "checksum.", default=0, minimum=0)
     stop = chk.integer(table, "stop", "checksum.", default=offset, minimum=0)
     order = chk.choice(table, "byte_order", "checksum.", ByteOrder, default=default_order.value)
-    pad_to = chk.integer(table, "pad_to", "checksum.", default=1, minimum=1)
+    pad_to = chk.integer(table, "pad_to", "checksum.", default=1, minimum=1, maximum=MAX_FRAME_BYTES)
     return ChecksumSpec(kind=ck_kind, offset=offset, start=start, stop=stop, byte_order=order, pad_to=pad_to)
 
 
@@ -828,13 +836,16 @@ def parse_profile(data: Mapping, source: str = "<profile>", path: str | os.PathL
         chk.unknown(data, _TOP_COMMON + _TOP_ASCII, "", {k: "is only used with kind = 'binary'" for k in _TOP_BINARY})
     name = chk.string(data, "name", "")
     description = chk.string(data, "description", "", default="", nonempty=False)
-    baud = chk.integer(data, "baud", "", minimum=1)
+    baud = chk.integer(data, "baud", "", minimum=1, maximum=MAX_BAUD)
     data_rate_hz = chk.number(data, "data_rate_hz", "", positive=True)
+    if not FRAME_RATE_RANGE_HZ[0] <= data_rate_hz <= FRAME_RATE_RANGE_HZ[1]:
+        raise chk.error("data_rate_hz", f"data_rate_hz = {data_rate_hz!r} is outside {FRAME_RATE_RANGE_HZ[0]:g} .. "
+                        f"{FRAME_RATE_RANGE_HZ[1]:g} Hz (a nominal frame rate)")
     timeout_s = chk.number(data, "timeout_s", "", default=1.0, positive=True)
 
     if kind is FrameKind.BINARY:
         header = _hex_header(chk, data)
-        length = chk.integer(data, "length", "", minimum=1)
+        length = chk.integer(data, "length", "", minimum=1, maximum=MAX_FRAME_BYTES)
         byte_order = chk.choice(data, "byte_order", "", ByteOrder, default=ByteOrder.BIG.value)
     else:
         header, length, byte_order = b"", None, ByteOrder.BIG
@@ -853,7 +864,7 @@ def parse_profile(data: Mapping, source: str = "<profile>", path: str | os.PathL
         if "\n" in delimiter or "\r" in delimiter:
             raise chk.error("delimiter", f"delimiter = {delimiter!r} contains a line terminator (expected e.g. ',' or ';')")
         comment = chk.string(data, "comment", "", default="#", nonempty=False)
-        max_line = chk.integer(data, "max_line_bytes", "", default=1024, minimum=8)
+        max_line = chk.integer(data, "max_line_bytes", "", default=1024, minimum=8, maximum=MAX_FRAME_BYTES)
         fields_t = _check_columns(chk, data, fields, status, sequence)
         extra = dict(delimiter=delimiter, comment=comment, max_line_bytes=max_line)
     else:

@@ -256,3 +256,39 @@ def test_the_frame_indexer_loses_no_frame_at_the_end_at_any_nominal_rate(rate):
     got += ix.flush()
     assert len(got) == 3000 and ix.holding == 0
     assert [i for i, _, _ in got] == sorted(i for i, _, _ in got)
+
+
+def _builtin(name):
+    import tomllib
+
+    from fogcompass.hw.profiles import _builtin_files
+
+    return tomllib.loads(_builtin_files()[name].read_text(encoding="utf-8"))
+
+
+@pytest.mark.parametrize("key,value,match", [
+    ("data_rate_hz", 5e-324, r"outside 0.001 .. 1e\+06 Hz"), ("data_rate_hz", 1e308, r"outside 0.001 .. 1e\+06 Hz"),
+    ("length", 2**40, "is above 65536"), ("baud", 2**31, "is above 100000000"),
+])
+def test_frame_profile_sizes_and_rates_are_bounded(key, value, match):
+    """A profile's rate, frame length and baud are bounded like --rate (5e-324 Hz gave nan times, 1e308 a 309-digit
+    count; length 2**40 buffered every byte; baud 2**31 an OverflowError in the reader thread)."""
+    from fogcompass.hw.profiles import ProfileError, parse_profile
+
+    data = _builtin("kvh1750-a")
+    data[key] = value
+    with pytest.raises(ProfileError, match=match):
+        parse_profile(data)
+
+
+def test_frame_profile_padding_and_line_length_are_bounded():
+    from fogcompass.hw.profiles import ProfileError, parse_profile
+
+    data = _builtin("kvh1750-a")
+    data["checksum"]["pad_to"] = 2**40
+    with pytest.raises(ProfileError, match="checksum.pad_to = 1099511627776 is above 65536"):
+        parse_profile(data)
+    text = _builtin("ascii-csv")
+    text["max_line_bytes"] = 2**27
+    with pytest.raises(ProfileError, match="max_line_bytes = 134217728 is above 65536"):
+        parse_profile(text)

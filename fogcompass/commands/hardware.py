@@ -15,10 +15,23 @@ from fogcompass.model import site
 
 # --- argument types ----------------------------------------------------------------------------
 def frame_rate(text: str) -> float:
-    """An argparse type: a nominal frame rate in 0.001 .. 1e6 Hz."""
+    """An argparse type: a nominal frame rate in 0.001 .. 1e6 Hz (the frame profiles' range)."""
+    from fogcompass.hw.profiles import FRAME_RATE_RANGE_HZ
+
     value = positive_float(text)
-    if not 1e-3 <= value <= 1e6:
-        raise argparse.ArgumentTypeError(f"{text!r} is outside 0.001 .. 1e6 Hz (a nominal frame rate)")
+    lo, hi = FRAME_RATE_RANGE_HZ
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"{text!r} is outside {lo:g} .. {hi:g} Hz (a nominal frame rate)")
+    return value
+
+
+def baud_rate(text: str) -> int:
+    """An argparse type: a baud rate, 1 .. 1e8."""
+    from fogcompass.hw.profiles import MAX_BAUD
+
+    value = positive_int(text)
+    if value > MAX_BAUD:
+        raise argparse.ArgumentTypeError(f"{text!r} is above {MAX_BAUD} (a serial baud rate)")
     return value
 
 
@@ -53,7 +66,7 @@ def add_parser(subparsers) -> None:
                    help="serial port: a device path (/dev/ttyUSB0), a pty, or a pyserial URL (socket://host:port)")
     _add_frame_profile(p, True, "frame profile: a built-in name or a .toml file")
     p.add_argument("--duration", type=positive_float, metavar="S", help="record length [s] (default: until Ctrl-C)")
-    p.add_argument("--baud", type=positive_int, metavar="B", help="baud rate (default: the profile's)")
+    p.add_argument("--baud", type=baud_rate, metavar="B", help="baud rate (default: the profile's)")
     p.add_argument("--timeout", type=positive_float, metavar="S",
                    help="silence after which the port counts as silent [s] (default: the profile's)")
     p.add_argument("-o", "--output", required=True, metavar="FILE",
