@@ -237,11 +237,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM (a timeout, CI, docker stop) raised in the main thread: every ``finally`` and context manager runs, so
+    temporary folders are removed and outputs stay whole, as for Ctrl-C."""
+
+
+def _terminate_as_interrupt() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def handler(signum, frame):
+        raise _Terminated()
+
+    try:
+        signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError):  # not the main thread of the interpreter, or a platform without it
+        pass
+
+
 def main(argv=None) -> int:
     """Entry point of the ``fogcompass`` console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = f"fogcompass {args.command}"
+    _terminate_as_interrupt()
     try:
         return int(args.func(args) or 0)
     except (CliError, DataFileError) as exc:
@@ -270,3 +292,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print(f"{prog}: terminated (SIGTERM); temporary files removed", file=sys.stderr)
+        return 143

@@ -969,6 +969,9 @@ def load_profile(name_or_path: str | os.PathLike) -> FrameProfile:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProfileError(f"{source}: not valid TOML: {exc}", source=source, path=full) from exc
+    except RecursionError:
+        raise ProfileError(f"{source}: nested too deeply to be a frame profile (a damaged or crafted file)",
+                           source=source, path=full) from None
     return parse_profile(data, source=source, path=full)
 
 

@@ -429,6 +429,9 @@ def read_recording(path) -> Recording:
             meta = json.loads(meta_bytes.decode("utf-8")) if n_meta else {}
         except ValueError as exc:
             raise RecordingError(f"{path}: header metadata is not JSON ({exc})") from None
+        except RecursionError:
+            raise RecordingError(f"{path}: header metadata is nested too deeply to be a recording's (a damaged or "
+                                 "crafted file)") from None
         if not isinstance(meta, dict):
             raise RecordingError(f"{path}: header metadata is a JSON {type(meta).__name__}, not an object")
         data_offset = _FIXED.size + n_name + _U32.size + n_meta

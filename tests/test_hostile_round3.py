@@ -292,3 +292,38 @@ def test_frame_profile_padding_and_line_length_are_bounded():
     text["max_line_bytes"] = 2**27
     with pytest.raises(ProfileError, match="max_line_bytes = 134217728 is above 65536"):
         parse_profile(text)
+
+
+def test_deeply_nested_headers_and_profiles_are_named_not_tracebacks(tmp_path):
+    from fogcompass.hw.profiles import ProfileError, load_profile
+
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 5000 + "]" * 5000 + "\n", encoding="utf-8")
+    with pytest.raises(ProfileError, match="nested too deeply"):
+        load_profile(deep)
+    proc = subprocess.run([sys.executable, "-m", "fogcompass", "replay", str(tmp_path / "none.fcrec"), "--frame-profile",
+                           str(deep), "-o", str(tmp_path / "o.csv")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_sigterm_ends_a_cosim_run_cleanly(nat, tmp_path):
+    """SIGTERM (a timeout, CI, docker stop) during a run: exit 143, the temporary folders removed."""
+    import signal
+    import time
+
+    system = tmp_path / "long.txt"
+    system.write_text(f"fmu imu {nat / 'FogImu.fmu'}\nrecord imu.gyro_x_deg_h\nstep 0.01\nstop 100000\n",
+                      encoding="utf-8")
+    before = set(Path(tempfile.gettempdir()).glob("fogcompass_*"))
+    proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o", str(tmp_path / "o.csv")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (set(Path(tempfile.gettempdir()).glob("fogcompass_cosim_*")) - before):
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "terminated (SIGTERM)" in err
+    assert not (set(Path(tempfile.gettempdir()).glob("fogcompass_*")) - before)
+    assert not (tmp_path / "o.csv").exists()
