@@ -192,8 +192,9 @@ class SystemSpec:
         need = (steps + 1) * max(1, len(self.records)) * 8
         if need > RECORD_BUDGET_BYTES:
             raise CosimError(f"{self.stop - self.start:g} s at step {self.step:g} s is {steps:.3g} communication "
-                             f"steps; recording {len(self.records)} variable(s) at every step needs "
-                             f"{need / 2**30:.3g} GiB, more than the {RECORD_BUDGET_BYTES / 2**30:g} GiB budget: "
+                             + (f"steps; recording {len(self.records)} variable(s) at every step needs " if self.records
+                                else "steps; the time column alone needs ")
+                             + f"{need / 2**30:.3g} GiB, more than the {RECORD_BUDGET_BYTES / 2**30:g} GiB budget: "
                              "use a longer step or a shorter run")
 
     def steps(self) -> int:

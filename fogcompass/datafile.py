@@ -237,7 +237,7 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
     if bad.size:
         k = int(bad[0]) + 1
         raise DataFileError(
-            f"{path}: time_s must increase strictly; row {line_numbers[k]} has {t[k]!r} after {t[k - 1]!r}"
+            f"{path}: time_s must increase strictly; row {line_numbers[k]} has {float(t[k])!r} after {float(t[k - 1])!r}"
         )
     if len(line_numbers) < min_rows:
         raise DataFileError(f"{path}: {len(line_numbers)} data row(s), need at least {min_rows}")

@@ -225,13 +225,15 @@ class Emulator:
                  burst_s: float = 0.005, write_timeout_s: float = 0.5, log_frames: bool = False):
         self.profile = as_profile(profile)
         self.rate_hz = float(self.profile.data_rate_hz if rate_hz is None else rate_hz)
+        what = (f"rate_hz = {self.rate_hz:g}" if rate_hz is not None
+                else f"the frame profile {self.profile.name}'s data_rate_hz = {self.rate_hz:g}")
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise ValueError(f"rate_hz = {rate_hz!r} must be > 0 [Hz]")
+            raise ValueError(f"{what} must be > 0 [Hz]")
         if self.rate_hz > MAX_RATE_HZ:
             line = (f"; {self.profile.name} at {self.profile.baud} baud carries at most "
                     f"{self.profile.baud / 10 / self.profile.length:.0f} frames/s" if self.profile.length else "")
-            raise ValueError(f"rate_hz = {rate_hz!r} Hz is above the emulator's {MAX_RATE_HZ:g} Hz limit (it keeps "
-                             f"up to 250 ms of frames in memory{line})")
+            raise ValueError(f"{what} Hz is above the emulator's {MAX_RATE_HZ:g} Hz limit (it keeps "
+                             f"up to 250 ms of frames in memory{line}): pass --rate")
         for name, v in (("heading_deg", heading_deg), ("pitch_deg", pitch_deg), ("roll_deg", roll_deg)):
             if not math.isfinite(v):
                 raise ValueError(f"{name} = {v!r} must be finite")

@@ -327,3 +327,30 @@ def test_sigterm_ends_a_cosim_run_cleanly(nat, tmp_path):
     assert "terminated (SIGTERM)" in err
     assert not (set(Path(tempfile.gettempdir()).glob("fogcompass_*")) - before)
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_messages_name_the_problem_plainly(nat, tmp_path):
+    """An output folder that does not exist is named before the run (not by a hidden temp file after it); a run with
+    nothing recorded names the time column, not '0 variable(s)'; times are printed as numbers, not numpy reprs;
+    the emulator names the profile's rate when --rate is not given."""
+    from fogcompass.hw.emulator import MAX_RATE_HZ, Emulator
+    from fogcompass.hw.profiles import parse_profile
+
+    system = tmp_path / "s.txt"
+    system.write_text(f"fmu imu {nat / 'FogImu.fmu'}\nstep 1e-9\nstop 1e9\n", encoding="utf-8")
+    proc = subprocess.run([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o",
+                           str(tmp_path / "no" / "such" / "o.csv")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "the folder" in proc.stderr and "does not exist" in proc.stderr, proc.stderr
+    assert ".part" not in proc.stderr
+    with pytest.raises(CosimError, match="the time column alone needs"):
+        SystemSpec.load(system)
+    bad = tmp_path / "t.csv"
+    bad.write_text("time_s,a\n0,1\n0,2\n1,3\n", encoding="utf-8")
+    with pytest.raises(DataFileError) as err:
+        read_csv(bad, required=("a",))
+    assert "has 0.0 after 0.0" in str(err.value) and "np." not in str(err.value)
+    fast = _builtin("ascii-csv")
+    fast["data_rate_hz"] = min(1e6, MAX_RATE_HZ * 10)
+    with pytest.raises(ValueError) as err:
+        Emulator(parse_profile(fast), port=None)
+    assert "data_rate_hz" in str(err.value) and "None" not in str(err.value)

@@ -125,6 +125,7 @@ def run_cosim(args) -> int:
     if args.output:
         refuse_overwriting_input(args.output, "-o", ("system file", args.system))
         _refuse_writing_into_the_system(args.output, args.system)
+        _check_output_folder(args.output)
     try:
         with ssp.open_system(args.system) as spec:
             if args.output:
@@ -186,6 +187,18 @@ def _no_imu_data_status(spec, res) -> int:
                   "was 0 at every step): the results hold no IMU data", file=sys.stderr)
             return 1
     return 0
+
+
+def _check_output_folder(output) -> None:
+    """A CliError now (not after the run) when the output's folder does not exist or cannot be written."""
+    import os
+    from pathlib import Path
+
+    folder = Path(output).parent if str(Path(output).parent) else Path(".")
+    if not folder.is_dir():
+        raise CliError(f"-o {output}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise CliError(f"-o {output}: cannot write into the folder {folder} (permission denied)")
 
 
 def _refuse_writing_over_an_fmu(output, spec) -> None:
