@@ -189,7 +189,7 @@ class SystemSpec:
             raise CosimError(f"{self.stop - self.start:g} s at step {self.step:g} s is {ratio:.3g} communication "
                              "steps, not a countable run: use a longer step or a shorter run")
         steps = self.steps()
-        need = (steps + 1) * max(1, len(self.records)) * 8
+        need = (steps + 1) * (len(self.records) + 1) * RECORD_BYTES_PER_VALUE
         if need > RECORD_BUDGET_BYTES:
             raise CosimError(f"{self.stop - self.start:g} s at step {self.step:g} s is {steps:.3g} communication "
                              + (f"steps; recording {len(self.records)} variable(s) at every step needs " if self.records
@@ -215,6 +215,10 @@ class SystemSpec:
 
 #: most memory the recorded values of a run may take (bytes)
 RECORD_BUDGET_BYTES = 2 * 1024**3
+#: what one recorded value (the time column counts as one) costs at the peak of a run: 8 bytes in the run's table
+#: and 8 in the result's column (measured: max RSS of a one-variable cosim grew 31 bytes per step from 2e5 to 2e6
+#: steps, i.e. 2 values x 16 bytes)
+RECORD_BYTES_PER_VALUE = 16
 #: largest system file read [bytes]
 _MAX_SYSTEM_FILE_BYTES = 16 * 1024**2
 

@@ -354,3 +354,16 @@ def test_messages_name_the_problem_plainly(nat, tmp_path):
     with pytest.raises(ValueError) as err:
         Emulator(parse_profile(fast), port=None)
     assert "data_rate_hz" in str(err.value) and "None" not in str(err.value)
+
+
+def test_the_record_budget_counts_what_a_row_really_costs(tmp_path):
+    """8 bytes per step per variable admitted runs that peaked near 4x the budget: one recorded value and the time
+    column, 16 bytes each, is what a run holds at its peak."""
+    from fogcompass.fmu.cosim import RECORD_BUDGET_BYTES, RECORD_BYTES_PER_VALUE
+
+    steps = RECORD_BUDGET_BYTES // (2 * RECORD_BYTES_PER_VALUE) + 1000  # one variable: just over the budget
+    system = tmp_path / "s.txt"
+    system.write_text(f"fmu imu X.fmu\nrecord imu.gyro_x_deg_h\nstep 1\nstop {steps}\n", encoding="utf-8")
+    with pytest.raises(CosimError, match="more than the 2 GiB budget"):
+        SystemSpec.load(system)
+    assert steps * 8 < RECORD_BUDGET_BYTES  # the old count admitted it
