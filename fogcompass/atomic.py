@@ -86,7 +86,7 @@ def _kind(path: Path) -> str:
     """'missing', 'file', 'stream' (a character device or a FIFO: written through) or 'other' (refused)."""
     try:
         st = os.stat(path)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # the target check names a folder part that is a file
         return "missing"
     if stat.S_ISREG(st.st_mode):
         return "file"

@@ -225,7 +225,7 @@ class Emulator:
                  burst_s: float = 0.005, write_timeout_s: float = 0.5, log_frames: bool = False):
         self.profile = as_profile(profile)
         self.rate_hz = float(self.profile.data_rate_hz if rate_hz is None else rate_hz)
-        what = (f"rate_hz = {self.rate_hz:g}" if rate_hz is not None
+        what = (f"rate_hz = {rate_hz!r}" if rate_hz is not None
                 else f"the frame profile {self.profile.name}'s data_rate_hz = {self.rate_hz:g}")
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"{what} must be > 0 [Hz]")

@@ -11,13 +11,17 @@ Header::
 
     offset  size  field
     0       8     magic  89 46 43 52 0D 0A 1A 0A   ("\\x89FCR\\r\\n\\x1a\\n")
-    8       2     u16 format version (1)
+    8       2     u16 format version (2; 1 has no header CRC)
     10      2     u16 flags (0; reserved)
     12      8     f64 start time [s since the Unix epoch]
     20      2     u16 N: length of the profile name
     22      N     profile name, UTF-8
     22+N    4     u32 M: length of the metadata
-    26+N    M     metadata: a JSON object, UTF-8 (port, baud, generator, ...)
+    26+N    4     u32 CRC-32 (zlib) of the header without this field: bytes 0 .. 26+N and the metadata
+    30+N    M     metadata: a JSON object, UTF-8 (port, baud, generator, ...)
+
+A version-2 header whose CRC does not match is refused ("header damaged"): one flipped bit in the
+start time would shift every receive time by years.  Version-1 files (no CRC) are still read.
 
 then records, appended one after the other::
 
@@ -65,6 +69,7 @@ import os
 import struct
 import threading
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -91,7 +96,9 @@ __all__ = [
 ]
 
 MAGIC = b"\x89FCR\r\n\x1a\n"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: the versions this reader reads (1: no header CRC)
+READ_VERSIONS = (1, 2)
 _FIXED = struct.Struct("<8sHHdH")
 _U32 = struct.Struct("<I")
 _RECORD = struct.Struct("<Id")
@@ -163,7 +170,8 @@ class Recorder:
         self._partial = None  # the temporary file of mode "w"
         self.records = 0
         self.data_bytes = 0
-        header = _FIXED.pack(MAGIC, FORMAT_VERSION, 0, self.start_time, len(name)) + name + _U32.pack(len(meta)) + meta
+        head = _FIXED.pack(MAGIC, FORMAT_VERSION, 0, self.start_time, len(name)) + name + _U32.pack(len(meta))
+        header = head + _U32.pack(zlib.crc32(head + meta)) + meta
         if self.path.is_dir():
             raise RecordingError(f"{self.path}: is a directory, not a recording file")
         for parent in self.path.parents:
@@ -413,8 +421,9 @@ def read_recording(path) -> Recording:
         if len(head) < _FIXED.size:
             raise RecordingError(f"{path}: header cut short ({size} bytes)")
         _, version, _flags, start, n_name = _FIXED.unpack(head)
-        if version != FORMAT_VERSION:
-            raise RecordingError(f"{path}: format version {version}, this reader knows {FORMAT_VERSION}")
+        if version not in READ_VERSIONS:
+            raise RecordingError(f"{path}: format version {version}, this reader knows "
+                                 f"{', '.join(str(v) for v in READ_VERSIONS)}")
         if not math.isfinite(start):
             raise RecordingError(f"{path}: corrupt header: start time {start!r} is not finite")
         name = fh.read(n_name)
@@ -422,6 +431,12 @@ def read_recording(path) -> Recording:
         if len(name) < n_name or len(m) < _U32.size:
             raise RecordingError(f"{path}: header cut short ({size} bytes)")
         (n_meta,) = _U32.unpack(m)
+        crc = None
+        if version >= 2:
+            c = fh.read(_U32.size)
+            if len(c) < _U32.size:
+                raise RecordingError(f"{path}: header cut short ({size} bytes)")
+            (crc,) = _U32.unpack(c)
         meta_bytes = fh.read(n_meta)
         if len(meta_bytes) < n_meta:
             raise RecordingError(f"{path}: header cut short ({size} bytes)")
@@ -434,7 +449,13 @@ def read_recording(path) -> Recording:
                                  "crafted file)") from None
         if not isinstance(meta, dict):
             raise RecordingError(f"{path}: header metadata is a JSON {type(meta).__name__}, not an object")
-        data_offset = _FIXED.size + n_name + _U32.size + n_meta
+        if crc is not None:
+            got = zlib.crc32(head + name + m + meta_bytes)
+            if got != crc:
+                raise RecordingError(f"{path}: header damaged: its CRC-32 is {crc:08X}, its bytes give {got:08X} (the "
+                                     "start time, profile name or metadata changed since it was written; receive "
+                                     "times would be wrong)")
+        data_offset = _FIXED.size + n_name + _U32.size + (_U32.size if crc is not None else 0) + n_meta
         import mmap
 
         buf = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) if size else b""

@@ -305,7 +305,7 @@ def test_a_length_field_corrupted_to_a_plausible_value_is_caught_by_the_frame_ch
     (lambda raw, off: b"PK\x03\x04" + raw[4:], "not a fogcompass recording"),
     (lambda raw, off: raw[:10], "header cut short"),
     (lambda raw, off: raw[:8 + 14 + 3], "header cut short"),
-    (lambda raw, off: raw[:8] + struct.pack("<H", 2) + raw[10:], "format version 2, this reader knows 1"),
+    (lambda raw, off: raw[:8] + struct.pack("<H", 7) + raw[10:], "format version 7, this reader knows 1, 2"),
     (lambda raw, off: raw[:12] + struct.pack("<d", math.inf) + raw[20:], "corrupt header: start time inf"),
     (lambda raw, off: raw[:20] + struct.pack("<H", 0xFFFF) + raw[22:], "header cut short"),
     (lambda raw, off: raw[:off - 16] + b"{not json!}!!!!!" + raw[off:], "header metadata is not JSON"),

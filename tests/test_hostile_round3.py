@@ -367,3 +367,28 @@ def test_the_record_budget_counts_what_a_row_really_costs(tmp_path):
     with pytest.raises(CosimError, match="more than the 2 GiB budget"):
         SystemSpec.load(system)
     assert steps * 8 < RECORD_BUDGET_BYTES  # the old count admitted it
+
+
+def test_a_recording_header_with_one_flipped_bit_is_refused_and_version_1_still_reads(tmp_path):
+    """One flipped bit in the start time shifted every receive time by 1.7e9 s, exit 0: the header has a CRC-32."""
+    import struct
+
+    from fogcompass.hw.recorder import Recorder, RecordingError, read_recording
+
+    path = tmp_path / "r.fcrec"
+    with Recorder(path, "kvh1750-a", metadata={"port": "/dev/x"}, start_time=1.7e9) as rec:
+        rec.write(1.7e9 + 0.1, b"\x01\x02\x03")
+    raw = bytearray(path.read_bytes())
+    assert read_recording(path).records == 1
+    for byte in (12, 19):  # in the start time
+        bad = bytearray(raw)
+        bad[byte] ^= 0x40
+        (tmp_path / "bad.fcrec").write_bytes(bytes(bad))
+        with pytest.raises(RecordingError, match="header damaged: its CRC-32"):
+            read_recording(tmp_path / "bad.fcrec")
+    # a version-1 file (no CRC): header without the CRC field, read as before
+    n_name = struct.unpack_from("<H", raw, 20)[0]
+    v1 = raw[:8] + struct.pack("<H", 1) + raw[10:26 + n_name] + raw[30 + n_name:]
+    (tmp_path / "v1.fcrec").write_bytes(bytes(v1))
+    old = read_recording(tmp_path / "v1.fcrec")
+    assert old.version == 1 and old.records == 1 and old.start_time == 1.7e9

@@ -6,6 +6,7 @@ import struct
 import subprocess
 import sys
 import time
+import zlib
 
 import numpy as np
 import pytest
@@ -77,7 +78,8 @@ def test_file_layout_is_the_documented_one(tmp_path):
         rec.write(1003.25, bytearray(b"\x00\xff"))
     raw = path.read_bytes()
     meta = json.dumps({"k": 1}).encode()
-    header = MAGIC + struct.pack("<HHdH", 1, 0, 1000.5, 9) + b"kvh1750-a" + struct.pack("<I", len(meta)) + meta
+    head = MAGIC + struct.pack("<HHdH", 2, 0, 1000.5, 9) + b"kvh1750-a" + struct.pack("<I", len(meta))
+    header = head + struct.pack("<I", zlib.crc32(head + meta)) + meta  # version 2: the header's CRC-32
     assert raw == header + struct.pack("<Id", 3, 1001.0) + b"abc" + struct.pack("<Id", 2, 1003.25) + b"\x00\xff"
     r = read_recording(path)
     assert (r.profile_name, r.start_time, r.metadata, r.records, r.data_bytes) == ("kvh1750-a", 1000.5, {"k": 1}, 2, 5)

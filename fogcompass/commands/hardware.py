@@ -21,7 +21,8 @@ def frame_rate(text: str) -> float:
     value = positive_float(text)
     lo, hi = FRAME_RATE_RANGE_HZ
     if not lo <= value <= hi:
-        raise argparse.ArgumentTypeError(f"{text!r} is outside {lo:g} .. {hi:g} Hz (a nominal frame rate)")
+        raise argparse.ArgumentTypeError(f"{text!r} is outside {lo:g} .. {hi:.0e} Hz (a nominal frame rate)"
+                                         .replace("e+0", "e"))
     return value
 
 
