@@ -235,8 +235,8 @@ MAX_FMU_ENTRIES = 20000
 
 
 def check_unpacked_size(path, alias) -> None:
-    """Refuse an FMU whose entries declare more than :data:`MAX_FMU_UNPACKED_BYTES` in all (zipfile never writes more
-    than an entry declares) or that has more than :data:`MAX_FMU_ENTRIES` entries."""
+    """Refuse an FMU whose entries declare more than ``MAX_FMU_UNPACKED_BYTES`` in all (zipfile never writes more
+    than an entry declares) or that has more than ``MAX_FMU_ENTRIES`` entries."""
     import zipfile
 
     try:

@@ -146,3 +146,28 @@ def _plot_moored(t, err, sigma, align, path):
                      fontsize=9)
     bottom.legend(fontsize=7, loc="upper right", ncol=2)
     return save(fig, path)
+def _rotating(fmu_dir, static_run, output_dir) -> None:
+    """The rotating start-up (the rotation_startup scenario's first FMU case) beside the static best."""
+    import numpy as np
+
+    from fogcompass.scenarios import rotation_startup as rot
+
+    res = rot.run_demo_chain(fmu_dir)
+    print(f"fogcompass demo: rotating start-up, {res['title']} (Platform table_mode, Gyrocompass method indexed), "
+          f"{res['profile']} profile, seed {res['seed']}, {rot.FMU_STEP_S:g} s communication step")
+    print(f"  true vehicle heading {rot.FMU_HEADING_DEG:g} deg (the table's zero mark)")
+    print("  t [s]   heading [deg]   error [deg]   sigma [deg]")
+    t = np.asarray(res["time_s"])
+    for target in np.arange(30.0, t[-1] + 1e-9, 30.0):
+        i = int(np.argmin(np.abs(t - target)))
+        err = res["error_arcmin"][i] / 60.0
+        print(f"  {t[i]:5.0f}   {(rot.FMU_HEADING_DEG + err) % 360.0:13.3f}   {err:+11.3f}   "
+              f"{res['sigma_arcmin'][i] / 60.0:11.3f}")
+    static_t = static_run.aligned_time_s["best"]
+    rot_t = res["fmu_alignment_time_s"]
+    print("  time to 'aligned' (sigma <= requirement): static best "
+          + ("not within the run" if math.isnan(static_t) else f"{static_t:g} s")
+          + ", rotating table indexed " + ("not within the run" if rot_t < 0 else f"{rot_t:g} s"))
+    path = rot.plot_demo(static_run.times_s, static_run.error_deg("best") * 60.0, static_run.sigma_deg["best"] * 60.0,
+                         res, output_dir / "rotation_startup.png", static_aligned_s=static_t)
+    print(f"  plot: {path}")

@@ -120,8 +120,8 @@ def test_libcosim_runs_the_same_file(chains, name):
     Against our Gauss-Seidel master: libcosim is Jacobi, one step of delay per connection.  Static platform:
     its IMU outputs at t are ours at t and its compass outputs at t ours at t - h, bit for bit.  Turning
     table: the IMU also sees the platform one step late, and the heading stays within 0.3 sigma of ours
-    after 20 s.  Swaying base: the static method fails in both (the chain shows it), the platform's outputs
-    are equal and the run completes."""
+    after 20 s.  Swaying base (method auto: the swaying method once the motion test sees the sway): an estimate
+    after its 32 epochs in both, libcosim's within sigma of ours (its IMU sees the sway one step late)."""
     pytest.importorskip("libcosimpy", reason="libcosimpy (fogcompass[cosim]) is not installed")
     from fogcompass.fmu.libcosim_runner import run_ssp_libcosim, run_system_libcosim
 
@@ -147,7 +147,8 @@ def test_libcosim_runs_the_same_file(chains, name):
         assert np.all(err[20:] <= 0.3 * sigma[20:]), np.max(err[20:] / sigma[20:])  # well inside the noise
         assert not np.array_equal(heading, ours["compass.heading_deg"][1:-1])
     else:
-        assert np.all(np.isfinite(heading)) and np.all(sigma[10:] > 10.0)  # no alignment on a swaying base
+        assert np.all(np.isfinite(heading)) and np.all(sigma[:30] == 180.0)  # no estimate before 32 epochs
+        assert np.all(sigma[40:] < 180.0) and np.all(err[40:] <= sigma[40:]), np.max(err[40:] / sigma[40:])
 
 
 def test_fmpy_reads_and_runs_the_file(chains):
