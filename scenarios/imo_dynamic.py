@@ -296,7 +296,7 @@ def _summary(outs, motions, steps, req):
 def _plot(outs, motions, step, req, path):
     from fogcompass.scenarios._plotting import method_color, new_figure, requirement_line, save
 
-    colors = {"raw": method_color("raw"), "best": method_color("best"), "indexed": "C4", "swaying": "C3",
+    colors = {"raw": method_color("raw"), "best": method_color("best"), "indexed": "C4", "swaying": "C1",
               "swaying+table": "C5", "auto": "C6"}
 
     fig, axes = new_figure(len(motions), 1, figsize=(9.0, 2.6 * len(motions)), sharex=True, squeeze=False)
@@ -396,7 +396,7 @@ def _plot_rms(outs, motions, step, req, bnd, path):
 
     fig, axes = new_figure(len(motions), 1, figsize=(9.0, 2.6 * len(motions)), sharex=True, squeeze=False)
     for ax, motion in zip(axes[:, 0], motions):
-        for method, color in (("swaying", "C3"), ("swaying+table", "C5"), ("best", method_color("best"))):
+        for method, color in (("swaying", "C1"), ("swaying+table", "C5"), ("best", method_color("best"))):
             if method == "best" and motion != "static":
                 continue
             t, rms, srms, e, _ = rms_curve(outs, motion, method, step)
