@@ -392,3 +392,31 @@ def test_a_recording_header_with_one_flipped_bit_is_refused_and_version_1_still_
     (tmp_path / "v1.fcrec").write_bytes(bytes(v1))
     old = read_recording(tmp_path / "v1.fcrec")
     assert old.version == 1 and old.records == 1 and old.start_time == 1.7e9
+
+
+def test_a_recording_header_nested_too_deeply_is_a_named_error(tmp_path):
+    import struct
+    import zlib
+
+    from fogcompass.hw.recorder import MAGIC, RecordingError, read_recording
+
+    meta = b"[" * 100000 + b"]" * 100000
+    head = MAGIC + struct.pack("<HHdH", 2, 0, 1.7e9, 9) + b"kvh1750-a" + struct.pack("<I", len(meta))
+    (tmp_path / "deep.fcrec").write_bytes(head + struct.pack("<I", zlib.crc32(head + meta)) + meta)
+    with pytest.raises(RecordingError, match="nested too deeply"):
+        read_recording(tmp_path / "deep.fcrec")
+    proc = subprocess.run([sys.executable, "-m", "fogcompass", "replay", str(tmp_path / "deep.fcrec"), "-o",
+                           str(tmp_path / "o.csv")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "nested too deeply" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_align_names_the_option_of_an_absurd_settling_time(tmp_path):
+    """--settling 1e308 gave 'a number out of range (cannot convert float infinity to integer)', naming no option."""
+    csv = tmp_path / "r.csv"
+    sim = subprocess.run([sys.executable, "-m", "fogcompass", "simulate", "--duration", "20", "--noise-profile",
+                          "imu500", "--rate", "100", "--latitude", "21", "--heading", "30", "-o", str(csv)],
+                         capture_output=True, text=True, timeout=120)
+    assert sim.returncode == 0, sim.stderr
+    proc = subprocess.run([sys.executable, "-m", "fogcompass", "align", str(csv), "--latitude", "21", "--settling",
+                           "1e308"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "--settling 1e+308 s is longer than the alignment time (20 s)" in proc.stderr

@@ -179,7 +179,7 @@ def run(args) -> int:
     duration = args.duration if args.duration is not None else len(data) / data.sample_rate_hz
     if duration * data.sample_rate_hz > len(data) + 0.5:
         raise CliError(f"--duration {duration:g} s is longer than the record ({len(data) / data.sample_rate_hz:g} s)")
-    if args.settling is not None and round(args.settling * data.sample_rate_hz) > round(duration * data.sample_rate_hz):
+    if args.settling is not None and not args.settling <= duration + 0.5 / data.sample_rate_hz:  # 1e308: no int()
         raise CliError(f"--settling {args.settling:g} s is longer than the alignment time ({duration:g} s): the "
                        f"filters would never settle; give --settling {duration:g} or less")
     try:
