@@ -271,7 +271,10 @@ class Recorder:
                     self._fh.flush()
                 except OSError:
                     pass
-                self._fh.close()
+                try:
+                    self._fh.close()  # flushes what is still buffered once more: a full disk fails again
+                except OSError:
+                    pass
                 self._fh = None
             kept, self._partial = self._partial, None
             return kept
@@ -728,7 +731,11 @@ def record_port(port, profile, path, *, mode: str = "x", duration_s=None, baud=N
         kept = rec.abandon()
         if isinstance(exc, RecordingError):
             note = f"; what was recorded is in {kept}" if kept else ""
-            raise RecordingError(f"{exc}{note}" + (f"; {out} left as it was" if mode == "w" else "")) from None
+            msg = f"{exc}{note}" + (f"; {out} left as it was" if mode == "w" else "")
+            held = _readable(kept if kept else (out if mode != "w" else None))
+            if held is not None and held.records > 0:
+                raise RecordingStopped(msg, held) from None
+            raise RecordingError(msg) from None
         raise
     lost = lost or reader.stats.status is PortStatus.DISCONNECTED
     reader.close()
@@ -736,6 +743,25 @@ def record_port(port, profile, path, *, mode: str = "x", duration_s=None, baud=N
     st = reader.stats
     elapsed = time.monotonic() - t0
     return RecordResult(out, read_recording(out), st, elapsed, bool(lost or st.reconnects))
+
+
+class RecordingStopped(RecordingError):
+    """The recording stopped early (a full disk, a write error) with records already in a file: ``recording`` is
+    that file as it reads now (a cut last record is not counted)."""
+
+    def __init__(self, message: str, recording):
+        super().__init__(message)
+        self.recording = recording
+
+
+def _readable(path):
+    """The recording at ``path`` as it reads now, or None (no file, or not readable)."""
+    if path is None:
+        return None
+    try:
+        return read_recording(path)
+    except (RecordingError, OSError):
+        return None
 
 
 @dataclass(frozen=True)

@@ -381,3 +381,31 @@ def test_replay_record_refuses_partial_and_frameless_recordings(tmp_path):
         replay_record(good, tmp_path / "y.csv", profile="stim300-93")
     assert not (tmp_path / "y.csv").exists()
 
+
+
+@pytest.mark.pty
+def test_cli_record_onto_a_full_disk_keeps_and_counts_what_it_recorded(tmp_path):
+    """A 64 KiB filesystem fills after ~1.8 s of kvh1750-a at 1 kHz: `record` said 'nothing recorded' (exit 2)
+    although the file held 64 KB; now exit 1 with the records the file holds, and the file reads."""
+    small = tmp_path / "small"
+    small.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(small)], capture_output=True,
+                             text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a 64 KiB tmpfs here ({mounted.stderr.strip() or 'mount failed'}): the full-disk "
+                    "case needs root and mount")
+    em = Emulator(KVH, noise_profile="ideal")
+    try:
+        pty = em.open()
+        em.start()
+        path = small / "run.fcrec"
+        proc = subprocess.run([sys.executable, "-m", "fogcompass", "record", "--port", pty, "--frame-profile",
+                               "kvh1750-a", "--duration", "6", "-o", str(path)], capture_output=True, text=True,
+                              timeout=60)
+        assert proc.returncode == 1, proc.stderr
+        assert "No space left on device" in proc.stderr and "nothing recorded" not in proc.stderr
+        r = read_recording(path)
+        assert r.records > 10 and f"holds {r.records} records, {r.data_bytes} bytes" in proc.stderr
+    finally:
+        em.close()
+        subprocess.run(["umount", str(small)], capture_output=True)

@@ -61,7 +61,9 @@ def add_parser(subparsers) -> None:
                                           "--duration or on Ctrl-C/SIGTERM; a killed recording stays readable up to "
                                           "its last complete record. Exit status 0: recorded without a break; 1: "
                                           "recorded, but the port was lost on the way (the file holds every byte "
-                                          "received, with a gap); 2: nothing recorded (bad arguments, the port "
+                                          "received, with a gap), or the recording stopped early (a full disk: the "
+                                          "file holds what was received before); 2: nothing recorded (bad "
+                                          "arguments, the port "
                                           "cannot be opened, FILE exists).")
     p.add_argument("--port", required=True, metavar="URL",
                    help="serial port: a device path (/dev/ttyUSB0), a pty, or a pyserial URL (socket://host:port)")
@@ -175,7 +177,7 @@ class StopFlag:
 def run_record(args) -> int:
     from fogcompass.console import StatusLine
     from fogcompass.hw.reader import HardwareError
-    from fogcompass.hw.recorder import record_port
+    from fogcompass.hw.recorder import RecordingStopped, record_port
 
     profile = _load_frame_profile(args.frame_profile)
     out = Path(args.output)
@@ -196,6 +198,14 @@ def run_record(args) -> int:
                               timeout_s=args.timeout, stop=stop.event, progress=show,
                               metadata={"generator": f"fogcompass {__version__} record",
                                         "profile_source": str(args.frame_profile)})
+    except RecordingStopped as exc:
+        line.done()
+        r = exc.recording
+        print(f"fogcompass record: error: {exc}", file=sys.stderr)
+        print(f"fogcompass record: {r.path} holds {r.records} records, {r.data_bytes} bytes received before the "
+              "recording stopped" + (f" (a cut last record of {r.truncated_bytes} bytes is left out on replay)"
+                                     if r.truncated_bytes else ""), file=sys.stderr)
+        return 1
     except (HardwareError, ValueError) as exc:
         raise CliError(str(exc)) from None
     finally:
