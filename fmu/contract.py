@@ -77,8 +77,9 @@ class Var(NamedTuple):
 _NOISE_PROFILES = tuple(profile_names())
 #: Gyrocompass heading_sigma_deg when there is no estimate (its start value and declared maximum)
 NO_ESTIMATE_SIGMA_DEG = 180.0
-#: most samples one communication step of the FogImu may produce (about 10 s of work): a longer step is an error
-MAX_STEP_SAMPLES = 100_000_000
+#: most samples one communication step of the FogImu may produce (a few seconds of work in the native build: a
+#: master's Ctrl-C takes effect after the step in progress): a longer step is an error
+MAX_STEP_SAMPLES = 10_000_000
 #: the sample clock's range: (t - start) * sample_rate_hz beyond it is not a countable sample number
 MAX_SAMPLE_CLOCK = 2.0**53
 

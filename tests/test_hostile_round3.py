@@ -8,7 +8,6 @@ import subprocess
 import sys
 import tempfile
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -85,7 +84,7 @@ def test_the_fogimu_refuses_a_step_its_sample_clock_cannot_count(fmu_builds, tmp
     assert "beyond the sample clock's range" in s.messages[-1][1]
     with pytest.raises(FMICallException):
         s.fmu.doStep(0.0, 1e9)  # 1e11 samples at 100 Hz: hours inside one call before
-    assert "more than the 100000000 one step may produce" in s.messages[-1][1]
+    assert "more than the 10000000 one step may produce" in s.messages[-1][1]
     assert s.fmu.getBoolean([s.vr["sensor_ok"]]) == [False]
     s.fmu.doStep(0.0, 0.5)  # the IMU goes on from where it was
     assert s.integer("samples_in_step") == [50]
@@ -208,10 +207,15 @@ def test_a_compressed_bomb_inside_a_system_is_refused_before_unpacking(nat, tmp_
     assert bomb.stat().st_size < 8 * 2**20
     system = tmp_path / "s.txt"
     system.write_text(f"fmu imu {bomb}\nstep 1\nstop 2\n", encoding="utf-8")
-    before = sum(1 for _ in Path(tempfile.gettempdir()).glob("fogcompass_cosim_*"))
-    with pytest.raises(CosimError, match="refused before unpacking"):
-        run_system(SystemSpec.load(system))
-    assert sum(1 for _ in Path(tempfile.gettempdir()).glob("fogcompass_cosim_*")) == before
+    private = tmp_path / "tmp"
+    private.mkdir()
+    old, tempfile.tempdir = tempfile.tempdir, str(private)  # this run's temporary folders only
+    try:
+        with pytest.raises(CosimError, match="refused before unpacking"):
+            run_system(SystemSpec.load(system))
+    finally:
+        tempfile.tempdir = old
+    assert not list(private.iterdir())
 
 
 def test_a_live_chain_with_no_port_says_so_and_exits_non_zero(py, nat, tmp_path):
@@ -307,25 +311,29 @@ def test_deeply_nested_headers_and_profiles_are_named_not_tracebacks(tmp_path):
 
 
 def test_sigterm_ends_a_cosim_run_cleanly(nat, tmp_path):
-    """SIGTERM (a timeout, CI, docker stop) during a run: exit 143, the temporary folders removed."""
+    """SIGTERM (a timeout, CI, docker stop) during a run: exit 143, the temporary folders removed (the run gets
+    a private TMPDIR, so other runs on the machine do not count)."""
     import signal
     import time
 
+    private = tmp_path / "tmp"
+    private.mkdir()
     system = tmp_path / "long.txt"
     system.write_text(f"fmu imu {nat / 'FogImu.fmu'}\nrecord imu.gyro_x_deg_h\nstep 0.01\nstop 100000\n",
                       encoding="utf-8")
-    before = set(Path(tempfile.gettempdir()).glob("fogcompass_*"))
+    env = dict(os.environ, TMPDIR=str(private))
     proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o", str(tmp_path / "o.csv")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (set(Path(tempfile.gettempdir()).glob("fogcompass_cosim_*")) - before):
+    while time.monotonic() < deadline and not list(private.glob("fogcompass_cosim_*")):
         time.sleep(0.1)
+    assert list(private.glob("fogcompass_cosim_*")), "the run made no temporary folder"
     time.sleep(1.0)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
     assert "terminated (SIGTERM)" in err
-    assert not (set(Path(tempfile.gettempdir()).glob("fogcompass_*")) - before)
+    assert not list(private.glob("fogcompass_*"))
     assert not (tmp_path / "o.csv").exists()
 
 
@@ -420,3 +428,25 @@ def test_align_names_the_option_of_an_absurd_settling_time(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "fogcompass", "align", str(csv), "--latitude", "21", "--settling",
                            "1e308"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "--settling 1e+308 s is longer than the alignment time (20 s)" in proc.stderr
+
+
+@pytest.mark.slow
+def test_ctrl_c_ends_a_run_of_the_longest_steps_after_the_current_step(nat, tmp_path):
+    """Steps of 1e5 s (1e7 samples each, the most one step may produce): SIGINT ends the run with exit 130 after
+    the step in progress (~4 s here) -- a step of 1e11 samples ran ~17 h inside one C call before."""
+    import signal
+    import time
+
+    system = tmp_path / "long.txt"
+    system.write_text(f"fmu imu {nat / 'FogImu.fmu'}\nrecord imu.gyro_x_deg_h\nstep 100000\nstop 100000000\n",
+                      encoding="utf-8")
+    proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o", str(tmp_path / "o.csv")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)  # imports, loading, a few steps
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    latency = time.monotonic() - t0
+    print(f"SIGINT to exit: {latency:.2f} s")
+    assert proc.returncode == 130, err
+    assert latency < 60.0  # a hang guard, not a speed figure: one 1e7-sample step takes ~4 s here
