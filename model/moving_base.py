@@ -843,11 +843,15 @@ class AutoGyrocompass:
 
 
 def heading_bound(delta_angles, delta_velocities, counts, latitude: float, profile: ImuProfile,
-                  sample_rate_hz: float, times_s, table_angles=None) -> np.ndarray:
+                  sample_rate_hz: float, times_s, table_angles=None, *, position_sigma_m: float = 1e-2,
+                  measurement_sigma_m: float = 1e-2) -> np.ndarray:
     """The sensor-noise bound of the heading for one trajectory: the sigma of the swaying filter along the
-    trajectory's attitude with the base's own position known (sway and measurement sigma 1 cm), i.e. the GLS /
-    Cramer-Rao bound of the linear-Gaussian model for the gyro and accelerometer noise of ``profile`` -- what no
-    estimator that does not know the base's position can beat.  Feed it the noise-free increments of the attitude
+    trajectory's attitude with the base's own position known (sway and measurement sigma ``position_sigma_m`` and
+    ``measurement_sigma_m``, 1 cm by default), i.e. the GLS / Cramer-Rao bound of the linear-Gaussian model for the
+    gyro and accelerometer noise of ``profile`` -- what no estimator that does not know the base's position better
+    can beat.  Its limit as the position is known exactly is set by the accelerometers' white noise (they alone
+    tell the tilt of a base that may turn); with perfect accelerometers too it tends to the static GLS bound of the
+    same gyro noise (``tests/test_moving_base.py``: the information budget in docs/swaying.md).  Feed it the noise-free increments of the attitude
     motion without the translation (heave, surge, lever arm): the filter's covariance depends on the data only
     through the attitude and the specific force, and data that fit the 1 cm model keep its linearisation exact.
 
@@ -856,7 +860,8 @@ def heading_bound(delta_angles, delta_velocities, counts, latitude: float, profi
     numpy.ndarray, shape (len(times_s),)
         [rad] at the end of the block that ends at or after each time.
     """
-    s = SwayingGyrocompass(latitude, profile, sample_rate_hz, position_sigma_m=1e-2, measurement_sigma_m=1e-2)
+    s = SwayingGyrocompass(latitude, profile, sample_rate_hz, position_sigma_m=position_sigma_m,
+                           measurement_sigma_m=measurement_sigma_m)
     counts = np.asarray(counts, dtype=np.int64)
     ends = np.cumsum(counts) / float(sample_rate_hz)
     out = []

@@ -243,3 +243,35 @@ def test_auto_switches_from_best_to_swaying_without_a_jump_larger_than_sigma():
         assert 240.0 < t[i] <= 243.0  # the motion test decides within 3 s of the sway's start
         assert abs(e[i] - e[i - 1]) < s[i], (seed, e[i - 1], e[i], s[i])
         assert np.all(np.abs(e[i:]) < 3.0 * s[i:])
+
+
+def test_the_moving_base_bound_is_set_by_the_position_and_accelerometer_noise_and_tends_to_the_static_bound():
+    """The information budget of the swaying method (docs/swaying.md) on the static base with the 6 deg/s table at
+    150 s: the filter's own sigma (sway 0.5 m) > the bound with the position known to 1 cm > the bound with it known
+    to 0.1 mm (accelerometer noise alone) > the same with perfect accelerometers, which equals the static GLS
+    sigma of method indexed (which reads the Earth rate from the gyros of a base it knows is still) within 3 %."""
+    from fogcompass.model.gyrocompass import GyrocompassConfig
+    from fogcompass.model.rotation import IndexedGyrocompass
+    from fogcompass.model.strapdown import block_increments
+    from scenarios.imo_dynamic import TABLE_RATE_DEG_S, profile
+
+    prof = profile(True)
+    gyro, accel, table, _ = record("static", 0.0, True, 150.0, None, noise=False, translation=False)
+    inc = block_increments(gyro, accel, FS, 1)
+    ones = np.ones(inc.shape[0], dtype=np.int64)
+
+    def bound(p, pos, meas):
+        return mb.heading_bound(inc[:, :3], inc[:, 3:], ones, LAT, p, FS, [150.0], table,
+                                position_sigma_m=pos, measurement_sigma_m=meas)[0]
+
+    own = bound(prof, mb.DEFAULT_POSITION_SIGMA_M, mb.MEASUREMENT_SIGMA_M)
+    cm = bound(prof, 1e-2, 1e-2)
+    exact = bound(prof, 1e-4, 1e-4)
+    ideal_accel = bound(prof.with_accel(vrw_m_s_sqrt_h=1e-9), 1e-4, 1e-4)
+    cfg = GyrocompassConfig(latitude=LAT, method="indexed", noise=prof.gyro[0], on_motion="ignore")
+    stream = IndexedGyrocompass(cfg, FS, bias_sigma=math.radians(0.05) / 3600.0)
+    stream.push(gyro, accel, table - 0.5 / FS * math.radians(TABLE_RATE_DEG_S))
+    static = stream.result().heading_sigma
+    assert own > 1.1 * cm > 1.1 * exact
+    assert exact > 1.05 * ideal_accel
+    assert ideal_accel == pytest.approx(static, rel=0.03)
