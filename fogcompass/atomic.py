@@ -29,7 +29,7 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["atomic_output", "atomic_path", "write_text", "write_bytes", "is_stream", "make_like_a_plain_write",
-           "PART_SUFFIX"]
+           "replace_folder", "make_folder_like_a_plain_mkdir", "PART_SUFFIX"]
 
 PART_SUFFIX = ".part"
 
@@ -48,6 +48,16 @@ def make_like_a_plain_write(path) -> None:
     """Give a file made by ``tempfile.mkstemp`` (mode 0600) the mode a plain ``open(path, "w")`` would (0666 less
     the umask), so that a published file is readable by whoever could read a normally written one."""
     os.chmod(path, _FILE_MODE)
+
+
+def make_folder_like_a_plain_mkdir(path) -> None:
+    """Give a folder made by ``tempfile.mkdtemp`` (mode 0700) the mode a plain ``mkdir`` would (0777 less the
+    umask), its sub-folders too."""
+    mode = 0o777 & ~_umask()
+    os.chmod(path, mode)
+    for sub in Path(path).rglob("*"):
+        if sub.is_dir() and not sub.is_symlink():
+            os.chmod(sub, mode)
 
 
 def _check_target(path: Path) -> None:
@@ -177,3 +187,62 @@ def write_bytes(path, data: bytes) -> Path:
     with atomic_output(path, "wb") as fh:
         fh.write(data)
     return Path(path)
+
+
+#: renameat2's flag that swaps two paths in one step (Linux >= 3.15)
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths of one filesystem in one atomic step (Linux renameat2); False where that is not available."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd = -100
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False  # the kernel or the filesystem cannot swap
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def replace_folder(staging, target) -> None:
+    """Publish the finished folder ``staging`` as ``target`` (both in one filesystem, e.g. siblings).
+
+    A missing or empty target: one rename.  An existing one is swapped with the new folder in one step (Linux), or
+    else renamed aside, the new one renamed in and the old one removed (a process killed between those two renames
+    leaves the old folder as ``.NAME.old-XXXX`` beside it).  Either way a reader sees the old folder or the new
+    one, never a mix, and the old content is removed only once the new one is in place.  The caller decides
+    whether an existing target may be replaced at all.
+    """
+    import shutil
+
+    staging, target = Path(staging), Path(target)
+    if target.is_symlink() or (target.exists() and not target.is_dir()):
+        raise NotADirectoryError(errno.ENOTDIR, "is not a folder to replace", str(target))
+    if target.is_dir() and not any(target.iterdir()):
+        target.rmdir()
+    if not target.exists():
+        os.rename(staging, target)
+        return
+    if _exchange(staging, target):
+        shutil.rmtree(staging, ignore_errors=True)  # now the old content
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+    old.rmdir()
+    os.rename(target, old)
+    try:
+        os.rename(staging, target)
+    except BaseException:
+        os.rename(old, target)
+        raise
+    shutil.rmtree(old, ignore_errors=True)

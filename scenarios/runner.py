@@ -14,6 +14,13 @@ what it returns:
                       reading used) and beside the physical bound
 ====================  ================================================================
 
+``DIR`` holds one run of one scenario (default ``out/scenarios/NAME``).  The run is written into a
+hidden sibling folder and published as one folder rename (a swap on Linux): a failed, interrupted
+or killed run leaves the previous run as it was, and a reader never sees two runs mixed.  A run
+folder carries ``.fogcompass-run.json`` (the scenario and every file it wrote); a run replaces only
+a run of the same scenario, and refuses a folder that holds anything else (another scenario's run,
+the parent of several runs, files of the user's) before it starts.
+
 Determinism: tasks carry their own seeds (``Context.task_seed``); ``map``
 returns results in task order, so the numbers do not depend on the worker
 count or on dask.
@@ -34,9 +41,17 @@ from pathlib import Path
 import numpy as np
 
 from fogcompass.console import Progress  # the progress bar of Context.map; the scenarios take it from here too
+from fogcompass.atomic import make_folder_like_a_plain_mkdir, replace_folder
 from fogcompass.datafile import write_columns_csv
 
-__all__ = ["SCENARIO_NAMES", "Context", "ScenarioResult", "run_scenario", "list_scenarios", "load_paper_results"]
+__all__ = ["SCENARIO_NAMES", "Context", "ScenarioResult", "run_scenario", "list_scenarios", "load_paper_results",
+           "check_run_folder", "RUN_MANIFEST"]
+
+#: the file that marks a folder as one scenario run (the scenario and every file of the run)
+RUN_MANIFEST = ".fogcompass-run.json"
+#: what a run folder written before the manifest existed may hold (it is replaced when it is a run of the same scenario)
+_LEGACY_SUFFIXES = (".csv", ".png", ".md", ".json")
+_LEGACY_FOLDERS = ("fmu", "fmu-python")
 
 SCENARIO_NAMES = ("rapid_startup", "turntable_36", "noise_table", "moored_ship", "two_position", "hardware_replay",
                   "rotation_startup", "imo_dynamic")
@@ -183,14 +198,18 @@ def run_scenario(name: str, out_dir, quick: bool = False, seeds: int | None = No
     if workers > max_workers():
         raise ValueError(f"workers = {workers} is more than {max_workers()} (4 per CPU of this machine, at least 8): "
                          "more processes only oversubscribe the cores")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = Path(os.path.realpath(out_dir))
+    check_run_folder(out_dir, name)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
     mod = importlib.import_module(f"fogcompass.scenarios.{name}")
-    # everything is written into a staging folder first and moved into out_dir only when the whole run
-    # succeeded: a failed or interrupted run leaves the previous results as they were
-    staging = Path(tempfile.mkdtemp(prefix=f".{name}-", suffix=".part", dir=out_dir))
+    # everything is written into a staging folder beside out_dir and published as one folder rename only when the
+    # whole run succeeded: a failed or interrupted run leaves the previous results as they were
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".part", dir=out_dir.parent))
     try:
-        ctx = Context(out_dir=staging, fmu_root=out_dir, quick=quick, seeds=seeds, workers=workers, seed=seed,
+        for sub in _LEGACY_FOLDERS:  # the FMUs of the previous run, reused when up to date
+            if (out_dir / sub).is_dir() and not (out_dir / sub).is_symlink():
+                shutil.copytree(out_dir / sub, staging / sub, symlinks=True)
+        ctx = Context(out_dir=staging, fmu_root=staging, quick=quick, seeds=seeds, workers=workers, seed=seed,
                       dask_address=dask_address)
         t0 = time.monotonic()
         result = mod.run(ctx)
@@ -212,12 +231,71 @@ def run_scenario(name: str, out_dir, quick: bool = False, seeds: int | None = No
         files = "\n\nFiles: " + ", ".join([f"`{Path(f).name}`" for f in result.figures] +
                                           [f"`{t}.csv`" for t in result.tables] + ["`results.json`"]) + "\n"
         (staging / "report.md").write_text(header + result.report.strip() + files, encoding="utf-8")
-        _publish_tree(staging, out_dir)
+        listed = sorted(str(f.relative_to(staging)) for f in staging.rglob("*") if f.is_file() or f.is_symlink())
+        (staging / RUN_MANIFEST).write_text(json.dumps({"scenario": name, "files": listed}, indent=1) + "\n",
+                                            encoding="utf-8")
+        make_folder_like_a_plain_mkdir(staging)  # mkdtemp makes it 0700
+        check_run_folder(out_dir, name)  # again: another process may have written there meanwhile
+        replace_folder(staging, out_dir)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     result.figures = [out_dir / Path(f).resolve().relative_to(staging.resolve()) if _inside(f, staging) else Path(f)
                       for f in result.figures]
     return result
+
+
+def check_run_folder(out_dir, name: str) -> None:
+    """Refuse (ValueError naming it) an output folder that a run of scenario ``name`` may not replace: one that is
+    a file, or holds anything but one earlier run of the same scenario."""
+    out_dir = Path(out_dir)
+    if not out_dir.exists():
+        if out_dir.is_symlink():
+            raise ValueError(f"output folder {out_dir} is a dangling link")
+        return
+    if not out_dir.is_dir():
+        raise ValueError(f"output folder {out_dir} is a file, not a folder")
+    entries = sorted(p.name for p in out_dir.iterdir())
+    if not entries:
+        return
+    hint = f"remove it or choose another folder with -o (default out/scenarios/{name})"
+    manifest = out_dir / RUN_MANIFEST
+    if manifest.is_file():
+        try:
+            info = json.loads(manifest.read_text(encoding="utf-8"))
+            owner, files = info["scenario"], set(info["files"])
+            if not isinstance(owner, str):
+                raise TypeError("scenario is not a name")
+        except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"output folder {out_dir}: its {RUN_MANIFEST} is damaged ({exc}); {hint}") from None
+        if owner != name:
+            raise ValueError(f"output folder {out_dir} holds a run of scenario {owner!r}, not {name!r}: a folder "
+                             f"holds one run; {hint}")
+        files.add(RUN_MANIFEST)
+        for f in sorted(out_dir.rglob("*")):
+            rel = str(f.relative_to(out_dir))
+            if (f.is_file() or f.is_symlink()) and rel not in files:
+                raise ValueError(f"output folder {out_dir} holds {rel!r}, which is not a file of its {name} run; "
+                                 f"{hint}")
+        return
+    # a run written before the manifest existed: results.json of the same scenario, and only what a run writes
+    try:
+        owner = json.loads((out_dir / "results.json").read_text(encoding="utf-8"))["meta"]["scenario"]
+    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+        owner = None
+    if owner is None and all(e in _LEGACY_FOLDERS and (out_dir / e).is_dir() for e in entries):
+        return  # only the FMU folders of an earlier (or interrupted) run
+    if owner is None:
+        kind = "runs of other scenarios" if any((out_dir / e / "results.json").is_file() for e in entries) \
+            else "files that are not a scenario run"
+        raise ValueError(f"output folder {out_dir} holds {kind} ({', '.join(entries[:5])}"
+                         f"{', ...' if len(entries) > 5 else ''}): a folder holds one run; {hint}")
+    if owner != name:
+        raise ValueError(f"output folder {out_dir} holds a run of scenario {owner!r}, not {name!r}: a folder holds "
+                         f"one run; {hint}")
+    for e in entries:
+        p = out_dir / e
+        if not ((p.is_dir() and e in _LEGACY_FOLDERS) or (p.is_file() and e.endswith(_LEGACY_SUFFIXES))):
+            raise ValueError(f"output folder {out_dir} holds {e!r}, which is not a file of a {name} run; {hint}")
 
 
 def _inside(path, folder) -> bool:
@@ -226,12 +304,3 @@ def _inside(path, folder) -> bool:
         return True
     except ValueError:
         return False
-
-
-def _publish_tree(staging: Path, out_dir: Path) -> None:
-    """Move every file of ``staging`` to the same place under ``out_dir`` (each an atomic rename)."""
-    for src in sorted(staging.rglob("*")):
-        if src.is_file():
-            dest = out_dir / src.relative_to(staging)
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(src, dest)
