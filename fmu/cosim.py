@@ -296,7 +296,7 @@ class CosimResult:
 class _Unit:
     """One loaded FMU instance and its value-reference tables."""
 
-    def __init__(self, alias, path, tmp_root, logs):
+    def __init__(self, alias, path, tmp_root, logs, trace=None):
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
 
@@ -327,8 +327,12 @@ class _Unit:
         cb.allocateMemory = defaultCallbacks.allocateMemory
         cb.freeMemory = defaultCallbacks.freeMemory
         self._callbacks = cb
+        if trace is not None:
+            trace.call(alias, "loading its binary")
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=alias)
+        if trace is not None:
+            trace.call(alias, "fmi2Instantiate")
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
         self.instantiated = True
 
@@ -410,15 +414,16 @@ def _order(aliases, connections):
 class CoSimulation:
     """Load, initialise and run a :class:`SystemSpec` (use as a context manager or call :meth:`close`)."""
 
-    def __init__(self, spec: SystemSpec):
+    def __init__(self, spec: SystemSpec, trace=None):
         spec.validate()
         self.spec = spec
+        self._trace = trace  # a fogcompass.calltrace.CallTrace: each FMU call is marked there before it is made
         self.logs = {}
         self._tmp = tempfile.mkdtemp(prefix="fogcompass_cosim_")
         self.units = {}
         try:
             for alias, path in spec.fmus.items():
-                self.units[alias] = _Unit(alias, path, self._tmp, self.logs)
+                self.units[alias] = _Unit(alias, path, self._tmp, self.logs, trace)
             self.order = _order(list(spec.fmus), spec.connections)
             for sa, sv, da, dv in spec.connections:
                 self.units[sa].variable(sv, ("output",))
@@ -560,15 +565,20 @@ class CoSimulation:
         t = spec.start
         alias = self.order[0]
         what = "initialisation"
+        tr = self._trace
         try:
             for alias in self.order:
                 u = self.units[alias]
+                if tr is not None:
+                    tr.call(alias, "initialisation", -1, t)
                 u.fmu.setupExperiment(startTime=spec.start, stopTime=spec.stop)
                 for a, v, value in spec.parameters:
                     if a == alias:
                         u.set_value(v, value)
                 u.fmu.enterInitializationMode()
             for alias in self.order:
+                if tr is not None:
+                    tr.call(alias, "fmi2ExitInitializationMode", -1, t)
                 push(alias)
                 what = "exitInitializationMode"
                 self.units[alias].fmu.exitInitializationMode()
@@ -582,6 +592,8 @@ class CoSimulation:
                 t = spec.start + k * h
                 hk = h if k < n_steps - 1 else last_h
                 for alias in self.order:
+                    if tr is not None:
+                        tr.call(alias, "fmi2DoStep", k, t)
                     push(alias)
                     if timing:
                         c0 = clock()
@@ -594,6 +606,8 @@ class CoSimulation:
             loop_seconds = clock() - loop0
             for alias in self.order:
                 what = "terminate"
+                if tr is not None:
+                    tr.call(alias, "fmi2Terminate", n_steps, t)
                 self.units[alias].fmu.terminate()
         except FMICallException as exc:
             self._fail(alias, what, t, exc)
@@ -607,6 +621,8 @@ class CoSimulation:
     def close(self) -> None:
         """Free every instance and remove the extracted FMUs."""
         for u in self.units.values():
+            if self._trace is not None:
+                self._trace.call(u.alias, "fmi2FreeInstance")
             try:
                 u.fmu.freeInstance()
             except Exception:  # noqa: BLE001 - best effort on teardown
@@ -615,13 +631,14 @@ class CoSimulation:
         shutil.rmtree(self._tmp, ignore_errors=True)
 
 
-def run_system(spec: SystemSpec, timing: bool = False, warn=None) -> CosimResult:
+def run_system(spec: SystemSpec, timing: bool = False, warn=None, trace=None) -> CosimResult:
     """Load, run and close a system (``timing``: record each FMU's doStep wall time).
 
     ``warn``: a callable given one message per unconnected FMU input (:meth:`CoSimulation.unconnected_inputs`)
-    before the run, e.g. a print to stderr; None: not checked.
+    before the run, e.g. a print to stderr; None: not checked.  ``trace``: a :class:`fogcompass.calltrace.CallTrace`
+    marked before every FMU call (what ``fogcompass cosim``'s supervising process reads when an FMU crashes).
     """
-    with CoSimulation(spec) as sim:
+    with CoSimulation(spec, trace) as sim:
         if warn is not None:
             for alias, name, start, unit in sim.unconnected_inputs():
                 warn(f"{alias}.{name} is an input that nothing connects or sets: it keeps its start value "

@@ -259,7 +259,15 @@ def _terminate_as_interrupt() -> None:
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``fogcompass`` console script; returns the exit status."""
+    """Entry point of the ``fogcompass`` console script; returns the exit status.
+
+    From the console (``argv`` None), ``cosim`` runs in a supervised child process (:mod:`fogcompass.supervisor`):
+    an FMU that crashes or holds a call cannot take the command down silently or hold off Ctrl-C."""
+    if argv is None:
+        from fogcompass import supervisor
+
+        if supervisor.wanted(sys.argv[1:]):
+            return supervisor.run_supervised(sys.argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     prog = f"fogcompass {args.command}"

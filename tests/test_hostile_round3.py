@@ -325,9 +325,10 @@ def test_sigterm_ends_a_cosim_run_cleanly(nat, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o", str(tmp_path / "o.csv")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not list(private.glob("fogcompass_cosim_*")):
+    made = "fogcompass_run_*/fogcompass_cosim_*"  # the supervised child's private folder, and the FMUs' inside it
+    while time.monotonic() < deadline and not list(private.glob(made)):
         time.sleep(0.1)
-    assert list(private.glob("fogcompass_cosim_*")), "the run made no temporary folder"
+    assert list(private.glob(made)), "the run made no temporary folder"
     time.sleep(1.0)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
@@ -432,8 +433,9 @@ def test_align_names_the_option_of_an_absurd_settling_time(tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_ends_a_run_of_the_longest_steps_after_the_current_step(nat, tmp_path):
-    """Steps of 1e5 s (1e7 samples each, the most one step may produce): SIGINT ends the run with exit 130 after
-    the step in progress (~4 s here) -- a step of 1e11 samples ran ~17 h inside one C call before."""
+    """Steps of 1e5 s (1e7 samples each, the most one step may produce, ~4 s of C each): SIGINT ends the run with
+    exit 130 within the supervisor's grace (fogcompass.supervisor: the child is stopped mid-call; 0.6 s measured)
+    -- a step of 1e11 samples ran ~17 h inside one C call before."""
     import signal
     import time
 
@@ -449,4 +451,5 @@ def test_ctrl_c_ends_a_run_of_the_longest_steps_after_the_current_step(nat, tmp_
     latency = time.monotonic() - t0
     print(f"SIGINT to exit: {latency:.2f} s")
     assert proc.returncode == 130, err
-    assert latency < 60.0  # a hang guard, not a speed figure: one 1e7-sample step takes ~4 s here
+    assert latency < 60.0  # a hang guard, not a speed figure
+    assert "interrupted: the run was stopped in fmi2DoStep of component 'imu'" in err

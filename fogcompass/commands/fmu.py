@@ -118,11 +118,16 @@ def _records(items, spec) -> list:
 
 
 def run_cosim(args) -> int:
+    from fogcompass import supervisor
+    from fogcompass.calltrace import CallTrace, trace_path_from_env
     from fogcompass.datafile import write_columns_csv
     from fogcompass.fmu import ssp
     from fogcompass.fmu.cosim import CosimError, run_system
 
+    trace_file = trace_path_from_env(supervisor.WORKER_ENV)  # set when this is the supervised child
+    trace = CallTrace(trace_file) if trace_file else None
     if args.output:
+        supervisor.note_output(args.output)
         refuse_overwriting_input(args.output, "-o", ("system file", args.system))
         _refuse_writing_into_the_system(args.output, args.system)
         _check_output_folder(args.output)
@@ -140,7 +145,8 @@ def run_cosim(args) -> int:
             if not spec.records:
                 spec.records = ssp.all_outputs(spec)
                 spec.validate()  # the record budget with every output
-            res = run_system(spec, warn=lambda msg: print(f"fogcompass cosim: warning: {msg}", file=sys.stderr))
+            res = run_system(spec, warn=lambda msg: print(f"fogcompass cosim: warning: {msg}", file=sys.stderr),
+                             trace=trace)
     except CosimError as exc:
         raise CliError(str(exc)) from None
     _report_fmu_messages(res.logs)
