@@ -37,6 +37,8 @@ __all__ = [
     "read_sidecar",
     "sidecar_path",
     "column_scale_to_si",
+    "MAX_CELL_MAGNITUDE",
+    "PHYSICAL_LIMITS",
 ]
 
 #: Column names of an IMU record, in file order (the signal contract's :data:`fogcompass.model.signals.IMU_COLUMNS`).
@@ -47,6 +49,13 @@ _RATE_UNITS = ("deg/h", "deg/s", "rad/s")
 #: Unit suffixes a rate column may carry, with the factor to rad/s.
 _RATE_SUFFIXES = {signals.UNIT_SUFFIX[u]: units.UNITS[u].factor for u in _RATE_UNITS}
 
+
+#: largest magnitude of any cell :func:`read_csv` accepts: the squares of 1e8 such values still add up to a finite
+#: float64, so no statistic of a file overflows (1e300 is a corrupted cell, not a reading)
+MAX_CELL_MAGNITUDE = 1e100
+#: largest magnitude of a reading by the unit suffix of its column, above any IMU's range: 1e7 deg/h is 2778 deg/s
+#: (fibre-optic gyros measure up to ~1000 deg/s), 1e4 m/s^2 is ~1000 g
+PHYSICAL_LIMITS = {"_deg_h": 1e7, "_deg_s": 1e7 / 3600.0, "_rad_s": math.radians(1e7 / 3600.0), "_m_s2": 1e4}
 
 #: memory :func:`read_csv` may use for the cells of one file [bytes], checked while reading
 CSV_MEMORY_BUDGET_BYTES = 2 * 1024**3
@@ -90,6 +99,22 @@ class CsvData:
 
     def __len__(self) -> int:
         return len(self.time_s)
+
+
+def _check_magnitudes(path, columns: dict, line_numbers) -> None:
+    """Refuse the first cell beyond :data:`MAX_CELL_MAGNITUDE`, or beyond its column's :data:`PHYSICAL_LIMITS`."""
+    for name, col in columns.items():
+        if not col.size:
+            continue
+        limit, why = MAX_CELL_MAGNITUDE, f"beyond {MAX_CELL_MAGNITUDE:g}: no reading is that large (a damaged cell?)"
+        for suffix, lim in PHYSICAL_LIMITS.items():
+            if name.endswith(suffix):
+                limit, why = lim, f"beyond any IMU's range ({lim:g} {suffix[1:].replace('_', '/', 1)})"
+                break
+        big = np.abs(col) > limit
+        if big.any():
+            k = int(np.argmax(big))
+            raise DataFileError(f"{path}: row {line_numbers[k]}, column {name!r}: value {float(col[k]):g} is {why}")
 
 
 def sidecar_path(csv_path) -> Path:
@@ -231,6 +256,7 @@ def read_csv(path, required=("time_s",), min_rows: int = 2) -> CsvData:
         np.empty((len(line_numbers), ncol))
     columns = {name: data[:, j].copy() for j, name in enumerate(header)}
     del data, values
+    _check_magnitudes(path, columns, line_numbers)
     t = columns["time_s"]
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)

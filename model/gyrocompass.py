@@ -707,6 +707,12 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
             out_sigma[t_i] = math.inf
         out_rate[t_i], out_rate_sigma[t_i] = rate, np.sqrt(rate_var)
 
+    f_last = levelling.at(int(counts[-1]))[0]
+    if not sees_gravity(f_last):
+        lo, hi = LEVELLING_SPECIFIC_FORCE
+        notes.append(f"the mean specific force is {float(np.linalg.norm(f_last)):.4g} m/s^2, not gravity ({lo:.3g} .. "
+                     f"{hi:.3g} m/s^2 in magnitude): the accelerometers cannot level (columns not the IMU's, not in "
+                     "m/s^2, or a failed sensor?); no estimate (sigma inf)")
     cov_low = design.noise_low
     allowance = 0.0
     if cov_low.gm_sigma or cov_low.rrw_step:

@@ -453,3 +453,49 @@ def test_ctrl_c_ends_a_run_of_the_longest_steps_after_the_current_step(nat, tmp_
     assert proc.returncode == 130, err
     assert latency < 60.0  # a hang guard, not a speed figure
     assert "interrupted: the run was stopped in fmi2DoStep of component 'imu'" in err
+
+
+@pytest.mark.parametrize("value, column, limit", [("1e300", "gyro_x_deg_h", "beyond any IMU's range (1e+07 deg/h)"),
+                                                  ("-3e7", "gyro_y_deg_h", "beyond any IMU's range (1e+07 deg/h)"),
+                                                  ("2e4", "accel_z_m_s2", "beyond any IMU's range (10000 m/s2)"),
+                                                  ("1e200", "extra", "beyond 1e+100: no reading is that large")])
+def test_a_cell_too_large_to_be_a_reading_is_named_before_any_statistic_overflows(tmp_path, value, column, limit):
+    """Cells of 1e300 made the statistics overflow: numpy RuntimeWarnings, then another error or a result (align
+    gave pitch 35.26 deg from accelerometers of 1e300 m/s^2, exit 0).  Every command that reads a data file now
+    names the cell, with no warning."""
+    rng = np.random.default_rng(23)
+    n = 2000
+    cols = {"time_s": np.arange(n) / 100.0, "gyro_x_deg_h": rng.normal(5, 1, n), "gyro_y_deg_h": rng.normal(0, 1, n),
+            "gyro_z_deg_h": rng.normal(-6, 1, n), "accel_x_m_s2": rng.normal(0, 1e-3, n),
+            "accel_y_m_s2": rng.normal(0, 1e-3, n), "accel_z_m_s2": rng.normal(-9.78, 1e-3, n),
+            "extra": rng.normal(0, 1, n)}
+    lines = [",".join(cols)] + [",".join(f"{cols[c][i]:.10g}" for c in cols) for i in range(n)]
+    row = 1 + 700
+    cells = lines[row].split(",")
+    cells[list(cols).index(column)] = value
+    lines[row] = ",".join(cells)
+    path = tmp_path / "rec.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    for cmd in (["align", str(path), "--latitude", "21"], ["allan", str(path), "--column", column],
+                ["identify", str(path), "--column", column],
+                ["filter", str(path), "--method", "okf", "--column", column, "-o", str(tmp_path / "f.csv")]):
+        proc = subprocess.run([sys.executable, "-m", "fogcompass", *cmd], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, (cmd, proc.stdout, proc.stderr)
+        assert proc.stderr.startswith(f"fogcompass {cmd[0]}: error: {path}: row {row + 1}, column {column!r}: value "
+                                      f"{float(value):g} is {limit}"), proc.stderr
+        assert "Warning" not in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+    assert not (tmp_path / "f.csv").exists()
+
+
+def test_align_says_why_accelerometers_that_do_not_see_gravity_give_no_estimate():
+    """All-zero accelerometer columns gave heading 0, sigma inf and no word why; now a note names the cause."""
+    from fogcompass.model.gyrocompass import GyrocompassConfig, align
+
+    rng = np.random.default_rng(5)
+    gyro = rng.normal(0, 1e-6, (3000, 3)) + np.array([5e-5, 0.0, -2e-5])
+    for accel in (np.zeros((3000, 3)), np.full((3000, 3), 40.0)):
+        res = align(gyro, accel, 100.0, GyrocompassConfig(latitude=0.37), 30.0)
+        assert not res.aligned and res.heading_sigma == np.inf
+        assert any("not gravity" in n and "cannot level" in n for n in res.warnings), res.warnings
+    good = align(gyro, np.tile([0.0, 0.0, -9.78], (3000, 1)), 100.0, GyrocompassConfig(latitude=0.37), 30.0)
+    assert not any("not gravity" in n for n in good.warnings)
