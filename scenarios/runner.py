@@ -19,7 +19,8 @@ hidden sibling folder and published as one folder rename (a swap on Linux): a fa
 or killed run leaves the previous run as it was, and a reader never sees two runs mixed.  A run
 folder carries ``.fogcompass-run.json`` (the scenario and every file it wrote); a run replaces only
 a run of the same scenario, and refuses a folder that holds anything else (another scenario's run,
-the parent of several runs, files of the user's) before it starts.
+the parent of several runs, files of the user's) before it starts.  The FMUs the runs build are kept
+beside the run folders, in ``.fogcompass-fmu`` (one build for every scenario of a parent folder).
 
 Determinism: tasks carry their own seeds (``Context.task_seed``); ``map``
 returns results in task order, so the numbers do not depend on the worker
@@ -45,8 +46,11 @@ from fogcompass.atomic import make_folder_like_a_plain_mkdir, replace_folder
 from fogcompass.datafile import write_columns_csv
 
 __all__ = ["SCENARIO_NAMES", "Context", "ScenarioResult", "run_scenario", "list_scenarios", "load_paper_results",
-           "check_run_folder", "RUN_MANIFEST"]
+           "check_run_folder", "RUN_MANIFEST", "FMU_CACHE"]
 
+#: the folder beside the run folders that holds the FMUs the runs build (``fmu/``, ``fmu-python/``), reused by every
+#: run whose output folder is in the same parent while up to date (the tasks of a run keep their paths)
+FMU_CACHE = ".fogcompass-fmu"
 #: the file that marks a folder as one scenario run (the scenario and every file of the run)
 RUN_MANIFEST = ".fogcompass-run.json"
 #: what a run folder written before the manifest existed may hold (it is replaced when it is a run of the same scenario)
@@ -124,8 +128,9 @@ class Context:
         return out
 
     def fmus(self, python: bool = False) -> Path:
-        """The FMUs, built once per run into ``out_dir/fmu`` (reused if up to date): the native build, or
-        with ``python`` the Python build (``out_dir/fmu-python``; the FogImu's serial/replay sources)."""
+        """The FMUs, built once per run into ``fmu_root/fmu`` (``fmu_root`` defaults to ``out_dir``; the runner's is
+        :data:`FMU_CACHE` beside the run folder; reused if up to date): the native build, or with ``python`` the
+        Python build (``fmu_root/fmu-python``; the FogImu's serial/replay sources)."""
         from fogcompass.fmu.build import FMU_NAMES
         from fogcompass.fmu.cache import ensure_fmus
 
@@ -206,11 +211,8 @@ def run_scenario(name: str, out_dir, quick: bool = False, seeds: int | None = No
     # whole run succeeded: a failed or interrupted run leaves the previous results as they were
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".part", dir=out_dir.parent))
     try:
-        for sub in _LEGACY_FOLDERS:  # the FMUs of the previous run, reused when up to date
-            if (out_dir / sub).is_dir() and not (out_dir / sub).is_symlink():
-                shutil.copytree(out_dir / sub, staging / sub, symlinks=True)
-        ctx = Context(out_dir=staging, fmu_root=staging, quick=quick, seeds=seeds, workers=workers, seed=seed,
-                      dask_address=dask_address)
+        ctx = Context(out_dir=staging, fmu_root=out_dir.parent / FMU_CACHE, quick=quick, seeds=seeds, workers=workers,
+                      seed=seed, dask_address=dask_address)
         t0 = time.monotonic()
         result = mod.run(ctx)
         wall = time.monotonic() - t0

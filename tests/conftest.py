@@ -66,18 +66,21 @@ def fmu_builds(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def scenario_out(fmu_builds, tmp_path_factory):
-    """``scenario_out(name, python=False)``: a fresh output folder for a scenario run whose FMU folders already
-    hold the session's FMUs, stamped fresh (``fogcompass.fmu.cache.adopt_fmus``), so the run does not build
-    them again (12 s of compiling per scenario module): ``fmu/`` the native build, and with ``python``
-    ``fmu-python/`` the Python build."""
+    """``scenario_out(name, python=False)``: a fresh output folder for a scenario run whose FMU cache (the
+    runner's ``FMU_CACHE`` beside it) already holds the session's FMUs, stamped fresh
+    (``fogcompass.fmu.cache.adopt_fmus``), so the run does not build them again (12 s of compiling per scenario
+    module): ``fmu/`` the native build, and with ``python`` ``fmu-python/`` the Python build."""
     from fogcompass.fmu.build import FMU_NAMES
     from fogcompass.fmu.cache import adopt_fmus
+    from fogcompass.scenarios.runner import FMU_CACHE
 
     def make(name: str, python: bool = False):
         out = tmp_path_factory.mktemp(name)
-        adopt_fmus(fmu_builds("native"), out / "fmu", FMU_NAMES, "native")
-        if python:
-            adopt_fmus(fmu_builds("shim"), out / "fmu-python", FMU_NAMES, "shim")
+        cache = out.parent / FMU_CACHE  # where run_scenario looks for the FMUs of a run into ``out``
+        if not (cache / "fmu").is_dir():
+            adopt_fmus(fmu_builds("native"), cache / "fmu", FMU_NAMES, "native")
+        if python and not (cache / "fmu-python").is_dir():
+            adopt_fmus(fmu_builds("shim"), cache / "fmu-python", FMU_NAMES, "shim")
         return out
 
     return make

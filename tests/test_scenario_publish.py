@@ -62,7 +62,8 @@ def test_a_second_run_replaces_the_first_whole(monkeypatch, tmp_path, swap):
     assert _files(out) == first
     assert (out / "shared.txt").read_text() == "fake_a seed 2"
     assert json.loads((out / "results.json").read_text())["meta"]["seed"] == 2
-    assert sorted(p.name for p in out.parent.iterdir()) == ["fake_a"]  # no staging or old folder left
+    assert sorted(p.name for p in out.parent.iterdir()) == ["fake_a"]  # no staging or old folder left (and no FMU
+    # cache: this scenario builds none)
     assert (os.stat(out).st_mode & 0o777) == 0o777 & ~_umask()
 
 
@@ -115,7 +116,7 @@ def test_a_run_folder_of_an_earlier_version_of_the_same_scenario_is_replaced(mon
     (out / "old_table.csv").write_text("x\n1\n", encoding="utf-8")
     run_scenario("fake_a", out)
     files = _files(out)
-    assert "old_table.csv" not in files and "fmu/FogImu.fmu" in files  # the FMUs are carried over for reuse
+    assert "old_table.csv" not in files and "fmu/FogImu.fmu" not in files  # the FMU cache is beside it now
     assert (out / "report.md").read_text() != "old"
 
 

@@ -121,6 +121,7 @@ def test_demo_is_the_quick_scenarios_fmu_case(quick, tmp_path, monkeypatch):
     being repeated (the README's first command runs the demo for real); the demo's own code prints and plots."""
     from fogcompass.demo import run_demo
     from fogcompass.scenarios import rapid_startup
+    from fogcompass.scenarios.runner import FMU_CACHE
 
     out, result = quick
     ((_, chain_func, chain_tasks, chain_results),) = [m for m in MAPS if m[0] == "FMU chain runs"]
@@ -137,7 +138,7 @@ def test_demo_is_the_quick_scenarios_fmu_case(quick, tmp_path, monkeypatch):
     monkeypatch.setattr(rapid_startup, "run_fmu_chains", from_the_quick_run)
     buf = io.StringIO()
     with redirect_stdout(buf):
-        assert run_demo(tmp_path / "demo", seed=2025, fmu_dir=out / "fmu") == 0
+        assert run_demo(tmp_path / "demo", seed=2025, fmu_dir=out.parent / FMU_CACHE / "fmu") == 0
     text = buf.getvalue()
     assert "true heading 30 deg; requirement 0.3 deg * sec(lat) = 0.3214 deg" in text
     assert (tmp_path / "demo" / "rapid_startup.png").stat().st_size > 0
