@@ -44,6 +44,7 @@ import numpy as np
 
 from fogcompass.model.signals import IMU_NAMES, INCREMENT_NAMES, PLATFORM_NAMES, SAMPLES_IN_STEP, TABLE_ANGLE
 from fogcompass.model import site
+from fogcompass.model.sample_clock import step_count
 
 __all__ = ["SystemSpec", "CosimError", "CosimResult", "CoSimulation", "run_system", "chain_spec", "typed_value",
            "CHAIN_CONNECTIONS"]
@@ -199,7 +200,7 @@ class SystemSpec:
 
     def steps(self) -> int:
         """Communication steps from start to stop (the last one shorter if step does not divide the run)."""
-        return max(1, int(math.ceil((self.stop - self.start) / self.step - 1e-9)))
+        return step_count(self.stop - self.start, self.step)
 
     def to_text(self) -> str:
         """The system in the file format."""

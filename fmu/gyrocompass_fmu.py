@@ -53,6 +53,7 @@ from fogcompass.model.alignment_stream import GyrocompassStream
 from fogcompass.model.gyrocompass import LEVELLING_SPECIFIC_FORCE, GyrocompassConfig, check_latitude, sees_gravity
 from fogcompass.model.noise import get_profile
 from fogcompass.model.rotation import IndexedGyrocompass
+from fogcompass.model.sample_clock import samples_due
 from fogcompass.model.moving_base import AutoGyrocompass, SwayingGyrocompass
 from fogcompass.model.signals import IMU_NAMES, INCREMENT_NAMES, TABLE_ANGLE
 
@@ -109,7 +110,7 @@ class Gyrocompass(FogcompassSlave):
             raise ValueError(f"fmi2DoStep: the step to t = {t:g} s is {(t - self._t0) * self.sample_rate_hz:.3g} "
                              f"samples from the start at sample_rate_hz = {self.sample_rate_hz:g} Hz, beyond the sample "
                              f"clock's range ({contract.MAX_SAMPLE_CLOCK:.3g}); aligned = false")
-        due = int(math.floor((t - self._t0) * self.sample_rate_hz + 1e-7))
+        due = samples_due(t, self._t0, self.sample_rate_hz)
         if self._stream.received + m > due + SAMPLE_CLOCK_SLACK:
             self.status_ok = False
             self.aligned = False

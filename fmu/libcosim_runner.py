@@ -112,6 +112,7 @@ from pathlib import Path
 import numpy as np
 
 from fogcompass.fmu.cosim import CosimError, CosimResult, SystemSpec, lookup_variable, typed_value
+from fogcompass.model.sample_clock import step_count
 
 __all__ = ["run_system_libcosim", "run_ssp_libcosim", "libcosim_version", "NANOSECONDS_PER_SECOND"]
 
@@ -270,7 +271,7 @@ def _run_here(spec: SystemSpec, log_level: str) -> CosimResult:
                          "conversion or transformation), which libcosimpy's connections cannot: run the .ssp "
                          "with run_ssp_libcosim, libcosim's own SSP loader")
     step_ns = _to_ns(spec.step, "step")
-    n_steps = int(math.ceil((spec.stop - spec.start) / spec.step - 1e-9))
+    n_steps = step_count(spec.stop - spec.start, spec.step)
     log_output_level(getattr(CosimLogLevel, log_level.upper()))
 
     execution = CosimExecution.from_step_size(step_ns)

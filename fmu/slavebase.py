@@ -34,15 +34,16 @@ import functools
 import math
 import weakref
 
-import numpy as np
 
 from fogcompass.fmu.contract import UNITS, Var, check_parameters, format_value
 from fogcompass.fmu.state_format import StateFormatError, decode, encode
+from fogcompass.model.sample_clock import SAMPLE_CLOCK_SLACK, accumulate_rows, samples_due
+from fogcompass.model.state_fields import state_array, state_number
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial
 
 __all__ = ["Var", "FogcompassSlave", "UNITS", "require", "CallOrderError", "state_array", "state_number", "PHASES",
-           "accumulate_rows", "check_step_clock"]
+           "accumulate_rows", "check_step_clock", "SAMPLE_CLOCK_SLACK", "samples_due"]
 
 _KIND = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
 
@@ -52,9 +53,6 @@ INSTANTIATED, INIT_MODE, STEP_MODE, TERMINATED, ERROR = range(5)
 #: the subclass methods the base class guards (the subclass's own versions are kept as ``_impl_<name>``)
 _GUARDED = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step", "terminate")
 
-
-#: more samples than the sample clock allows by this many means the sample rates differ (Gyrocompass, Swakf)
-SAMPLE_CLOCK_SLACK = 1
 
 
 def _g17(x: float) -> str:
@@ -377,58 +375,6 @@ def _typed(v: Var, value):
     return value
 
 
-def state_array(internal: dict, key: str, shape=None, dtype=float) -> np.ndarray:
-    """``internal[key]`` as a finite array of ``shape`` (ValueError naming the key otherwise)."""
-    if key not in internal:
-        raise ValueError(f"the FMU state lacks {key!r}")
-    arr = internal[key]
-    if not isinstance(arr, np.ndarray):
-        raise ValueError(f"the FMU state's {key!r} is not an array")
-    if shape is not None and arr.shape != tuple(shape):
-        raise ValueError(f"the FMU state's {key!r} has shape {arr.shape}, expected {tuple(shape)}")
-    arr = arr.astype(dtype)
-    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
-        raise ValueError(f"the FMU state's {key!r} holds non-finite values")
-    return arr
-
-
-def state_number(internal: dict, key: str, kind=float, low=None, high=None):
-    """``internal[key]`` as a finite ``kind`` number within [low, high] (ValueError naming the key otherwise)."""
-    if key not in internal:
-        raise ValueError(f"the FMU state lacks {key!r}")
-    x = internal[key]
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or (kind is int and not isinstance(x, int)):
-        raise ValueError(f"the FMU state's {key!r} is not a {kind.__name__}")
-    x = kind(x)
-    if kind is float and not math.isfinite(x):
-        raise ValueError(f"the FMU state's {key!r} is not finite")
-    if (low is not None and x < low) or (high is not None and x > high):
-        raise ValueError(f"the FMU state's {key!r} = {x} is out of range")
-    return x
-
-
-def _accumulate(acc, a, b):  # pragma: no cover - compiled
-    for i in range(a.shape[0]):
-        for j in range(3):
-            acc[j] += a[i, j]
-        for j in range(3):
-            acc[3 + j] += b[i, j]
-
-
-try:  # numba is a dependency of the model code this FMU carries; plain Python gives the same sums
-    import numba
-
-    _accumulate_kernel = numba.njit(cache=False)(_accumulate)
-except ImportError:  # pragma: no cover
-    _accumulate_kernel = _accumulate
-
-
-def accumulate_rows(acc: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
-    """``acc[:3] += a[i]`` and ``acc[3:] += b[i]`` for i = 0, 1, ... in order (each sum sequential, the
-    native build's summation order), for (n, 3) arrays ``a`` and ``b``."""
-    _accumulate_kernel(acc, np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float))
-
-
 def check_step_clock(slave, t: float, h: float, t0: float, fs: float, held: str, flag: str) -> None:
     """The FogImu's checks of a communication step against its sample clock (the native build's messages): not
     before the start time, within the clock's range, at most MAX_STEP_SAMPLES new samples.  On failure the
@@ -443,7 +389,7 @@ def check_step_clock(slave, t: float, h: float, t0: float, fs: float, held: str,
         problem = (f"fmi2DoStep: the step to t = {t + h:g} s is {due:.3g} samples from the start at sample_rate_hz = "
                    f"{fs:g} Hz, beyond the sample clock's range ({MAX_SAMPLE_CLOCK:.3g}); {held}")
     else:
-        new = int(math.floor(due + 1e-7)) - int(math.floor((t - t0) * fs + 1e-7))
+        new = samples_due(t + h, t0, fs) - samples_due(t, t0, fs)
         if new > MAX_STEP_SAMPLES + 1:
             problem = (f"fmi2DoStep: the step from t = {t:g} s to {t + h:g} s is about {new} samples at sample_rate_hz "
                        f"= {fs:g} Hz, more than the {MAX_STEP_SAMPLES} one step may produce: take shorter steps; {held}")

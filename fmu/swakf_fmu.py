@@ -14,8 +14,6 @@ model comes from ``ma1_theta`` (eq. 2) and the noise levels from
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from fogcompass.fmu import contract
@@ -23,6 +21,7 @@ from fogcompass.fmu.slavebase import (SAMPLE_CLOCK_SLACK, FogcompassSlave, accum
                                       state_number)
 from fogcompass.model import units
 from fogcompass.model.kalman import FilterConfig, KalmanStream
+from fogcompass.model.sample_clock import samples_due
 from fogcompass.model.signals import GYRO_NAMES
 
 _IN = GYRO_NAMES
@@ -57,7 +56,7 @@ class Swakf(FogcompassSlave):
         if m <= 0:
             return True  # no new data behind the inputs: outputs hold
         t = current_time + step_size
-        due = int(math.floor((t - self._t0) * self.sample_rate_hz + 1e-7))
+        due = samples_due(t, self._t0, self.sample_rate_hz)
         if self._stream.step + m > due + SAMPLE_CLOCK_SLACK:
             self.filter_ok = False
             raise ValueError(f"samples_in_step inputs add up to {self._stream.step + m} samples by t = {t:g} s, "

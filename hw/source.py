@@ -95,7 +95,9 @@ from fogcompass.model import units
 from fogcompass.model.angles import wrap_deg
 from fogcompass.model.earth import ideal_imu_sequential
 from fogcompass.model.noise import ImuModel, get_profile
+from fogcompass.model.sample_clock import accumulate_rows, samples_due
 from fogcompass.model.signals import PLATFORM_NAMES
+from fogcompass.model.state_fields import state_array, state_number
 from fogcompass.model.strapdown import CARRY_SIZE, Increments
 
 __all__ = [
@@ -726,14 +728,6 @@ def _platform_inputs(inputs, what: str) -> np.ndarray:
     return arr
 
 
-def _fmu_helpers():
-    # the FMU build's summation order and state-field checks (fogcompass.fmu.slavebase imports pythonfmu,
-    # so it is loaded only when a simulated source runs, i.e. inside the FogImu FMU)
-    from fogcompass.fmu import slavebase
-
-    return slavebase
-
-
 @register_source
 class SimulatedSource(Source):
     """The FOG IMU noise model on its own sample clock, driven by the platform inputs.
@@ -806,14 +800,13 @@ class SimulatedSource(Source):
         prev = self._prev
         fs = self.model.sample_rate_hz
         t_end = t + h - self.start_time
-        total = int(math.floor(t_end * fs + 1e-7))
+        total = samples_due(t_end, 0.0, fs)
         n = total - self._generated
         self._prev = now
         if n <= 0:
             return StepResult(None, None, 0, 0, 0, 0, self._last_ok, 0, self._generated / fs)
         # sample k covers [k/fs, (k+1)/fs): the inputs are interpolated at its mid-time; generated and summed
         # in chunks, so a step of any length runs in bounded memory
-        accumulate_rows = _fmu_helpers().accumulate_rows
         t_step0 = t - self.start_time
         d_heading = wrap_deg(now[2] - prev[2])
         acc = np.zeros(6)
@@ -858,7 +851,6 @@ class SimulatedSource(Source):
         if params.source != SourceKind.SIMULATED.value:
             raise ValueError(f"the FMU state's source {internal.get('source')!r} does not fit "
                              f"source = {params.source!r}")
-        helpers = _fmu_helpers()
         model = noise_model(params)
         ms = internal.get("model")
         if not isinstance(ms, dict):
@@ -867,21 +859,21 @@ class SimulatedSource(Source):
         clean = {}
         for key, value in ref.items():
             if key in ("k", "seed"):
-                clean[key] = helpers.state_number(ms, key, int, 0)
+                clean[key] = state_number(ms, key, int, 0)
             else:
-                clean[key] = helpers.state_array(ms, key, np.shape(value))
+                clean[key] = state_array(ms, key, np.shape(value))
         if clean["seed"] != int(params.seed):
             raise ValueError(f"the FMU state's noise seed {clean['seed']} is not seed = {params.seed}")
         model.set_state(clean)
-        generated = helpers.state_number(internal, "generated", int, 0)
+        generated = state_number(internal, "generated", int, 0)
         if generated != clean["k"]:
             raise ValueError(f"the FMU state has {generated} samples generated but a model at sample {clean['k']}")
-        src = cls(SourceKind.SIMULATED.value, start_time=helpers.state_number(internal, "t0"), params=params, log=log)
-        src._prev = helpers.state_array(internal, "prev", (len(PLATFORM_NAMES),))
+        src = cls(SourceKind.SIMULATED.value, start_time=state_number(internal, "t0"), params=params, log=log)
+        src._prev = state_array(internal, "prev", (len(PLATFORM_NAMES),))
         src._site(params)
         src.model, src._generated, src._last_ok = model, generated, bool(params.sensor_ok)
         src._inc = Increments(model.sample_rate_hz)
-        src._inc.restore(helpers.state_array(internal, "increment_carry", (CARRY_SIZE,)))
+        src._inc.restore(state_array(internal, "increment_carry", (CARRY_SIZE,)))
         return src
 
 
@@ -1022,7 +1014,7 @@ class LiveSource(Source):
             raise RuntimeError("LiveSource.step before open()")
         rate = self.rate_hz
         prev_due = self._due
-        due = max(prev_due, int(math.floor((t + h - self.start_time) * rate + 1e-7)))
+        due = max(prev_due, samples_due(t + h, self.start_time, rate))
         taken = []
         ix = self._indexer
         now = time.monotonic()

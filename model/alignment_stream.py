@@ -118,10 +118,7 @@ from fogcompass.model.identify import white_from_moments
 from fogcompass.model.kalman import FilterKind, KalmanStream, Residual, process_noise_matrix, transition_matrix
 from fogcompass.model.kalman_weights import _gain_step_kernel, filtered_mean_weights
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import jit
 
 __all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES", "check_block", "check_samples", "checked_arrays"]
 
@@ -132,9 +129,6 @@ _FLUSH = 1e-290
 #: slots of the motion test's doubling segments (K = n // L lies in 16 .. 31)
 _SEG_SLOTS = 2 * MOTION_SEGMENTS
 
-
-def _jit(func):
-    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
 
 
 def check_block(gyro_mean, accel_mean, count, received: int) -> tuple:
@@ -203,7 +197,7 @@ def check_samples(gyro, accel, received: int) -> tuple:
     return g, a
 
 
-@_jit
+@jit
 def _block_kernel(z, f, m, best, low_a, gls_a, gls_q, gls_p0, gls_r,
                   ic, gy, sh, acc, mo, seg, part, qf, P, M, N, y, kprev, x, tmp):  # pragma: no cover - compiled
     """Add one block (means z (3,), f (3,) of m samples) to every accumulator; see GyrocompassStream.
@@ -353,7 +347,7 @@ def _block_kernel(z, f, m, best, low_a, gls_a, gls_q, gls_p0, gls_r,
         ic[0] += 1
 
 
-@_jit
+@jit
 def _cov_apply(y, yold, k, kg, phi, oms, posterior, won, ring_on, g, inv_w, nq, hv, ix):  # pragma: no cover
     """One filter step applied to a covariance vector: y (m,) = Cov(small state, u) -> Cov(new small state, u).
 
@@ -390,7 +384,7 @@ def _cov_apply(y, yold, k, kg, phi, oms, posterior, won, ring_on, g, inv_w, nq, 
     return e
 
 
-@_jit
+@jit
 def _cov_step(k, kg, phi, oms, posterior, won, ring_on, g, slot, inv_w, nq, al, ga, be, v0, hv,
               V, C, E, T, y, te, ce, co, vec):  # pragma: no cover - compiled
     """Advance the covariance of one noise input by one sample (the module docstring, "Work and memory").
@@ -523,7 +517,7 @@ def _cov_step(k, kg, phi, oms, posterior, won, ring_on, g, slot, inv_w, nq, al, 
         C[r, slot] = ce[r]
 
 
-@_jit
+@jit
 def _blocks_kernel(zs, fs, counts, best, low_a, gls_a, gls_q, gls_p0, gls_r,
                    ic, gy, sh, acc, mo, seg, part, qf, P, M, N, y, kprev, x, tmp):  # pragma: no cover - compiled
     """:func:`_block_kernel` for each row of zs (k, 3), fs (k, 3) with counts (k,): the same operations."""
@@ -533,7 +527,7 @@ def _blocks_kernel(zs, fs, counts, best, low_a, gls_a, gls_q, gls_p0, gls_r,
                       ic, gy, sh, acc, mo, seg, part, qf, P, M, N, y, kprev, x, tmp)
 
 
-@_jit
+@jit
 def _forward_kernel(n0, r_used, f, qd, p0, gains, pg, gtmp, gout, phi, oms, posterior, settle_n, n_start, n_window,
                     swakf, ring_from, nq, al, ga, be, v0, hv, V, C, E, T, y, te, ce, co, vec):  # pragma: no cover
     """Gains and forward covariances of m ticks: r_used (H, m) the measurement variance of each history.

@@ -58,10 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-try:  # numba is a declared dependency, but the numpy path must work without it
-    import numba
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    numba = None
+from fogcompass.model._numba import HAVE_NUMBA, jit
 
 __all__ = [
     "HAVE_NUMBA",
@@ -74,8 +71,6 @@ __all__ = [
     "BIAS_INSTABILITY_FACTOR",
 ]
 
-#: True when the numba kernel is used (numba importable); else the numpy path.
-HAVE_NUMBA = numba is not None
 
 #: sqrt(2 ln 2 / pi) = 0.6643: the flat Allan deviation of bias instability
 #: (flicker rate noise) in units of B, IEEE Std 952 C.1.3.
@@ -286,7 +281,7 @@ def _oadev_sums_numpy(y: np.ndarray, mean: float, ms: np.ndarray) -> np.ndarray:
 
 if HAVE_NUMBA:
 
-    @numba.njit(cache=True, nogil=True)
+    @jit
     def _oadev_sums_numba(y, mean, ms):  # pragma: no cover - compiled; tested against numpy
         """Same as :func:`_oadev_sums_numpy` (bitwise the same running sum), one pass per m."""
         n = y.size

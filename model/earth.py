@@ -19,10 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import jit
 
 __all__ = [
     "EARTH_RATE",
@@ -241,8 +238,7 @@ def _ideal_kernel(w_ie, g, att_deg, deg_to_rad, gyro, accel):  # pragma: no cove
         accel[k, 2] = (c02 * a_n + c12 * a_e) + c22 * (a_d - g)
 
 
-if numba is not None:
-    _ideal_kernel = numba.njit(cache=True, nogil=True)(_ideal_kernel)
+_ideal_kernel = jit(_ideal_kernel)
 
 
 def ideal_imu_sequential(latitude: float, attitude_deg, height: float = 0.0) -> IdealImu:

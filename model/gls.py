@@ -35,14 +35,10 @@ import numpy as np
 
 from fogcompass.model.covariance import NoiseCovariance
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import HAVE_NUMBA, jit
 
 __all__ = ["GlsEstimator", "GlsResult", "HAVE_NUMBA", "gls_design"]
 
-HAVE_NUMBA = numba is not None
 
 #: prior variance of mu, relative to the per-sample white variance (diffuse prior)
 DIFFUSE_PRIOR_RATIO = 1.0e6
@@ -50,11 +46,8 @@ DIFFUSE_PRIOR_RATIO = 1.0e6
 MIN_MEASUREMENT_VARIANCE = 1.0e-30
 
 
-def _jit(func):
-    return numba.njit(cache=True)(func) if numba is not None else func
 
-
-@_jit
+@jit
 def _gain_kernel(a, q, p0, r, n, gains, p_mu):  # pragma: no cover - compiled; tested via results
     d = a.shape[0]
     p = np.zeros((d, d))
@@ -84,7 +77,7 @@ def _gain_kernel(a, q, p0, r, n, gains, p_mu):  # pragma: no cover - compiled; t
         p_mu[k] = p[0, 0]
 
 
-@_jit
+@jit
 def _apply_kernel(a, gains, z, x, out):  # pragma: no cover - compiled; tested via results
     n, ch = z.shape
     d = a.shape[0]
@@ -100,7 +93,7 @@ def _apply_kernel(a, gains, z, x, out):  # pragma: no cover - compiled; tested v
             out[k, c] = x[c, 0]
 
 
-@_jit
+@jit
 def _weights_kernel(a, gains, n, w):  # pragma: no cover - compiled; tested via results
     d = a.shape[0]
     lam = np.zeros(d)

@@ -38,10 +38,7 @@ import numpy as np
 
 from fogcompass.model.identify import ar_inf_coefficients
 
-try:  # numba is a declared dependency, but the plain-Python kernel must work without it
-    import numba
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    numba = None
+from fogcompass.model._numba import HAVE_NUMBA, jit
 
 __all__ = [
     "HAVE_NUMBA",
@@ -64,8 +61,6 @@ __all__ = [
     "process_noise_matrix",
 ]
 
-#: True when the kernel is numba-compiled; else it runs as plain Python (same numbers).
-HAVE_NUMBA = numba is not None
 
 #: default floor of the estimated measurement variance, as a fraction of R0
 DEFAULT_R_FLOOR_FRACTION = 1e-6
@@ -672,8 +667,7 @@ def _advance(z, out, x, P, g, buf, sums, sh, aux, step0,
     return step
 
 
-if HAVE_NUMBA:
-    _advance = numba.njit(cache=True, nogil=True)(_advance)
+_advance = jit(_advance)
 
 
 # ---------------------------------------------------------------------------

@@ -30,19 +30,13 @@ import numpy as np
 
 from fogcompass.model.kalman import FilterConfig, FilterKind, Residual, process_noise_matrix, transition_matrix
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import jit
 
 __all__ = ["gain_history", "filtered_mean_weights", "GainHistory"]
 
 
-def _jit(func):
-    return numba.njit(cache=True)(func) if numba is not None else func
 
-
-@_jit
+@jit
 def _gain_step_kernel(f, qd, r_used, p0, k_start, p, tmp, gains):  # pragma: no cover - compiled
     """Gain vectors of steps k_start .. k_start + m - 1, continuing the covariance ``p`` (P_0 = p0 I at step 0)."""
     n = f.shape[0]
@@ -160,7 +154,7 @@ def gain_history(config: FilterConfig, r_used) -> np.ndarray:
     return history.gains.copy()
 
 
-@_jit
+@jit
 def _adjoint_kernel(f, gains, start, stop, posterior, window_on, n_window, one_minus_sum_phi, w):  # pragma: no cover
     n = f.shape[0]
     p = n - 1

@@ -77,10 +77,7 @@ from fogcompass.model.gyrocompass import required_accuracy as _default_requireme
 from fogcompass.model.noise import ImuProfile
 from fogcompass.model.strapdown import quat_dcm
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import jit
 
 __all__ = ["EPOCH_S", "NIS_LIMIT", "M_PRIOR_VAR", "DEFAULT_POSITION_SIGMA_M", "DEFAULT_VELOCITY_SIGMA_M_S",
            "SwayingDesign", "SwayingResult", "SwayingGyrocompass", "AutoGyrocompass", "swaying_design",
@@ -107,9 +104,6 @@ _IM, _IPHI, _IV, _IP, _IS, _IB = 0, 6, 9, 12, 15, 21
 #: rows of the transition that are not diagonal (phi, V, P, sway)
 _ND = _IB - _IPHI
 
-
-def _jit(func):
-    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
 
 
 def _one_minus_cos(x: float) -> float:
@@ -214,7 +208,7 @@ def swaying_design(profile: ImuProfile, sample_rate_hz: float, position_sigma_m:
                          float(velocity_sigma_m_s) ** 2)
 
 
-@_jit
+@jit
 def _epoch_kernel(x, P, F, T, h, nsamp, cbar, fbar, z, pg, dec, var, rwq, gw, aw, r, sway, nis):  # pragma: no cover
     """One filter epoch: propagate x, P over h [s] (nsamp samples) with the mean attitude cbar (3, 3) and mean
     specific force fbar (3,) in b0, then update with the position z (3,) against the regressor pg (3,).
@@ -430,7 +424,7 @@ def _epoch_kernel(x, P, F, T, h, nsamp, cbar, fbar, z, pg, dec, var, rwq, gw, aw
                 P[c, rr] = m_
 
 
-@_jit
+@jit
 def _sway_matrices(h, w0, zeta, svar, out):  # pragma: no cover - compiled; tested via results
     """out[0] = transition, out[1] = process noise over h [s] of one axis' sway oscillator
     y'' + 2 zeta w0 y' + w0^2 y = w, stationary var(y') = svar (closed form; Q = P_inf - Phi P_inf Phi^T)."""
@@ -454,7 +448,7 @@ def _sway_matrices(h, w0, zeta, svar, out):  # pragma: no cover - compiled; test
     out[1, 1, 1] = svar - (f10 * f10 * vy + f11 * f11 * svar)
 
 
-@_jit
+@jit
 def _blocks_kernel(dth, dvs, counts, fs, epoch_n, lat, grav, nav, ic, x, P, F, T, dec, var, rwq, gw, aw, r,
                    w0, zeta, svar, nis):  # pragma: no cover - compiled; tested via results
     """Integrate blocks (k, 3), (k, 3), counts (k,); run an epoch wherever the sample clock reaches one.

@@ -82,10 +82,7 @@ from fogcompass.model import units
 from fogcompass.model.earth import ideal_imu
 from fogcompass.model.rng import POWER_ON, SAMPLE, CounterRng
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import jit
 
 __all__ = [
     "GyroNoise",
@@ -515,11 +512,8 @@ STREAM_WHITE, STREAM_RRW, STREAM_ACCEL, STREAM_GM = 0, 3, 6, 9
 POWER_ON_TURN_ON, POWER_ON_ACCEL, POWER_ON_E_PREV, POWER_ON_GM = 0, 3, 6, 9
 
 
-def _jit(func):
-    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
 
-
-@_jit
+@jit
 def _compose_kernel(k_start, n, w, true_gyro, true_accel, dt, sig_e, theta, rrw_step, ramp, quant, bias, turn_on,
                     warm_amp, warm_tau, gyro_m, gm_start, gm_count, gm_a, gm_b, accel_sig, accel_bias,
                     accel_turn_on, accel_m, e_prev, gm_state, rrw_state, quant_residual, gyro_out,

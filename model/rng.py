@@ -55,10 +55,7 @@ import numbers
 
 import numpy as np
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import HAVE_NUMBA, jit
 
 __all__ = [
     "HAVE_NUMBA",
@@ -75,8 +72,6 @@ __all__ = [
     "CounterRng",
 ]
 
-#: whether the kernels run numba-compiled (False: the same functions as plain Python)
-HAVE_NUMBA = numba is not None
 
 #: second key word: "fogcompa" in ASCII (the first key word is the seed)
 KEY_TAG = 0x666F67636F6D7061
@@ -130,11 +125,8 @@ ZIGGURAT_F.setflags(write=False)
 ZIGGURAT_X.setflags(write=False)
 
 
-def _jit(func):
-    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
 
-
-@_jit
+@jit
 def _mulhilo(a, b):
     lo = a * b
     a0 = a & _LO32
@@ -147,7 +139,7 @@ def _mulhilo(a, b):
     return hi, lo
 
 
-@_jit
+@jit
 def _philox(c0, c1, c2, c3, k0, k1):
     for rnd in range(10):
         if rnd > 0:
@@ -159,7 +151,7 @@ def _philox(c0, c1, c2, c3, k0, k1):
     return c0, c1, c2, c3
 
 
-@_jit
+@jit
 def _word(c0, c1, c2, c3, k0, k1, index):
     w0, w1, w2, w3 = _philox(c0, c1, c2, c3, k0, k1)
     if index == 0:
@@ -172,10 +164,10 @@ def _word(c0, c1, c2, c3, k0, k1, index):
 
 
 def _jit_inline(func):
-    return numba.njit(cache=True, nogil=True, inline="always")(func) if numba is not None else func
+    return jit(func, inline=True)
 
 
-@_jit
+@jit
 def _normal_slow(word, k, s, d, k0, k1, xt, ft):
     """The deviate of (d, k, s) given its first word, when that word is not accepted at once.
 
@@ -238,7 +230,7 @@ def _normal_fast(word, xt):
     return np.nan
 
 
-@_jit
+@jit
 def _normals_kernel(k0, k1, domain, index0, count, s_lo, s_hi, xt, ft, out):
     """out[t, s - s_lo] = deviate (domain, index0 + t, s) for the streams s_lo <= s < s_hi.
 

@@ -67,10 +67,7 @@ from fogcompass.model import units
 from fogcompass.model.covariance import NoiseCovariance
 from fogcompass.model.earth import EARTH_RATE
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import jit
 
 __all__ = ["MAX_SAMPLES", "TableEstimate", "noise_matrix", "table_gls", "DEFAULT_BIAS_SIGMA",
            "DEFAULT_COUPLING_SIGMA", "RATE_PRIOR_SCALE", "TableDesign", "table_design", "TableFilter",
@@ -267,11 +264,8 @@ def table_design(cov: NoiseCovariance | None, *, bias_sigma: float, coupling_sig
                        np.array(cross + block_c * 2), max(s2, _MIN_VARIANCE), width)
 
 
-def _jit(func):
-    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
 
-
-@_jit
+@jit
 def _table_kernel(P, x, z, cos_t, sin_t, rate, f, q, cross, r, width, snaps, out_x, out_p, ph, kg,
                   nis):  # pragma: no cover
     """Run n ticks of the filter: P (D, D) and x (R, D) updated in place.

@@ -27,10 +27,7 @@ import math
 
 import numpy as np
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import jit
 
 __all__ = ["CARRY_SIZE", "Increments", "increments", "block_increments", "compose", "quat_dcm", "quat_from_rotvec"]
 
@@ -38,11 +35,8 @@ __all__ = ["CARRY_SIZE", "Increments", "increments", "block_increments", "compos
 CARRY_SIZE = 7
 
 
-def _jit(func):
-    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
 
-
-@_jit
+@jit
 def _increments_kernel(gyro, accel, dt, carry, acc, out):  # pragma: no cover - compiled; tested via results
     """Compose the samples ``gyro`` (n, 3) [rad/s], ``accel`` (n, 3) [m/s^2] of interval dt onto the running
     increment acc (7,) = [quaternion (4), velocity (3)] (from the identity and 0 at a step's start), and write
@@ -123,7 +117,7 @@ def _increments_kernel(gyro, accel, dt, carry, acc, out):  # pragma: no cover - 
         carry[4], carry[5], carry[6] = pvx, pvy, pvz
 
 
-@_jit
+@jit
 def _blocks_kernel(gyro, accel, dt, m, out):  # pragma: no cover - compiled; tested via results
     carry = np.zeros(7)
     acc = np.zeros(7)

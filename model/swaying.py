@@ -41,10 +41,7 @@ from fogcompass.model.earth import EARTH_RATE, dcm_body_to_nav, euler_from_dcm, 
 from fogcompass.model.gyrocompass import DEFAULT_MAX_LATITUDE_DEG, check_latitude
 from fogcompass.model.gyrocompass import _check_record as _check_static_record
 
-try:  # numba is a declared dependency; plain Python gives the same numbers without it
-    import numba
-except ImportError:  # pragma: no cover - only where numba is missing
-    numba = None
+from fogcompass.model._numba import HAVE_NUMBA, jit
 
 __all__ = [
     "HAVE_NUMBA",
@@ -62,7 +59,6 @@ __all__ = [
     "inertial_alignment_curve",
 ]
 
-HAVE_NUMBA = numba is not None
 
 #: sigma of the heading from white gyro noise over the static white-noise bound
 #: N / (U cos(lat) sqrt(T)), vectors spread uniformly over [0, T], velocity offset estimated
@@ -72,11 +68,8 @@ WHITE_NOISE_FACTOR = math.sqrt(10.0 / 7.0)
 WHITE_NOISE_FACTOR_NO_OFFSET = math.sqrt(760.0 / 567.0)
 
 
-def _jit(func):
-    return numba.njit(cache=True, nogil=True)(func) if numba is not None else func
 
-
-@_jit
+@jit
 def _strapdown_kernel(gyro, accel, dt, compensate, quat, vel):  # pragma: no cover - compiled; tested via results
     n = gyro.shape[0]
     q0, q1, q2, q3 = 1.0, 0.0, 0.0, 0.0

@@ -468,7 +468,6 @@ def _report(table, runs, duration, req, targets=()) -> str:
     static_methods = [m for m in METHODS if m not in MOVING]
     moving = [i for i, m in enumerate(table["motion"]) if m != "static" and table["method"][i] in static_methods]
     false_aligned = sum(table["aligned_points"][i] for i in moving)
-    static = [i for i, m in enumerate(table["motion"]) if m == "static"]
     flagged = [i for i in range(len(table["motion"])) if table["aligned_points"][i]]
     worst3 = min((table["within_3_sigma_pct"][i] for i in flagged), default=math.nan)
     beyond5 = sum(table["beyond_5_sigma"][i] for i in range(len(table["motion"])))

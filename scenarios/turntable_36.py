@@ -34,6 +34,7 @@ import numpy as np
 from fogcompass.model import estimators, site, units
 from fogcompass.model.angles import wrap
 from fogcompass.model.earth import ideal_imu
+from fogcompass.model.sample_clock import samples_due, step_count
 from fogcompass.scenarios import _plotting as P
 from fogcompass.scenarios.runner import ScenarioResult
 
@@ -273,13 +274,13 @@ def fogimu_step_means(seed: int, heading_deg: float, duration_s: float = WINDOW_
     model = ImuModel(get_profile(site.NOISE_PROFILE), site.SAMPLE_RATE_HZ, int(seed))
     pf = PlatformConfig(mode=PlatformMode.STATIC, heading=math.radians(heading_deg), pitch=0.0, roll=0.0)
     h_out = math.degrees(float(platform_motion(pf, np.array([0.0])).heading[0]))
-    steps = int(math.ceil(duration_s / step_s - 1e-9))
+    steps = step_count(duration_s, step_s)
     gyro = np.empty((steps, 3))
     accel = np.empty((steps, 3))
     counts = np.empty(steps, dtype=int)
     generated = 0
     for k in range(steps):
-        total = int(math.floor((k + 1) * step_s * site.SAMPLE_RATE_HZ + 1e-7))
+        total = samples_due((k + 1) * step_s, 0.0, site.SAMPLE_RATE_HZ)
         n = total - generated
         att = np.array([0.0, 0.0, h_out, 0.0, 0.0, 0.0])
         rad = np.radians(np.tile(att, (n, 1)))
