@@ -124,8 +124,9 @@ __all__ = ["GyrocompassStream", "MEMORY_BUDGET_BYTES", "check_block", "check_sam
 
 #: most memory the okf/swakf accumulators may take (bytes); more is refused when the stream is made
 MEMORY_BUDGET_BYTES = 2 * 1024**3
-#: below this a weight-sum term is flushed to zero (subnormal floats are ~100x slower to compute with)
-_FLUSH = 1e-290
+#: below this a weight-sum term is flushed to zero (subnormal floats are ~100x slower to compute with; the native
+#: build's FC_GC_FLUSH)
+FLUSH = 1e-290
 #: slots of the motion test's doubling segments (K = n // L lies in 16 .. 31)
 _SEG_SLOTS = 2 * MOTION_SEGMENTS
 
@@ -310,7 +311,7 @@ def _block_kernel(z, f, m, best, low_a, gls_a, gls_q, gls_p0, gls_r,
                 tot += y[i]
             for i in range(d):
                 y[i] += tmp[0, i] * (1.0 - tot)
-                if abs(y[i]) < _FLUSH:  # the sums of fast Gauss-Markov states decay into subnormals, which
+                if abs(y[i]) < FLUSH:  # the sums of fast Gauss-Markov states decay into subnormals, which
                     y[i] = 0.0          # make every later tick slow (+30 % after a day); far below any effect
             # g = F K_prev (for N), before kprev is replaced
             tot = 0.0

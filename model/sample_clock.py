@@ -1,5 +1,5 @@
-"""The IMU's sample clock and the master's step count, written once (the native build's tables carry the same
-constants: ``FC_SAMPLE_CLOCK_TOLERANCE``, ``FC_STEP_TOLERANCE``, ``FC_SAMPLE_CLOCK_SLACK``).
+"""The IMU's sample clock and the master's step count, written once (the native build's generated tables carry
+the clock as ``FC_SAMPLES_DUE`` with ``FC_SAMPLE_CLOCK_TOLERANCE`` and ``FC_SAMPLE_CLOCK_SLACK``).
 
 An IMU sampling at ``fs`` from power-on ``t0`` has produced ``samples_due(t, t0, fs)`` samples by time ``t``: the
 samples whose intervals end at or before ``t``.  The product ``(t - t0) * fs`` of a communication point that lands

@@ -93,7 +93,7 @@ def _c_string(s: str) -> str:
 
 def _tables() -> tuple[str, str]:
     from fogcompass.fmu import contract
-    from fogcompass.model import earth, gyrocompass, moving_base, rng, rotation, units
+    from fogcompass.model import alignment_stream, earth, gls, gyrocompass, moving_base, rng, rotation, sample_clock, units
     from fogcompass.model.noise import PROFILES, flicker_components, profile_names
 
     names = profile_names()
@@ -122,11 +122,17 @@ def _tables() -> tuple[str, str]:
         "FC_SW_W0": moving_base.SWAY_W0, "FC_SW_DAMPING": moving_base.SWAY_DAMPING,
         "FC_SW_MEASUREMENT_SIGMA": moving_base.MEASUREMENT_SIGMA_M,
         "FC_MAX_STEP_SAMPLES": float(contract.MAX_STEP_SAMPLES), "FC_MAX_SAMPLE_CLOCK": contract.MAX_SAMPLE_CLOCK,
+        "FC_SAMPLE_CLOCK_TOLERANCE": sample_clock.SAMPLE_CLOCK_TOLERANCE,
+        "FC_MOTION_THRESHOLD": gyrocompass.MOTION_THRESHOLD, "FC_DIFFUSE_PRIOR_RATIO": gls.DIFFUSE_PRIOR_RATIO,
+        "FC_GC_FLUSH": alignment_stream.FLUSH,
     }
     for k, v in consts.items():
         h.append(f"#define {k} ({_hex(v)}) /* {v!r} */")
     h += [f"#define FC_KEY_TAG UINT64_C(0x{rng.KEY_TAG:016X})", f"#define FC_MAX_GM_AXIS {max_axis}",
           f"#define FC_MIN_DECISION_BLOCKS {int(gyrocompass.MIN_DECISION_BLOCKS)}",
+          f"#define FC_SAMPLE_CLOCK_SLACK {int(sample_clock.SAMPLE_CLOCK_SLACK)}",
+          "/* samples an IMU at fs powered on at t0 has produced by t (fogcompass.model.sample_clock.samples_due) */",
+          "#define FC_SAMPLES_DUE(t, t0, fs) ((int64_t)floor(((t) - (t0)) * (fs) + FC_SAMPLE_CLOCK_TOLERANCE))",
           "#define FC_MAX_GM (3 * FC_MAX_GM_AXIS)", "",
           "typedef struct {",
           "    double arw_deg_sqrt_h, ma1_theta, bias_instability_deg_h, rrw_deg_h_sqrt_h, rate_ramp_deg_h_h;",

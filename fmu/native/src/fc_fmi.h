@@ -17,8 +17,6 @@
 enum { FC_REAL = 0, FC_INTEGER = 1, FC_BOOLEAN = 2, FC_STRING = 3 };
 enum { FC_PARAMETER = 0, FC_INPUT = 1, FC_OUTPUT = 2 };
 enum { FC_INSTANTIATED = 0, FC_INIT_MODE = 1, FC_STEP_MODE = 2, FC_TERMINATED = 3, FC_ERROR = 4 };
-/* more samples than the sample clock allows by this many means the sample rates differ (Gyrocompass, Swakf) */
-#define FC_SAMPLE_CLOCK_SLACK 1
 
 typedef struct {
     const char *name;

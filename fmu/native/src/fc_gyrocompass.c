@@ -5,14 +5,11 @@
 #include <stdio.h>
 #include <string.h>
 
-/* below this a GLS weight-sum term is flushed to zero: the sums of fast Gauss-Markov states decay into
-   subnormal floats, which are ~100x slower to compute with */
-#define FC_GC_FLUSH 1e-290
-
+/* FC_GC_FLUSH (below it a GLS weight-sum term is flushed to zero: the sums of fast Gauss-Markov states decay into
+   subnormal floats, which are ~100x slower to compute with), FC_DIFFUSE_PRIOR_RATIO and FC_MOTION_THRESHOLD come
+   from the Python model (fc_tables.h) */
 #define FC_PI 3.14159265358979323846
-#define DIFFUSE_PRIOR_RATIO 1.0e6
 #define MIN_MEASUREMENT_VARIANCE 1.0e-30
-#define MOTION_THRESHOLD 8.0
 
 static const double GYRO_MOTION_FLOOR = 1e-3 * FC_DEG_PER_H;
 static const double ACCEL_MOTION_FLOOR = 1e-5;
@@ -110,7 +107,7 @@ int fc_gc_config_init(fc_gc_config *c, double latitude, double fs, int method, i
             gm2 += c->prior.gm_sigma[j] * c->prior.gm_sigma[j];
         c->gls_a[0] = 1.0;
         c->gls_q[0] = 0.0;
-        c->gls_p0[0] = DIFFUSE_PRIOR_RATIO * (r > gm2 ? r : gm2);
+        c->gls_p0[0] = FC_DIFFUSE_PRIOR_RATIO * (r > gm2 ? r : gm2);
         for (j = 0; j < c->prior.nlow; ++j) {
             double s = c->prior.gm_sigma[j], a = exp(-1.0 / (fs * c->prior.gm_t[j]));
             c->gls_a[d] = a;
@@ -601,7 +598,7 @@ void fc_gc_push_block(const fc_gc_config *c, fc_gc_stream *s, const double z[3],
             }
             for (i = 0; i < d; ++i) {
                 s->y[i] += kk[i] * (1.0 - tot);
-                if (fabs(s->y[i]) < FC_GC_FLUSH) /* as alignment_stream._FLUSH: no subnormals (slow) */
+                if (fabs(s->y[i]) < FC_GC_FLUSH) /* as alignment_stream.FLUSH: no subnormals (slow) */
                     s->y[i] = 0.0;
             }
             tot = 0.0;
@@ -895,7 +892,7 @@ static int is_static(const fc_gc_config *c, const fc_gc_stream *s, double *g_rat
     }
     *g_ratio = ratios[0];
     *a_ratio = ratios[1];
-    return (ratios[0] > ratios[1] ? ratios[0] : ratios[1]) <= MOTION_THRESHOLD && excess <= FC_MOTION_NOISE_EXCESS;
+    return (ratios[0] > ratios[1] ? ratios[0] : ratios[1]) <= FC_MOTION_THRESHOLD && excess <= FC_MOTION_NOISE_EXCESS;
 }
 
 int fc_gc_result_get(const fc_gc_config *c, fc_gc_stream *s, fc_gc_result *r)

@@ -209,7 +209,7 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
                t + h, t_end * m->fs, m->fs, FC_MAX_SAMPLE_CLOCK);
         return fmi2Error;
     }
-    total = (int64_t)floor(t_end * m->fs + 1e-7);
+    total = FC_SAMPLES_DUE(t_end, 0.0, m->fs);
     if (total - m->generated > (int64_t)FC_MAX_STEP_SAMPLES) {
         in->iv[VR_sensor_ok] = 0;
         fc_log(in, fmi2Error,

@@ -17,7 +17,6 @@
 #define FC_DEG_TO_RAD (FC_PI / 180.0)
 #define FC_RAD_TO_DEG (180.0 / FC_PI)
 #define MAX_LATITUDE_DEG 80.0
-#define SAMPLE_CLOCK_SLACK 1
 
 /* the Real inputs, in the order of the Python build's check (gyrocompass_fmu._IN) */
 #define NIN 13
@@ -206,8 +205,8 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
                tt, (tt - in->t0) * m->cfg.fs, m->cfg.fs, FC_MAX_SAMPLE_CLOCK);
         return fmi2Error;
     }
-    due = (int64_t)floor((tt - in->t0) * m->cfg.fs + 1e-7);
-    if (received_of(m) + mm > due + SAMPLE_CLOCK_SLACK) {
+    due = FC_SAMPLES_DUE(tt, in->t0, m->cfg.fs);
+    if (received_of(m) + mm > due + FC_SAMPLE_CLOCK_SLACK) {
         in->iv[VR_status_ok] = 0;
         in->iv[VR_aligned] = 0;
         fc_log(in, fmi2Error,

@@ -78,7 +78,7 @@ fmi2Status fc_model_do_step(fc_inst *in, double t, double h)
         return fmi2OK;
     {
         double tt = t + h;
-        int64_t due = (int64_t)floor((tt - in->t0) * in->r[VR_sample_rate_hz] + 1e-7);
+        int64_t due = FC_SAMPLES_DUE(tt, in->t0, in->r[VR_sample_rate_hz]);
         if (m->st.step + mm > due + FC_SAMPLE_CLOCK_SLACK) {
             in->iv[VR_filter_ok] = 0;
             fc_log(in, fmi2Error,
