@@ -258,6 +258,12 @@ def _terminate_as_interrupt() -> None:
         pass
 
 
+def _supervised() -> bool:
+    from fogcompass.supervisor import WORKER_ENV
+
+    return WORKER_ENV in os.environ
+
+
 def main(argv=None) -> int:
     """Entry point of the ``fogcompass`` console script; returns the exit status.
 
@@ -298,8 +304,10 @@ def main(argv=None) -> int:
         print(f"{prog}: error: {name}{': ' if name else ''}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
+        if not _supervised():  # else the supervising process says where the run stopped
+            print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     except _Terminated:
-        print(f"{prog}: terminated (SIGTERM); temporary files removed", file=sys.stderr)
+        if not _supervised():
+            print(f"{prog}: terminated (SIGTERM); temporary files removed", file=sys.stderr)
         return 143

@@ -8,9 +8,10 @@ call holds off Ctrl-C until the call returns.  So the console command runs the c
 * the child's temporary files go to a private folder (its ``TMPDIR``) that the parent removes whatever happens;
 * the child marks each FMU call in a shared file (:mod:`fogcompass.calltrace`), so a child killed by a signal is
   reported by component, call and step: ``component 'imu' crashed (SIGSEGV) in fmi2Instantiate``, exit 1;
-* Ctrl-C (SIGINT) and SIGTERM are passed to the child, which stops after the FMU call in progress; a child still
-  busy :data:`GRACE_S` later is killed, so the command ends within a second whatever the FMUs do (exit 130 or 143;
-  nothing is written, an existing output file stays as it was, a half-written ``.part`` file of it is removed);
+* Ctrl-C (SIGINT) and SIGTERM are passed to the child, which stops after the FMU call in progress (silently: the
+  parent says where the run stopped); a child still busy :data:`GRACE_S` later, or still starting up, is killed,
+  so the command ends within a second whatever the FMUs do (exit 130 or 143; nothing is written, an existing output
+  file stays as it was, a half-written ``.part`` file of it is removed);
 * the child dies with the parent (Linux: ``PR_SET_PDEATHSIG``), and is its own process group, so a Ctrl-C at the
   terminal reaches it once, through the parent.
 
@@ -125,7 +126,11 @@ def run_supervised(argv, prog: str = "fogcompass cosim") -> int:
                 pass
             while forwarded < len(received):
                 try:
-                    proc.send_signal(received[forwarded][0])
+                    if read_trace(trace) is None:  # still starting up: nothing of the run to stop gracefully
+                        proc.kill()
+                        killed = True
+                    else:
+                        proc.send_signal(received[forwarded][0])
                 except ProcessLookupError:
                     pass
                 forwarded += 1
@@ -133,7 +138,7 @@ def run_supervised(argv, prog: str = "fogcompass cosim") -> int:
                 proc.kill()
                 killed = True
         last = read_trace(trace)
-        if rc >= 0 and not killed:
+        if rc >= 0 and not killed and not received:
             return rc
         _remove_parts(folder, started)
         if received:

@@ -442,9 +442,14 @@ def test_ctrl_c_ends_a_run_of_the_longest_steps_after_the_current_step(nat, tmp_
     system = tmp_path / "long.txt"
     system.write_text(f"fmu imu {nat / 'FogImu.fmu'}\nrecord imu.gyro_x_deg_h\nstep 100000\nstop 100000000\n",
                       encoding="utf-8")
+    private = tmp_path / "tmp"
+    private.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "fogcompass", "cosim", str(system), "-o", str(tmp_path / "o.csv")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)  # imports, loading, a few steps
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, TMPDIR=str(private)))
+    from supervised import wait_for_call
+
+    assert wait_for_call(private, "fmi2DoStep", 1), "the run never reached its second step"  # imports, loading
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

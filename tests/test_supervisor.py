@@ -16,6 +16,7 @@ import pytest
 
 from fogcompass.calltrace import CallTrace, create_trace, read_trace
 from needs import require_tool
+from supervised import wait_for_call
 
 HERE = Path(__file__).resolve().parent
 
@@ -79,7 +80,7 @@ def test_a_signal_ends_a_run_held_inside_an_fmu_call(bad_fmu, tmp_path, sig, sta
     out_csv = tmp_path / "o.csv"
     out_csv.write_text("earlier results\n", encoding="utf-8")
     tmp, proc = _cosim(bad_fmu, tmp_path, "hang", "-o", str(out_csv), stop=5)
-    time.sleep(4.0)  # the child's imports and the first step; the second step is then spinning
+    assert wait_for_call(tmp, "fmi2DoStep", 1), "the run never reached its second step"  # now spinning in it
     t0 = time.monotonic()
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=50)  # well inside the 60 s the call would take
@@ -105,3 +106,18 @@ def test_the_trace_records_the_last_call(tmp_path):
     (tmp_path / "junk").write_bytes(b"x" * 200)
     assert read_trace(tmp_path / "junk") is None
     assert read_trace(tmp_path / "missing") is None
+
+
+def test_a_signal_while_the_child_starts_up_ends_the_run_without_a_traceback(bad_fmu, tmp_path):
+    """Ctrl-C as soon as the supervisor has started its child (which is then still importing, or just past it):
+    exit 130 and one line, never the KeyboardInterrupt traceback of an interrupted import."""
+    tmp, proc = _cosim(bad_fmu, tmp_path, "hang", stop=5)
+    deadline = time.monotonic() + 60
+    while not list(tmp.glob("fogcompass_run_*/trace")) and time.monotonic() < deadline:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.count("\n") == 1, err
+    assert "fogcompass cosim: interrupted: the run was stopped " in err
+    assert list(tmp.iterdir()) == []
