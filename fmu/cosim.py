@@ -47,7 +47,7 @@ from fogcompass.model import site
 from fogcompass.model.sample_clock import step_count
 
 __all__ = ["SystemSpec", "CosimError", "CosimResult", "CoSimulation", "run_system", "chain_spec", "typed_value",
-           "CHAIN_CONNECTIONS"]
+           "CHAIN_CONNECTIONS", "to_ns", "NANOSECONDS_PER_SECOND"]
 
 
 class CosimError(RuntimeError):
@@ -348,6 +348,18 @@ class _Unit:
             raise CosimError(f"{self.alias}.{exc}") from None
         kind = "Integer" if v.type == "Enumeration" else v.type
         getattr(self.fmu, f"set{kind}")([v.valueReference], [value])
+
+
+#: libcosim's and SSP's time unit: a step must be a whole number of nanoseconds for them
+NANOSECONDS_PER_SECOND = 1_000_000_000
+
+
+def to_ns(seconds: float, what: str) -> int:
+    """``seconds`` as whole nanoseconds (CosimError naming ``what`` when it is not one, e.g. a step of 1/3 s)."""
+    ns = int(round(seconds * NANOSECONDS_PER_SECOND))
+    if abs(ns - seconds * NANOSECONDS_PER_SECOND) > 1e-3:
+        raise CosimError(f"{what} = {seconds!r} s is not a whole number of nanoseconds (libcosim's time unit)")
+    return ns
 
 
 def typed_value(var, value):

@@ -111,13 +111,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fogcompass.fmu.cosim import CosimError, CosimResult, SystemSpec, lookup_variable, typed_value
+from fogcompass.fmu.cosim import (NANOSECONDS_PER_SECOND, CosimError, CosimResult, SystemSpec, lookup_variable, to_ns,
+                                   typed_value)
 from fogcompass.model.sample_clock import step_count
 
 __all__ = ["run_system_libcosim", "run_ssp_libcosim", "libcosim_version", "NANOSECONDS_PER_SECOND"]
-
-#: libcosim's time unit
-NANOSECONDS_PER_SECOND = 1_000_000_000
 
 _LOG_LEVELS = ("trace", "debug", "info", "warning", "error", "fatal")
 
@@ -151,13 +149,6 @@ def libcosim_version() -> str:
     fn.argtypes = []
     v = fn()
     return f"{v.major}.{v.minor}.{v.patch}"
-
-
-def _to_ns(seconds: float, what: str) -> int:
-    ns = int(round(seconds * NANOSECONDS_PER_SECOND))
-    if abs(ns - seconds * NANOSECONDS_PER_SECOND) > 1e-3:
-        raise CosimError(f"{what} = {seconds!r} s is not a whole number of nanoseconds (libcosim's time unit)")
-    return ns
 
 
 class _Slave:
@@ -270,7 +261,7 @@ def _run_here(spec: SystemSpec, log_level: str) -> CosimResult:
         raise CosimError(f"the system scales {', '.join(f'{a}.{v}' for a, v in spec.scaling)} (an SSP unit "
                          "conversion or transformation), which libcosimpy's connections cannot: run the .ssp "
                          "with run_ssp_libcosim, libcosim's own SSP loader")
-    step_ns = _to_ns(spec.step, "step")
+    step_ns = to_ns(spec.step, "step")
     n_steps = step_count(spec.stop - spec.start, spec.step)
     log_output_level(getattr(CosimLogLevel, log_level.upper()))
 

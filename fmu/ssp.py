@@ -89,7 +89,7 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 from fogcompass.fmu.contract import start_parameter
-from fogcompass.fmu.cosim import CosimError, SystemSpec, typed_value
+from fogcompass.fmu.cosim import CosimError, SystemSpec, to_ns, typed_value
 
 __all__ = ["SspError", "read_ssp", "write_ssp", "open_system", "all_outputs", "is_ssp", "schema_problems", "SSD_NAME",
            "NAMESPACES",
@@ -736,13 +736,12 @@ def write_ssp(spec: SystemSpec, path, *, name: str = "fogcompass", description: 
         unknown variables, or a document that does not validate against the SSP 1.0 schemas.
     """
     from fogcompass import atomic
-    from fogcompass.fmu.libcosim_runner import _to_ns
 
     spec.validate()
     if not math.isfinite(spec.step):
         raise SspError("the system has no communication step")
     try:
-        _to_ns(spec.step, "step")
+        to_ns(spec.step, "step")
     except CosimError as exc:
         raise SspError(str(exc)) from None
     if generation_tool is None:

@@ -108,7 +108,7 @@ from fogcompass.model.gyrocompass import (
     MOTION_NOISE_EXCESS,
     MOTION_SEGMENTS,
     MOTION_THRESHOLD,
-    _heading,
+    heading_from_means,
     _heading_sigma,
     estimator_design,
     heading_acos,
@@ -901,7 +901,7 @@ class GyrocompassStream:
             rate[ax], terms = self._rate(ax, n)
             rate_var[ax] = terms.variance(s_e, th)
         roll, pitch = level(f_mean)
-        heading = _heading(cfg.formula, rate, f_mean, cfg.latitude)
+        heading = heading_from_means(cfg.formula, rate, f_mean, cfg.latitude)
         sigma = _heading_sigma(cfg.formula, rate, f_mean, cfg.latitude, rate_var, f_var)
         if blocks < MIN_DECISION_BLOCKS:  # too few block means to estimate the white level: no sigma
             sigma = math.inf

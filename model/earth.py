@@ -41,13 +41,13 @@ WGS84_A = 6378137.0
 #: WGS-84 flattening
 WGS84_F = 1.0 / 298.257223563
 #: WGS-84 normal gravity at the equator [m/s^2] ([1], Table 3.4)
-_GAMMA_E = 9.7803253359
+GAMMA_E = 9.7803253359
 #: Somigliana constant k = (b gamma_p)/(a gamma_e) - 1 ([1], eq. 4-1)
-_SOMIGLIANA_K = 0.00193185265241
+SOMIGLIANA_K = 0.00193185265241
 #: first eccentricity squared
-_E2 = 0.00669437999014
+E2 = 0.00669437999014
 #: m = omega^2 a^2 b / GM ([1], eq. 4-3)
-_M = 0.00344978650684
+M_RATIO = 0.00344978650684
 
 
 def _as_float_array(value, name: str) -> np.ndarray:
@@ -95,9 +95,9 @@ def normal_gravity(latitude, height=0.0):
     lat = _as_float_array(latitude, "latitude")
     h = _as_float_array(height, "height")
     s2 = np.sin(lat) ** 2
-    gamma = _GAMMA_E * (1.0 + _SOMIGLIANA_K * s2) / np.sqrt(1.0 - _E2 * s2)
+    gamma = GAMMA_E * (1.0 + SOMIGLIANA_K * s2) / np.sqrt(1.0 - E2 * s2)
     a = WGS84_A
-    correction = 1.0 - 2.0 / a * (1.0 + WGS84_F + _M - 2.0 * WGS84_F * s2) * h + 3.0 * h**2 / a**2
+    correction = 1.0 - 2.0 / a * (1.0 + WGS84_F + M_RATIO - 2.0 * WGS84_F * s2) * h + 3.0 * h**2 / a**2
     result = gamma * correction
     return float(result) if result.ndim == 0 else result
 
@@ -272,10 +272,10 @@ def ideal_imu_sequential(latitude: float, attitude_deg, height: float = 0.0) -> 
     w_ie = np.array([EARTH_RATE * math.cos(lat), EARTH_RATE * 0.0, EARTH_RATE * -math.sin(lat)])
     s = math.sin(lat)
     s2 = s * s
-    gamma = _GAMMA_E * (1.0 + _SOMIGLIANA_K * s2) / math.sqrt(1.0 - _E2 * s2)
+    gamma = GAMMA_E * (1.0 + SOMIGLIANA_K * s2) / math.sqrt(1.0 - E2 * s2)
     h = float(height)
     a = WGS84_A
-    correction = 1.0 - 2.0 / a * (1.0 + WGS84_F + _M - 2.0 * WGS84_F * s2) * h + 3.0 * (h * h) / (a * a)
+    correction = 1.0 - 2.0 / a * (1.0 + WGS84_F + M_RATIO - 2.0 * WGS84_F * s2) * h + 3.0 * (h * h) / (a * a)
     g = gamma * correction
     gyro = np.empty((att.shape[0], 3))
     accel = np.empty((att.shape[0], 3))

@@ -95,6 +95,7 @@ __all__ = [
     "level",
     "heading_atan2",
     "heading_acos",
+    "heading_from_means",
     "required_accuracy",
     "check_latitude",
     "detect_motion",
@@ -329,7 +330,9 @@ def heading_acos(gyro, roll, pitch, latitude) -> AcosHeading:
                        float(arg), math.inf if s == 0 else 1.0 / s)
 
 
-def _heading(formula: Formula, gyro, accel, latitude) -> float:
+def heading_from_means(formula: Formula, gyro, accel, latitude) -> float:
+    """The heading [rad] of ``formula`` from mean gyro (3,) [rad/s] and accelerometer (3,) [m/s^2] readings, levelled
+    by the accelerometers, at ``latitude`` [rad]."""
     roll, pitch = level(accel)
     if formula is Formula.ATAN2:
         return float(heading_atan2(gyro, roll, pitch))
@@ -348,7 +351,7 @@ def _heading_sigma(formula, gyro, accel, latitude, gyro_var, accel_var) -> float
     that is not finite or a mean specific force outside :data:`LEVELLING_SPECIFIC_FORCE`)."""
     if not sees_gravity(accel):
         return math.inf
-    base = _heading(formula, gyro, accel, latitude)
+    base = heading_from_means(formula, gyro, accel, latitude)
     total = 0.0
     for vec, var, step in ((gyro, gyro_var, 1e-3 * EARTH_RATE), (accel, accel_var, 1e-6 * 9.8)):
         for i in range(3):
@@ -359,9 +362,9 @@ def _heading_sigma(formula, gyro, accel, latitude, gyro_var, accel_var) -> float
             up[i] += step
             dn[i] -= step
             if vec is gyro:
-                d = _wrap(_heading(formula, up, accel, latitude) - _heading(formula, dn, accel, latitude))
+                d = _wrap(heading_from_means(formula, up, accel, latitude) - heading_from_means(formula, dn, accel, latitude))
             else:
-                d = _wrap(_heading(formula, gyro, up, latitude) - _heading(formula, gyro, dn, latitude))
+                d = _wrap(heading_from_means(formula, gyro, up, latitude) - heading_from_means(formula, gyro, dn, latitude))
             total += (float(d) / (2.0 * step)) ** 2 * var[i]
     if not math.isfinite(base):
         return math.inf
@@ -699,7 +702,7 @@ def alignment_curve(gyro, accel, sample_rate_hz: float, config: GyrocompassConfi
         # estimate
         rate = estimator.estimate(n)
         # heading
-        out_heading[t_i] = _heading(config.formula, rate, f_mean, config.latitude)
+        out_heading[t_i] = heading_from_means(config.formula, rate, f_mean, config.latitude)
         # sigma: the estimate's weight terms with the data's white level, through the heading formula
         rate_var = np.array([estimator.weight_terms(n, ax).variance(*white.at(n, ax)) for ax in range(3)])
         out_sigma[t_i] = _heading_sigma(config.formula, rate, f_mean, config.latitude, rate_var, f_var)

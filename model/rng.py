@@ -34,7 +34,7 @@ Normal deviates
     ``x_{i+1} = sqrt(-2 ln(f(x_i) + v / x_i))`` at ``x_256 = 0`` (found by
     bisection on the closure condition; the residual is 3e-15).
 
-The kernels are compiled with numba when it is importable (:data:`HAVE_NUMBA`);
+The kernels are compiled with numba when it is importable (``HAVE_NUMBA``);
 without it the same functions run as plain Python on numpy ``uint64`` scalars,
 with identical numbers (slowly).
 

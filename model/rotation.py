@@ -81,7 +81,7 @@ DEFAULT_COUPLING_SIGMA = 1.0e-3
 #: prior 1-sigma of each horizontal Earth-rate component, in units of the quantity's scale (diffuse)
 RATE_PRIOR_SCALE = 10.0
 #: smallest measurement variance used [of the measured quantity squared] (keeps a noise-free model regular)
-_MIN_VARIANCE = 1.0e-30
+MIN_VARIANCE = 1.0e-30
 
 #: longest record :func:`table_gls` takes (two n x n matrices of doubles: 256 MiB at 4096)
 MAX_SAMPLES = 4096
@@ -241,7 +241,7 @@ def table_design(cov: NoiseCovariance | None, *, bias_sigma: float, coupling_sig
         if white_sigma is None or not (math.isfinite(white_sigma) and white_sigma >= 0):
             raise ValueError(f"white_sigma must be a finite number >= 0 without a noise model, got {white_sigma!r}")
         return TableDesign(np.array(f), np.array(q), np.array(p0), np.array(cross),
-                           max(float(white_sigma) ** 2, _MIN_VARIANCE), 0)
+                           max(float(white_sigma) ** 2, MIN_VARIANCE), 0)
     s2 = cov.white_sigma**2
     block_f, block_q, block_p0, block_c = [], [], [], []
     for s_j, a_j in zip(cov.gm_sigma, cov.gm_coefficients()):
@@ -261,7 +261,7 @@ def table_design(cov: NoiseCovariance | None, *, bias_sigma: float, coupling_sig
         block_c.append(cov.theta * s2)
     width = len(block_f)
     return TableDesign(np.array(f + block_f * 2), np.array(q + block_q * 2), np.array(p0 + block_p0 * 2),
-                       np.array(cross + block_c * 2), max(s2, _MIN_VARIANCE), width)
+                       np.array(cross + block_c * 2), max(s2, MIN_VARIANCE), width)
 
 
 
@@ -664,8 +664,8 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
         MIN_DECISION_BLOCKS,
         Alignment,
         Formula,
-        _heading,
         heading_acos,
+        heading_from_means,
         level,
         sees_gravity,
     )
@@ -676,7 +676,7 @@ def indexed_alignment(h, p, sums, config, sample_rate_hz: float, cov: NoiseCovar
     lat = config.latitude
 
     def heading_of(hxy, f):
-        return _heading(config.formula, np.array([hxy[0], hxy[1], vertical_rate(hxy, f, lat)]), f, lat)
+        return heading_from_means(config.formula, np.array([hxy[0], hxy[1], vertical_rate(hxy, f, lat)]), f, lat)
 
     h = np.asarray(h, dtype=float)
     heading = heading_of(h, f_mean)

@@ -83,7 +83,7 @@ def test_readme_quick_start_is_the_two_commands_ci_runs():
     quick = readme[readme.index("## Quick start"):]
     block = quick[quick.index("```bash\n") + len("```bash\n"):quick.index("\n```", quick.index("```bash\n"))]
     assert tuple(block.split("\n")) == QUICK_START
-    assert "Python 3.10+ with its `venv` module (Debian/Ubuntu: `apt install python3-venv`)" in readme
+    assert "Python 3.11+ with its `venv` module (Debian/Ubuntu: `apt install python3-venv`)" in readme
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     assert QUICK_START[0] in ci and QUICK_START[1] in ci
 
